@@ -1,0 +1,44 @@
+"""Settings from environment variables with the prefix ``TEACHLAB_``.
+
+Every setting has a safe default so that ``teachlab serve`` works on a fresh machine:
+an embedded SQLite file in the working directory, a generated admin token and the
+paper's own study design.
+"""
+
+from functools import lru_cache
+from pathlib import Path
+
+from pydantic import Field, SecretStr
+from pydantic_settings import BaseSettings, SettingsConfigDict
+
+
+class Settings(BaseSettings):
+    model_config = SettingsConfigDict(env_prefix="TEACHLAB_", extra="ignore")
+
+    database_url: str = Field(
+        default="sqlite:///./teachlab.db",
+        description="SQLAlchemy URL; SQLite by default, postgresql+psycopg://... to scale out.",
+    )
+    admin_token: SecretStr | None = Field(
+        default=None,
+        description="Experimenter token; when unset one is generated at first start and "
+        "stored beside the database.",
+    )
+    study_file: Path | None = Field(
+        default=None, description="TOML study design; unset means the paper's study."
+    )
+    host: str = "127.0.0.1"
+    port: int = Field(default=8000, ge=1, le=65535)
+    public_url: str | None = Field(
+        default=None, description="Base URL participants reach, used in the study link."
+    )
+    assignment_seed: int = Field(
+        default=20210421, description="Seed of the permuted-block randomisation."
+    )
+    max_body_bytes: int = Field(default=64 * 1024, ge=1024)
+    log_level: str = "info"
+
+
+@lru_cache
+def get_settings() -> Settings:
+    return Settings()
