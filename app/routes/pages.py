@@ -1,0 +1,5 @@
+"""The participant's HTML pages: consent, instructions, the trials and completion."""
+
+from fastapi import APIRouter
+
+router = APIRouter()
