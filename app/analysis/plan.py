@@ -1,0 +1,98 @@
+"""Which contrasts a study's analysis tests, derived from the study design's phases.
+
+SPEC section 5 names four comparisons of the default study, each the change later - earlier
+of one participant's measure: guidance P1 -> P3 (S1), retention P1 -> P5 (S1),
+generalisation P2 -> P6 (S2) and transfer P2 -> P4 (S2), plus a baseline check of the phases
+before any guidance (P1, P2). They follow from the phase table by these rules, so a study
+with another phase order gets the analogous comparisons:
+
+- guidance: the guided skill's first phase -> the guided phase;
+- retention: the guided skill's first phase -> its last phase after the guided one;
+- generalisation: every other skill's first phase -> its last phase after the guided one;
+- transfer: every other skill's first phase -> its first phase after the guided one, when
+  that is not already the generalisation phase;
+- baseline: every phase before the first guided phase.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Collection, Sequence
+from dataclasses import dataclass
+
+
+@dataclass(frozen=True)
+class Comparison:
+    """The change ``later - earlier`` of a measure between two phases of one skill."""
+
+    name: str
+    skill: str
+    earlier: int
+    later: int
+
+    @property
+    def label(self) -> str:
+        return f"{self.name}: P{self.earlier} -> P{self.later} ({self.skill})"
+
+
+@dataclass(frozen=True)
+class AnalysisPlan:
+    """The phases of a study and the contrasts its analysis tests.
+
+    Parameters
+    ----------
+    phase_skills : tuple of str
+        The skill of phase 1, 2, ... in order.
+    comparisons : tuple of Comparison
+        The changes compared between the groups.
+    baseline_phases : tuple of int
+        Phases whose levels are compared between the groups to check the randomisation.
+    """
+
+    phase_skills: tuple[str, ...]
+    comparisons: tuple[Comparison, ...]
+    baseline_phases: tuple[int, ...]
+
+    def skill_of(self, phase: int) -> str:
+        return self.phase_skills[phase - 1]
+
+
+def plan_from_phases(phase_skills: Sequence[str], guided_phases: Collection[int]) -> AnalysisPlan:
+    """Derive the comparisons and baseline phases from a phase table (rules in the module doc).
+
+    Parameters
+    ----------
+    phase_skills : sequence of str
+        The skill of each phase, phase 1 first.
+    guided_phases : collection of int
+        The 1-based phases in which some group is guided.
+
+    Raises
+    ------
+    ValueError
+        When a guided phase number is not a phase of the study.
+    """
+    skills = tuple(phase_skills)
+    unknown = sorted(p for p in guided_phases if not 1 <= p <= len(skills))
+    if unknown:
+        raise ValueError(f"guided phase(s) {unknown} not among phases 1..{len(skills)}")
+    if not guided_phases:
+        return AnalysisPlan(skills, (), tuple(range(1, len(skills) + 1)))
+    guided = min(guided_phases)
+    guided_skill = skills[guided - 1]
+    comparisons: list[Comparison] = []
+    for skill in dict.fromkeys(skills):
+        phases = [i for i, s in enumerate(skills, start=1) if s == skill]
+        first = phases[0]
+        after = [p for p in phases if p > guided and p not in guided_phases]
+        if skill == guided_skill:
+            if first < guided:
+                comparisons.append(Comparison("guidance", skill, first, guided))
+                if after:
+                    comparisons.append(Comparison("retention", skill, first, after[-1]))
+        elif first < guided and after:
+            comparisons.append(Comparison("generalisation", skill, first, after[-1]))
+            if after[0] != after[-1]:
+                comparisons.append(Comparison("transfer", skill, first, after[0]))
+    order = ("guidance", "retention", "generalisation", "transfer")
+    comparisons.sort(key=lambda c: (order.index(c.name), c.earlier))
+    return AnalysisPlan(skills, tuple(comparisons), tuple(range(1, guided)))

@@ -1,0 +1,366 @@
+"""The statistics of SPEC section 5: group summaries, the outlier rule and the t-tests.
+
+Every function takes plain numbers or :class:`~app.analysis.records.SubmissionRecord` rows
+and returns frozen dataclasses whose fields are JSON-able (``dataclasses.asdict``); a
+quantity that is undefined for the data (the sd of one value, a t of two constant groups)
+is ``None``, never NaN. Distributions come from :mod:`scipy.stats`.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterable, Sequence
+from dataclasses import dataclass
+
+import numpy as np
+from scipy import stats
+
+from app.analysis.plan import AnalysisPlan, Comparison
+from app.analysis.records import MEASURES, SubmissionRecord, records_by_participant
+
+#: The paper's outlier rule: values beyond this many sd from their group's mean are removed.
+OUTLIER_SDS = 3.0
+#: Significance levels of the figure's stars, strictest first.
+STAR_LEVELS: tuple[tuple[float, str], ...] = ((0.01, "**"), (0.05, "*"))
+
+
+def _finite_or_none(value: float) -> float | None:
+    value = float(value)
+    return value if math.isfinite(value) else None
+
+
+@dataclass(frozen=True)
+class Summary:
+    """Sample size, mean and sample standard deviation (ddof = 1) of some values."""
+
+    n: int
+    mean: float | None
+    sd: float | None
+
+
+def summarise(values: Sequence[float]) -> Summary:
+    """Summarise values: ``mean = sum(x) / n``, ``sd = sqrt(sum((x - mean)^2) / (n - 1))``.
+
+    The mean is ``None`` for no values, the sd for fewer than two.
+    """
+    x = np.asarray(values, dtype=float)
+    n = int(x.size)
+    mean = _finite_or_none(x.mean()) if n else None
+    sd = _finite_or_none(x.std(ddof=1)) if n > 1 else None
+    return Summary(n, mean, sd)
+
+
+@dataclass(frozen=True)
+class Outlier:
+    """A value removed by the outlier rule, with whose it was."""
+
+    participant_id: str
+    value: float
+
+
+def outlier_mask(values: Sequence[float], n_sd: float = OUTLIER_SDS) -> np.ndarray:
+    """Flag the values outside ``mean +- n_sd * sd`` of all the values (sd with ddof = 1).
+
+    One pass, as the paper states it: the mean and sd are those of the whole group, and a
+    value exactly on the bound is kept. Fewer than two values, or values that are all equal,
+    have no outliers.
+
+    Returns
+    -------
+    ndarray of bool, shape (n,)
+        True where the value is an outlier.
+    """
+    x = np.asarray(values, dtype=float)
+    if x.size < 2:
+        return np.zeros(x.shape, dtype=bool)
+    mean = x.mean()
+    sd = x.std(ddof=1)
+    return np.abs(x - mean) > n_sd * sd
+
+
+@dataclass(frozen=True)
+class TwoSampleTest:
+    """Target minus control: Student's and Welch's two-tailed t-tests, Cohen's d, 95% CI.
+
+    ``t, df, p`` are Student's test with the pooled variance, ``df = n1 + n2 - 2``;
+    ``welch_t, welch_df, welch_p`` Welch's test with the Welch-Satterthwaite df;
+    ``cohens_d = (mean1 - mean2) / s_pooled`` with
+    ``s_pooled^2 = ((n1 - 1) s1^2 + (n2 - 1) s2^2) / (n1 + n2 - 2)``;
+    ``ci_low, ci_high`` the 95% confidence interval of ``mean1 - mean2`` from Student's test;
+    ``stars`` the figure's mark of Student's p (:func:`significance_stars`).
+    """
+
+    mean_difference: float
+    t: float | None
+    df: float
+    p: float | None
+    welch_t: float | None
+    welch_df: float | None
+    welch_p: float | None
+    cohens_d: float | None
+    ci_low: float | None
+    ci_high: float | None
+    stars: str
+
+
+def significance_stars(p: float | None) -> str:
+    """The figure's significance mark of a p-value: ``"**"``, ``"*"`` or ``""``."""
+    if p is None:
+        return ""
+    return next((mark for level, mark in STAR_LEVELS if p < level), "")
+
+
+def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampleTest | None:
+    """Compare two independent samples, ``first - second`` (formulas in :class:`TwoSampleTest`).
+
+    Returns ``None`` when either sample has fewer than two values, as no test is defined.
+    """
+    a = np.asarray(first, dtype=float)
+    b = np.asarray(second, dtype=float)
+    if a.size < 2 or b.size < 2:
+        return None
+    difference = float(a.mean() - b.mean())
+    df = a.size + b.size - 2
+    pooled_sd = math.sqrt(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / df)
+    if pooled_sd == 0:
+        # Two constant samples: no t is defined, and scipy would only warn and return NaN.
+        return TwoSampleTest(
+            difference, None, float(df), None, None, None, None, None, None, None, ""
+        )
+    student = stats.ttest_ind(a, b, equal_var=True)
+    welch = stats.ttest_ind(a, b, equal_var=False)
+    interval = student.confidence_interval(confidence_level=0.95)
+    return TwoSampleTest(
+        mean_difference=difference,
+        t=_finite_or_none(student.statistic),
+        df=float(df),
+        p=_finite_or_none(student.pvalue),
+        welch_t=_finite_or_none(welch.statistic),
+        welch_df=_finite_or_none(welch.df),
+        welch_p=_finite_or_none(welch.pvalue),
+        cohens_d=_finite_or_none(difference / pooled_sd),
+        ci_low=_finite_or_none(interval.low),
+        ci_high=_finite_or_none(interval.high),
+        stars=significance_stars(_finite_or_none(student.pvalue)),
+    )
+
+
+@dataclass(frozen=True)
+class GroupSample:
+    """One group's values of a contrast after the outlier rule.
+
+    ``summary`` describes the kept values, ``removed`` the outliers, ``n_missing`` the
+    group's participants who lack a phase the contrast needs and ``n_diverged`` the kept
+    participants with a diverged rollout in one of its phases.
+    """
+
+    group: str
+    summary: Summary
+    removed: tuple[Outlier, ...]
+    n_missing: int
+    n_diverged: int
+
+
+@dataclass(frozen=True)
+class Contrast:
+    """A measure compared between the groups: a change between two phases or one level.
+
+    ``earlier`` is ``None`` for a level (the baseline check of one phase ``later``).
+    """
+
+    name: str
+    label: str
+    measure: str
+    skill: str
+    earlier: int | None
+    later: int
+    samples: tuple[GroupSample, ...]
+    test: TwoSampleTest | None
+
+
+@dataclass(frozen=True)
+class PhaseSummary:
+    """A measure of one group in one phase, before any outlier rule."""
+
+    phase: int
+    skill: str
+    group: str
+    measure: str
+    summary: Summary
+    n_diverged: int
+
+
+@dataclass(frozen=True)
+class StudyAnalysis:
+    """Everything the report, the figure and the dashboard show (JSON-able by ``asdict``)."""
+
+    groups: tuple[str, ...]
+    n_participants: dict[str, int]
+    n_diverged: int
+    phases: tuple[PhaseSummary, ...]
+    baselines: tuple[Contrast, ...]
+    comparisons: tuple[Contrast, ...]
+
+
+def phase_summaries(
+    records: Iterable[SubmissionRecord], plan: AnalysisPlan, groups: Sequence[str]
+) -> tuple[PhaseSummary, ...]:
+    """Mean and sd of every measure per phase and group, with the diverged rollouts counted."""
+    cells: dict[tuple[int, str], list[SubmissionRecord]] = {}
+    for record in records:
+        cells.setdefault((record.phase, record.group), []).append(record)
+    out: list[PhaseSummary] = []
+    for phase in range(1, len(plan.phase_skills) + 1):
+        for group in groups:
+            cell = cells.get((phase, group), [])
+            diverged = sum(r.diverged for r in cell)
+            for measure in MEASURES:
+                values = [getattr(r, measure) for r in cell]
+                out.append(
+                    PhaseSummary(
+                        phase, plan.skill_of(phase), group, measure, summarise(values), diverged
+                    )
+                )
+    return tuple(out)
+
+
+def contrast(
+    table: dict[str, dict[int, SubmissionRecord]],
+    measure: str,
+    groups: Sequence[str],
+    later: int,
+    earlier: int | None = None,
+    *,
+    name: str,
+    label: str,
+    skill: str,
+    n_sd: float = OUTLIER_SDS,
+) -> Contrast:
+    """Compare ``measure`` at phase ``later`` (minus phase ``earlier`` if given) between groups.
+
+    Per group the values are ``x[later] - x[earlier]`` (or ``x[later]``) of every participant
+    who has the phases; values outside the group's ``mean +- n_sd * sd`` are removed
+    (:func:`outlier_mask`) before the groups are tested, ``groups[0] - groups[1]``.
+    """
+    needed = (later,) if earlier is None else (earlier, later)
+    samples: list[GroupSample] = []
+    kept_values: list[np.ndarray] = []
+    for group in groups:
+        members = {pid: phases for pid, phases in table.items() if _group_of(phases) == group}
+        complete = {pid: p for pid, p in members.items() if all(n in p for n in needed)}
+        ids = sorted(complete)
+        values = np.array(
+            [
+                getattr(complete[pid][later], measure)
+                - (0.0 if earlier is None else getattr(complete[pid][earlier], measure))
+                for pid in ids
+            ],
+            dtype=float,
+        )
+        mask = outlier_mask(values, n_sd)
+        kept_ids = [pid for pid, out in zip(ids, mask, strict=True) if not out]
+        diverged = sum(any(complete[pid][n].diverged for n in needed) for pid in kept_ids)
+        samples.append(
+            GroupSample(
+                group=group,
+                summary=summarise(values[~mask]),
+                removed=tuple(
+                    Outlier(pid, float(v))
+                    for pid, v, out in zip(ids, values, mask, strict=True)
+                    if out
+                ),
+                n_missing=len(members) - len(complete),
+                n_diverged=diverged,
+            )
+        )
+        kept_values.append(values[~mask])
+    test = two_sample_test(kept_values[0], kept_values[1]) if len(groups) == 2 else None
+    return Contrast(name, label, measure, skill, earlier, later, tuple(samples), test)
+
+
+def _group_of(phases: dict[int, SubmissionRecord]) -> str:
+    return next(iter(phases.values())).group
+
+
+def compare(
+    table: dict[str, dict[int, SubmissionRecord]],
+    comparison: Comparison,
+    measure: str,
+    groups: Sequence[str],
+    n_sd: float = OUTLIER_SDS,
+) -> Contrast:
+    """The change ``later - earlier`` of a comparison, tested between the groups."""
+    return contrast(
+        table,
+        measure,
+        groups,
+        comparison.later,
+        comparison.earlier,
+        name=comparison.name,
+        label=comparison.label,
+        skill=comparison.skill,
+        n_sd=n_sd,
+    )
+
+
+def analyse(
+    records: Iterable[SubmissionRecord],
+    plan: AnalysisPlan,
+    groups: Sequence[str] = ("target", "control"),
+    n_sd: float = OUTLIER_SDS,
+) -> StudyAnalysis:
+    """Run the analysis of SPEC section 5 on a table of submissions.
+
+    Parameters
+    ----------
+    records : iterable of SubmissionRecord
+        At most one per participant and phase.
+    plan : AnalysisPlan
+        The study's phases, comparisons and baseline phases (:func:`plan_from_phases`).
+    groups : sequence of str
+        The groups; with two, every contrast tests ``groups[0] - groups[1]``.
+    n_sd : float
+        The outlier rule's width in standard deviations.
+
+    Raises
+    ------
+    ValueError
+        When there are no records, a record's phase is not in the plan, a participant has
+        two records for a phase or appears in two groups.
+    """
+    rows = list(records)
+    if not rows:
+        raise ValueError("no submissions to analyse: the study is empty")
+    phases = len(plan.phase_skills)
+    stray = sorted({r.phase for r in rows if r.phase > phases})
+    if stray:
+        raise ValueError(f"submissions for phase(s) {stray}, but the study has {phases} phases")
+    table = records_by_participant(rows)
+    n_participants = {g: sum(_group_of(p) == g for p in table.values()) for g in groups}
+    baselines = tuple(
+        contrast(
+            table,
+            measure,
+            groups,
+            phase,
+            name="baseline",
+            label=f"baseline: P{phase} ({plan.skill_of(phase)})",
+            skill=plan.skill_of(phase),
+            n_sd=n_sd,
+        )
+        for phase in plan.baseline_phases
+        for measure in MEASURES
+    )
+    comparisons = tuple(
+        compare(table, comparison, measure, groups, n_sd)
+        for comparison in plan.comparisons
+        for measure in MEASURES
+    )
+    return StudyAnalysis(
+        groups=tuple(groups),
+        n_participants=n_participants,
+        n_diverged=sum(r.diverged for r in rows),
+        phases=phase_summaries(rows, plan, groups),
+        baselines=baselines,
+        comparisons=comparisons,
+    )
