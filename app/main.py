@@ -1,0 +1,127 @@
+"""The web application: routers, static files, the body size limit and error handlers.
+
+Bad input never answers 500: validation errors are 422 with a message that names the
+field, an oversized body is 413, and every HTTP error has a JSON ``detail``.
+"""
+
+from __future__ import annotations
+
+import json
+from collections.abc import Sequence
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import JSONResponse
+from fastapi.staticfiles import StaticFiles
+from starlette.types import ASGIApp, Message, Receive, Scope, Send
+
+from app.config import Settings, get_settings
+from app.db import create_db_engine
+from app.design import design_from_settings
+from app.routes import pages
+
+STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
+
+
+class BodySizeLimit:
+    """Answer 413 to a request body larger than ``max_bytes``, before any route reads it.
+
+    The body is buffered (it is small by construction) so that a chunked upload without a
+    Content-Length is limited too.
+    """
+
+    def __init__(self, app: ASGIApp, max_bytes: int) -> None:
+        self.app = app
+        self.max_bytes = max_bytes
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await self.app(scope, receive, send)
+            return
+        declared = dict(scope["headers"]).get(b"content-length")
+        if declared is not None and declared.isdigit() and int(declared) > self.max_bytes:
+            await self._refuse(send)
+            return
+        chunks: list[bytes] = []
+        size = 0
+        more = True
+        while more:
+            message = await receive()
+            if message["type"] != "http.request":
+                # The client went away: let the app see the disconnect.
+                await self.app(scope, _replay([message]), send)
+                return
+            chunk = message.get("body", b"")
+            size += len(chunk)
+            if size > self.max_bytes:
+                await self._refuse(send)
+                return
+            chunks.append(chunk)
+            more = message.get("more_body", False)
+        body = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
+        await self.app(scope, _replay([body]), send)
+
+    async def _refuse(self, send: Send) -> None:
+        content = json.dumps(
+            {"detail": f"request body too large: the limit is {self.max_bytes} bytes"}
+        ).encode()
+        await send(
+            {
+                "type": "http.response.start",
+                "status": 413,
+                "headers": [
+                    (b"content-type", b"application/json"),
+                    (b"content-length", str(len(content)).encode()),
+                ],
+            }
+        )
+        await send({"type": "http.response.body", "body": content})
+
+
+def _replay(messages: list[Message]) -> Receive:
+    pending = list(messages)
+
+    async def receive() -> Message:
+        if pending:
+            return pending.pop(0)
+        return {"type": "http.disconnect"}
+
+    return receive
+
+
+def _field_name(loc: Sequence[Any]) -> str:
+    """``("body", "points", 0, "qd")`` -> ``points[0].qd`` (the request part is dropped)."""
+    parts = list(loc)
+    if parts and parts[0] in {"body", "query", "path", "header", "cookie"} and len(parts) > 1:
+        parts = parts[1:]
+    name = ""
+    for part in parts:
+        name += f"[{part}]" if isinstance(part, int) else (f".{part}" if name else str(part))
+    return name or "body"
+
+
+async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
+    errors = [
+        {"field": _field_name(error["loc"]), "message": error["msg"]} for error in exc.errors()
+    ]
+    detail = "; ".join(f"{error['field']}: {error['message']}" for error in errors)
+    return JSONResponse(status_code=422, content={"detail": detail, "errors": errors})
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The teachlab app for ``settings`` (the environment's when omitted)."""
+    settings = settings or get_settings()
+    app = FastAPI(
+        title="teachlab",
+        summary="Participants teach a simulated pendulum robot by demonstration.",
+    )
+    app.state.settings = settings
+    app.state.design = design_from_settings(settings.study_file)
+    app.state.engine = create_db_engine(settings.database_url)
+    app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
+    app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.include_router(pages.router)
+    app.mount("/static", StaticFiles(directory=STATIC_DIR, check_dir=False), name="static")
+    return app

@@ -1,0 +1,146 @@
+"""The study's tables (SQLAlchemy 2, typed).
+
+Everything needed to recompute a result lives in the database: a submission keeps the
+raw points, the noise draws and the constants (sigma, v_max, lambda) next to what was
+computed from them. Events are append-only and hash-chained (``prev_hash``, ``hash``), so
+an edited or deleted row breaks the chain. Timestamps are timezone-aware UTC.
+"""
+
+from __future__ import annotations
+
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import (
+    JSON,
+    BigInteger,
+    Boolean,
+    CheckConstraint,
+    Float,
+    ForeignKey,
+    Integer,
+    String,
+    UniqueConstraint,
+)
+from sqlalchemy.orm import Mapped, mapped_column, relationship
+
+from app.db import Base, utcnow
+
+SHA256_HEX_LENGTH = 64
+
+
+class Participant(Base):
+    """A person taking part; found again by the SHA-256 of their token, never the token."""
+
+    __tablename__ = "participant"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    token_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), unique=True)
+    external_id: Mapped[str | None] = mapped_column(String(128), unique=True)
+    # The recruiter's other query parameters (e.g. Prolific's STUDY_ID and SESSION_ID).
+    recruiter_params: Mapped[dict[str, str]] = mapped_column(JSON, default=dict)
+    group: Mapped[str] = mapped_column(String(32))
+    assigned_at: Mapped[datetime]
+    noise_seed: Mapped[int] = mapped_column(BigInteger)
+    current_phase: Mapped[int] = mapped_column(Integer, default=1)
+    created_at: Mapped[datetime] = mapped_column(default=utcnow)
+    consented_at: Mapped[datetime]
+    last_seen_at: Mapped[datetime]
+    completed_at: Mapped[datetime | None]
+    completion_code: Mapped[str | None] = mapped_column(String(32))
+
+    submissions: Mapped[list[Submission]] = relationship(
+        back_populates="participant", order_by="Submission.phase"
+    )
+
+    __table_args__ = (CheckConstraint("current_phase >= 1", name="current_phase_positive"),)
+
+
+class AssignmentSlot(Base):
+    """A place in the permuted-block sequence of groups.
+
+    Slot n belongs to block n // block_size. A holder who goes inactive without finishing
+    is removed (``participant_id`` back to NULL, ``released_at`` set) and the next arrival
+    takes the lowest free slot, so the groups stay balanced among those who finish.
+    """
+
+    __tablename__ = "assignment_slot"
+
+    slot: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    block: Mapped[int] = mapped_column(Integer)
+    group: Mapped[str] = mapped_column(String(32))
+    participant_id: Mapped[int | None] = mapped_column(
+        ForeignKey("participant.id", ondelete="SET NULL"), unique=True
+    )
+    assigned_at: Mapped[datetime]
+    released_at: Mapped[datetime | None]
+
+
+class Submission(Base):
+    """The one set of via points a participant submitted in a phase, and what it taught."""
+
+    __tablename__ = "submission"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    phase: Mapped[int] = mapped_column(Integer)
+    skill: Mapped[str] = mapped_column(String(64))
+    guided: Mapped[bool] = mapped_column(Boolean)
+    # [[q, qd], ...] in radians and rad/s, as submitted.
+    points: Mapped[list[list[float]]] = mapped_column(JSON)
+    # The noise eps_i added to the teacher's actions, one per point.
+    noise: Mapped[list[float]] = mapped_column(JSON)
+    sigma: Mapped[float] = mapped_column(Float)
+    v_max: Mapped[float] = mapped_column(Float)
+    lam: Mapped[float] = mapped_column(Float)
+    # Phi and Phibar in the paper's layout, s x N.
+    phi: Mapped[list[list[float]]] = mapped_column(JSON)
+    phibar: Mapped[list[list[float]]] = mapped_column(JSON)
+    abs_det_phibar: Mapped[float] = mapped_column(Float)
+    score: Mapped[float] = mapped_column(Float)
+    theta_k: Mapped[float] = mapped_column(Float)
+    theta_d: Mapped[float] = mapped_column(Float)
+    e_rmse: Mapped[float] = mapped_column(Float)
+    e_l2: Mapped[float] = mapped_column(Float)
+    diverged: Mapped[bool] = mapped_column(Boolean)
+    shown_at: Mapped[datetime | None]
+    first_move_at: Mapped[datetime | None]
+    submitted_at: Mapped[datetime]
+    seconds_from_display: Mapped[float | None] = mapped_column(Float)
+    seconds_from_first_move: Mapped[float | None] = mapped_column(Float)
+
+    participant: Mapped[Participant] = relationship(back_populates="submissions")
+
+    __table_args__ = (UniqueConstraint("participant_id", "phase"),)
+
+
+class Draft(Base):
+    """The sliders' latest values in the participant's current phase, for resuming."""
+
+    __tablename__ = "draft"
+
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
+    )
+    phase: Mapped[int] = mapped_column(Integer)
+    points: Mapped[list[list[float]]] = mapped_column(JSON)
+    updated_at: Mapped[datetime]
+
+
+class Event(Base):
+    """An append-only log row; ``hash`` = sha256(prev_hash + canonical JSON of the row)."""
+
+    __tablename__ = "event"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    participant_id: Mapped[int | None] = mapped_column(
+        ForeignKey("participant.id", ondelete="RESTRICT"), index=True
+    )
+    kind: Mapped[str] = mapped_column(String(32), index=True)
+    phase: Mapped[int | None] = mapped_column(Integer)
+    payload: Mapped[dict[str, Any] | None] = mapped_column(JSON)
+    created_at: Mapped[datetime]
+    prev_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH))
+    hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), unique=True)
