@@ -1,0 +1,119 @@
+"""Sample size of a two-group study from an effect size (e.g. a pilot's Cohen's d).
+
+The study compares the groups with a two-tailed Student t-test (SPEC section 5). For groups
+of n1 and n2 participants and a true standardised difference d, the t statistic follows a
+noncentral t distribution with df = n1 + n2 - 2 and noncentrality
+delta = d sqrt(n1 n2 / (n1 + n2)), so the power at level alpha is
+
+    power = P(T > t_crit) + P(T < -t_crit),  T ~ nct(df, delta),  t_crit = t_{1 - alpha/2, df}.
+
+The sample size is the smallest n per group (n1 = n2 = n) whose power reaches the goal.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from scipy import stats
+
+_N_MAX = 10**7
+"""No study plans more participants per group; beyond this the effect is treated as nil."""
+
+
+@dataclass(frozen=True)
+class SampleSize:
+    """Participants per group for a two-tailed two-sample t-test.
+
+    Attributes
+    ----------
+    effect : float
+        The standardised difference d (its sign does not matter).
+    alpha : float
+        The significance level.
+    goal : float
+        The power asked for.
+    n_per_group : int
+        The smallest group size with power >= goal.
+    achieved_power : float
+        The power at ``n_per_group``.
+    """
+
+    effect: float
+    alpha: float
+    goal: float
+    n_per_group: int
+    achieved_power: float
+
+    @property
+    def n_total(self) -> int:
+        return 2 * self.n_per_group
+
+
+def _check_level(name: str, value: float) -> None:
+    if not (math.isfinite(value) and 0.0 < value < 1.0):
+        raise ValueError(f"{name} must lie strictly between 0 and 1, got {value}")
+
+
+def t_test_power(effect: float, n1: int, n2: int, alpha: float = 0.05) -> float:
+    """Power of the two-tailed Student t-test for groups of ``n1`` and ``n2`` (module doc).
+
+    Raises
+    ------
+    ValueError
+        When a group has fewer than 2 participants, ``alpha`` is not in (0, 1) or ``effect``
+        is not finite.
+    """
+    _check_level("alpha", alpha)
+    if n1 < 2 or n2 < 2:
+        raise ValueError(f"each group needs at least 2 participants, got {n1} and {n2}")
+    if not math.isfinite(effect):
+        raise ValueError(f"the effect size must be a finite number, got {effect}")
+    df = n1 + n2 - 2
+    delta = abs(effect) * math.sqrt(n1 * n2 / (n1 + n2))
+    t_crit = stats.t.ppf(1.0 - alpha / 2.0, df)
+    return float(stats.nct.sf(t_crit, df, delta) + stats.nct.cdf(-t_crit, df, delta))
+
+
+def sample_size(effect: float, alpha: float = 0.05, power: float = 0.8) -> SampleSize:
+    """The smallest equal group size whose t-test power reaches ``power``.
+
+    Power grows with n, so the answer is bracketed by doubling and then found by bisection.
+
+    Raises
+    ------
+    ValueError
+        When ``alpha`` or ``power`` is not in (0, 1), when ``power`` <= ``alpha`` (even a nil
+        effect is "detected" at the rate alpha), or when the effect is 0 or so small that
+        more than ten million per group would be needed.
+    """
+    _check_level("alpha", alpha)
+    _check_level("power", power)
+    if power <= alpha:
+        raise ValueError(f"power ({power}) must be larger than alpha ({alpha})")
+    if not math.isfinite(effect) or effect == 0.0:
+        raise ValueError(f"the effect size must be a finite number other than 0, got {effect}")
+
+    def enough(n: int) -> bool:
+        return t_test_power(effect, n, n, alpha) >= power
+
+    low, high = 1, 2  # invariant once bracketed: not enough(low) or low == 1, enough(high)
+    while not enough(high):
+        low, high = high, 2 * high
+        if high > _N_MAX:
+            raise ValueError(
+                f"an effect of d = {effect:g} needs more than {_N_MAX:,} participants per group"
+            )
+    while high - low > 1:
+        middle = (low + high) // 2
+        if enough(middle):
+            high = middle
+        else:
+            low = middle
+    return SampleSize(
+        effect=abs(effect),
+        alpha=alpha,
+        goal=power,
+        n_per_group=high,
+        achieved_power=t_test_power(effect, high, high, alpha),
+    )
