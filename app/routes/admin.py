@@ -1,0 +1,299 @@
+"""The experimenter's side: sign-in, the live dashboard, a participant's page, the JSON API.
+
+Every ``/admin...`` page and ``/api/admin/...`` endpoint needs the admin token, either as
+``Authorization: Bearer <token>`` or as the session cookie that signing in sets. Without
+it the API answers 401 and a page redirects to the sign-in form. A participant's token is
+a different secret and opens nothing here.
+
+Requests that change state with the cookie (signing in and out) must come from this
+site's own pages: besides SameSite=Strict, their ``Origin`` (or ``Referer``) must be this
+server's, so another site cannot post a form here on the experimenter's behalf.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Any, Literal
+from urllib.parse import quote, urlsplit
+
+from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, status
+from fastapi.responses import RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from app.config import Settings
+from app.db import SessionDep
+from app.design import StudyDesign
+from app.services import dashboard
+from app.services.admin_auth import (
+    ADMIN_COOKIE,
+    SESSION_MAX_AGE_SECONDS,
+    AdminToken,
+    SlidingWindowLimiter,
+    load_admin_token,
+)
+
+TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
+
+#: Sign-in attempts a client may make per minute, successful or not.
+SIGN_IN_ATTEMPTS_PER_MINUTE = 10
+#: How often the dashboard polls its JSON, in seconds.
+DASHBOARD_REFRESH_SECONDS = 3
+
+# Recruiters fill these placeholders into the study link (Prolific's syntax).
+PROLIFIC_QUERY = (
+    "PROLIFIC_PID={{%PROLIFIC_PID%}}&STUDY_ID={{%STUDY_ID%}}&SESSION_ID={{%SESSION_ID%}}"
+)
+
+AuthMethod = Literal["bearer", "cookie"]
+
+_UNAUTHORISED = {
+    401: {"description": "No admin token, or a wrong one (Bearer header or session cookie)."}
+}
+
+
+def _settings(request: Request) -> Settings:
+    return request.app.state.settings
+
+
+def _design(request: Request) -> StudyDesign:
+    return request.app.state.design
+
+
+def _admin_token(request: Request) -> AdminToken:
+    return load_admin_token(_settings(request))
+
+
+DesignDep = Annotated[StudyDesign, Depends(_design)]
+TokenDep = Annotated[AdminToken, Depends(_admin_token)]
+
+
+def _bearer(request: Request) -> str | None:
+    scheme, _, credentials = request.headers.get("authorization", "").partition(" ")
+    return credentials.strip() if scheme.lower() == "bearer" else None
+
+
+def authentication(request: Request, token: AdminToken) -> AuthMethod | None:
+    """How the request proves it is the experimenter's, or None when it does not."""
+    if token.matches(_bearer(request)):
+        return "bearer"
+    if token.session_is_valid(request.cookies.get(ADMIN_COOKIE)):
+        return "cookie"
+    return None
+
+
+def require_admin_api(request: Request, token: TokenDep) -> AuthMethod:
+    """401 with a JSON ``detail`` unless the request carries the admin token."""
+    method = authentication(request, token)
+    if method is None:
+        offered = _bearer(request) is not None or ADMIN_COOKIE in request.cookies
+        reason = "wrong admin token" if offered else "admin token required"
+        raise HTTPException(
+            status.HTTP_401_UNAUTHORIZED,
+            detail=f"{reason}: send 'Authorization: Bearer <admin token>' or sign in at "
+            "/admin/login",
+            headers={"WWW-Authenticate": "Bearer"},
+        )
+    return method
+
+
+def require_admin_page(request: Request, token: TokenDep) -> AuthMethod:
+    """Send a browser without the admin session to the sign-in form, then back here."""
+    method = authentication(request, token)
+    if method is None:
+        target = request.url.path + (f"?{request.url.query}" if request.url.query else "")
+        raise HTTPException(
+            status.HTTP_303_SEE_OTHER,
+            detail="sign in first",
+            headers={"Location": f"/admin/login?next={quote(target, safe='')}"},
+        )
+    return method
+
+
+def _own_origins(request: Request) -> set[str]:
+    origins = {f"{request.url.scheme}://{request.url.netloc}"}
+    public_url = _settings(request).public_url
+    if public_url:
+        parts = urlsplit(public_url)
+        origins.add(f"{parts.scheme}://{parts.netloc}")
+    return origins
+
+
+def require_same_origin(request: Request) -> None:
+    """403 unless the request's Origin (or, lacking it, its Referer) is this site's."""
+    origin = request.headers.get("origin")
+    if origin is None and (referer := request.headers.get("referer")):
+        parts = urlsplit(referer)
+        origin = f"{parts.scheme}://{parts.netloc}"
+    if origin not in _own_origins(request):
+        raise HTTPException(
+            status.HTTP_403_FORBIDDEN,
+            detail="cross-site request refused: the Origin header must be this server's "
+            f"({', '.join(sorted(_own_origins(request)))}), got {origin or 'none'}",
+        )
+
+
+def _sign_in_limiter(request: Request) -> SlidingWindowLimiter:
+    state = request.app.state
+    if not hasattr(state, "admin_sign_in_limiter"):
+        state.admin_sign_in_limiter = SlidingWindowLimiter(SIGN_IN_ATTEMPTS_PER_MINUTE, 60.0)
+    return state.admin_sign_in_limiter
+
+
+def limit_sign_in(request: Request) -> None:
+    """429 with Retry-After once a client has tried to sign in too often this minute."""
+    client = request.client.host if request.client else "unknown"
+    retry_after = _sign_in_limiter(request).hit(client)
+    if retry_after is not None:
+        seconds = max(1, round(retry_after))
+        raise HTTPException(
+            status.HTTP_429_TOO_MANY_REQUESTS,
+            detail=f"too many sign-in attempts: at most {SIGN_IN_ATTEMPTS_PER_MINUTE} a minute; "
+            f"try again in {seconds} s",
+            headers={"Retry-After": str(seconds)},
+        )
+
+
+def _safe_next(target: str | None) -> str:
+    # Only a path on this site's admin side, never another host (no open redirect).
+    if target and target.startswith("/admin") and not target.startswith("//"):
+        return target
+    return "/admin"
+
+
+def _signed_in(request: Request, token: AdminToken, target: str) -> RedirectResponse:
+    response = RedirectResponse(_safe_next(target), status_code=status.HTTP_303_SEE_OTHER)
+    response.set_cookie(
+        ADMIN_COOKIE,
+        token.issue_session(),
+        max_age=SESSION_MAX_AGE_SECONDS,
+        path="/",
+        secure=request.url.scheme == "https",
+        httponly=True,
+        samesite="strict",
+    )
+    return response
+
+
+def _login_form(
+    request: Request, target: str, error: str | None = None, status_code: int = 200
+) -> Response:
+    return TEMPLATES.TemplateResponse(
+        request,
+        "admin/login.html",
+        {"next": _safe_next(target), "error": error},
+        status_code=status_code,
+        headers={"Cache-Control": "no-store"},
+    )
+
+
+pages = APIRouter(prefix="/admin", include_in_schema=False)
+
+
+@pages.get("/login")
+def login_page(
+    request: Request,
+    token: TokenDep,
+    candidate: Annotated[str | None, Query(alias="token")] = None,
+    next: str | None = None,
+) -> Response:
+    """The sign-in form; with ``?token=...`` (the printed link) it signs the browser in."""
+    if candidate is None:
+        if authentication(request, token) is not None:
+            return RedirectResponse(_safe_next(next), status_code=status.HTTP_303_SEE_OTHER)
+        return _login_form(request, next or "/admin")
+    limit_sign_in(request)
+    if token.matches(candidate):
+        return _signed_in(request, token, next or "/admin")
+    return _login_form(request, next or "/admin", "That token is not right.", 401)
+
+
+@pages.post("/login", dependencies=[Depends(require_same_origin), Depends(limit_sign_in)])
+def login(
+    request: Request,
+    token: TokenDep,
+    candidate: Annotated[str, Form(alias="token")] = "",
+    next: Annotated[str, Form()] = "/admin",
+) -> Response:
+    """Exchange the admin token for the session cookie."""
+    if token.matches(candidate.strip()):
+        return _signed_in(request, token, next)
+    return _login_form(request, next, "That token is not right.", 401)
+
+
+@pages.post("/logout", dependencies=[Depends(require_same_origin)])
+def logout() -> Response:
+    """Sign out: the browser forgets its session cookie."""
+    response = RedirectResponse("/admin/login", status_code=status.HTTP_303_SEE_OTHER)
+    response.delete_cookie(ADMIN_COOKIE, path="/", httponly=True, samesite="strict")
+    return response
+
+
+def study_links(request: Request) -> dict[str, str]:
+    """The link to give participants: plain, with Prolific's parameters, with any id."""
+    base = (_settings(request).public_url or str(request.base_url)).rstrip("/")
+    return {
+        "Plain": f"{base}/",
+        "Prolific": f"{base}/?{PROLIFIC_QUERY}",
+        "Own ids": f"{base}/?participant=PARTICIPANT_ID",
+    }
+
+
+@pages.get("", dependencies=[Depends(require_admin_page)])
+def dashboard_page(request: Request, design: DesignDep) -> Response:
+    """The live dashboard (its numbers come from the JSON endpoints, polled)."""
+    return TEMPLATES.TemplateResponse(
+        request,
+        "admin/dashboard.html",
+        {
+            "design": design,
+            "links": study_links(request),
+            "refresh_seconds": DASHBOARD_REFRESH_SECONDS,
+        },
+    )
+
+
+@pages.get("/participants/{participant_id}", dependencies=[Depends(require_admin_page)])
+def participant_page(
+    request: Request, participant_id: int, session: SessionDep, design: DesignDep
+) -> Response:
+    """One participant: submissions, every score check in order, timings, events."""
+    detail = dashboard.participant_detail(session, design, participant_id)
+    if detail is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
+    return TEMPLATES.TemplateResponse(
+        request, "admin/participant.html", {"design": design, "detail": detail}
+    )
+
+
+api = APIRouter(
+    prefix="/api/admin",
+    tags=["admin"],
+    dependencies=[Depends(require_admin_api)],
+    responses=_UNAUTHORISED,
+)
+
+
+@api.get("/progress")
+def progress(session: SessionDep, design: DesignDep) -> dashboard.Progress:
+    """Participants by group and phase: completed, active, dropped out, recent activity."""
+    return dashboard.progress(session, design)
+
+
+@api.get("/results")
+def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
+    """|det Phibar| and E_RMSE so far: n, mean, sd per group and phase."""
+    return dashboard.results(session, design)
+
+
+@api.get("/participants/{participant_id}", responses={404: {"description": "No such id."}})
+def participant(participant_id: int, session: SessionDep, design: DesignDep) -> dict[str, Any]:
+    """A participant's record, submissions, score checks in order, timings and events."""
+    detail = dashboard.participant_detail(session, design, participant_id)
+    if detail is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
+    return detail
+
+
+router = APIRouter()
+router.include_router(pages)
+router.include_router(api)

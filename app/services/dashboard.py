@@ -1,0 +1,296 @@
+"""What the experimenter's dashboard shows: progress, results so far, one participant.
+
+Progress is counted in the database (``GROUP BY``), so it stays cheap for a study of
+thousands. A participant who has not finished is *active* while their last request is
+younger than the design's inactivity timeout and *dropped out* after it, the same rule
+that frees their place in the group balance.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from datetime import datetime, timedelta
+from typing import Any, Literal
+
+from sqlalchemy import case, func, select
+from sqlalchemy.orm import Session
+
+from app.analysis import MEASURES, SubmissionRecord, plan_from_phases
+from app.analysis.stats import phase_summaries
+from app.db import utcnow
+from app.design import StudyDesign
+from app.models import Event, Participant, Submission
+
+Status = Literal["completed", "active", "dropped_out"]
+
+#: Participants listed under "recent activity" on the dashboard.
+RECENT_LIMIT = 25
+#: Events listed on a participant's page at most (a participant makes a few dozen).
+EVENT_LIMIT = 2000
+
+
+def participant_status(
+    completed_at: datetime | None, last_seen_at: datetime, cutoff: datetime
+) -> Status:
+    """``completed`` once finished, else ``active`` if seen after ``cutoff``, else dropped out."""
+    if completed_at is not None:
+        return "completed"
+    return "active" if last_seen_at >= cutoff else "dropped_out"
+
+
+def inactivity_cutoff(design: StudyDesign, now: datetime) -> datetime:
+    """The moment before which an unfinished participant counts as dropped out."""
+    return now - timedelta(minutes=design.inactivity_timeout_minutes)
+
+
+@dataclass(frozen=True)
+class Counts:
+    participants: int = 0
+    completed: int = 0
+    active: int = 0
+    dropped_out: int = 0
+
+
+@dataclass(frozen=True)
+class PhaseProgress:
+    """Per group: active participants working on the phase now, and submissions made."""
+
+    phase: int
+    skill: str
+    guided_groups: tuple[str, ...]
+    in_phase: dict[str, int]
+    submitted: dict[str, int]
+
+
+@dataclass(frozen=True)
+class RecentParticipant:
+    id: int
+    external_id: str | None
+    group: str
+    phase: int
+    status: Status
+    last_seen_at: datetime
+
+
+@dataclass(frozen=True)
+class Progress:
+    generated_at: datetime
+    inactivity_timeout_minutes: float
+    groups: tuple[str, ...]
+    totals: Counts
+    by_group: dict[str, Counts]
+    phases: tuple[PhaseProgress, ...]
+    recent: tuple[RecentParticipant, ...]
+
+
+def progress(session: Session, design: StudyDesign, now: datetime | None = None) -> Progress:
+    """Participants by group and phase; completed, active and dropped out."""
+    now = now or utcnow()
+    cutoff = inactivity_cutoff(design, now)
+    unfinished = Participant.completed_at.is_(None)
+    active = unfinished & (Participant.last_seen_at >= cutoff)
+    per_group = session.execute(
+        select(
+            Participant.group,
+            func.count(),
+            func.count(Participant.completed_at),
+            func.sum(case((active, 1), else_=0)),
+            func.sum(case((unfinished & (Participant.last_seen_at < cutoff), 1), else_=0)),
+        ).group_by(Participant.group)
+    ).all()
+    groups = tuple(design.groups) + tuple(
+        sorted({row[0] for row in per_group} - set(design.groups))
+    )
+    by_group = {group: Counts() for group in groups}
+    for group, total, completed, n_active, dropped in per_group:
+        by_group[group] = Counts(total, completed, int(n_active or 0), int(dropped or 0))
+    totals = Counts(
+        *(sum(getattr(c, f) for c in by_group.values()) for f in Counts.__annotations__)
+    )
+
+    in_phase = _count_by_group_and_phase(
+        session,
+        select(Participant.group, Participant.current_phase, func.count())
+        .where(active)
+        .group_by(Participant.group, Participant.current_phase),
+    )
+    submitted = _count_by_group_and_phase(
+        session,
+        select(Participant.group, Submission.phase, func.count())
+        .join(Submission.participant)
+        .group_by(Participant.group, Submission.phase),
+    )
+    phases = tuple(
+        PhaseProgress(
+            phase=number,
+            skill=phase.skill,
+            guided_groups=tuple(phase.guided_groups),
+            in_phase={g: in_phase.get((g, number), 0) for g in groups},
+            submitted={g: submitted.get((g, number), 0) for g in groups},
+        )
+        for number, phase in enumerate(design.phases, start=1)
+    )
+    recent_rows = session.scalars(
+        select(Participant).order_by(Participant.last_seen_at.desc()).limit(RECENT_LIMIT)
+    ).all()
+    recent = tuple(
+        RecentParticipant(
+            p.id,
+            p.external_id,
+            p.group,
+            p.current_phase,
+            participant_status(p.completed_at, p.last_seen_at, cutoff),
+            p.last_seen_at,
+        )
+        for p in recent_rows
+    )
+    return Progress(
+        now, design.inactivity_timeout_minutes, groups, totals, by_group, phases, recent
+    )
+
+
+def _count_by_group_and_phase(session: Session, query: Any) -> dict[tuple[str, int], int]:
+    return {(group, phase): count for group, phase, count in session.execute(query)}
+
+
+@dataclass(frozen=True)
+class MeasureCell:
+    """One group's measure in one phase so far: n, mean and sd (ddof = 1)."""
+
+    group: str
+    n: int
+    mean: float | None
+    sd: float | None
+    n_diverged: int
+
+
+@dataclass(frozen=True)
+class PhaseResults:
+    phase: int
+    skill: str
+    measures: dict[str, tuple[MeasureCell, ...]]
+
+
+@dataclass(frozen=True)
+class Results:
+    groups: tuple[str, ...]
+    measures: dict[str, str]
+    n_submissions: int
+    n_diverged: int
+    phases: tuple[PhaseResults, ...]
+
+
+def submission_records(session: Session) -> list[SubmissionRecord]:
+    """Every submission as the analysis reads it (participant ids as strings)."""
+    rows = session.execute(
+        select(
+            Submission.participant_id,
+            Participant.group,
+            Submission.phase,
+            Submission.abs_det_phibar,
+            Submission.e_rmse,
+            Submission.diverged,
+        )
+        .join(Submission.participant)
+        .order_by(Submission.participant_id, Submission.phase)
+    )
+    return [
+        SubmissionRecord(str(pid), group, phase, abs_det, e_rmse, bool(diverged))
+        for pid, group, phase, abs_det, e_rmse, diverged in rows
+    ]
+
+
+def results(session: Session, design: StudyDesign) -> Results:
+    """|det Phibar| and E_RMSE by group and phase, as the analysis summarises them."""
+    records = submission_records(session)
+    plan = plan_from_phases([p.skill for p in design.phases], [])
+    summaries = phase_summaries(records, plan, design.groups)
+    phases = []
+    for number, phase in enumerate(design.phases, start=1):
+        measures = {
+            measure: tuple(
+                MeasureCell(s.group, s.summary.n, s.summary.mean, s.summary.sd, s.n_diverged)
+                for s in summaries
+                if s.phase == number and s.measure == measure
+            )
+            for measure in MEASURES
+        }
+        phases.append(PhaseResults(number, phase.skill, measures))
+    return Results(
+        groups=tuple(design.groups),
+        measures=dict(MEASURES),
+        n_submissions=len(records),
+        n_diverged=sum(r.diverged for r in records),
+        phases=tuple(phases),
+    )
+
+
+def participant_detail(
+    session: Session, design: StudyDesign, participant_id: int, now: datetime | None = None
+) -> dict[str, Any] | None:
+    """A participant's record, submissions, every score check in order and their timings.
+
+    None when there is no such participant.
+    """
+    participant = session.get(Participant, participant_id)
+    if participant is None:
+        return None
+    cutoff = inactivity_cutoff(design, now or utcnow())
+    events = session.scalars(
+        select(Event)
+        .where(Event.participant_id == participant_id)
+        .order_by(Event.id)
+        .limit(EVENT_LIMIT)
+    ).all()
+    score_checks = [
+        {"phase": e.phase, "created_at": e.created_at, **(e.payload or {})}
+        for e in events
+        if e.kind == "score_check"
+    ]
+    return {
+        "participant": {
+            "id": participant.id,
+            "external_id": participant.external_id,
+            "recruiter_params": participant.recruiter_params,
+            "group": participant.group,
+            "current_phase": participant.current_phase,
+            "phases_total": design.phases_total,
+            "status": participant_status(
+                participant.completed_at, participant.last_seen_at, cutoff
+            ),
+            "assigned_at": participant.assigned_at,
+            "created_at": participant.created_at,
+            "consented_at": participant.consented_at,
+            "last_seen_at": participant.last_seen_at,
+            "completed_at": participant.completed_at,
+            "completion_code": participant.completion_code,
+        },
+        "submissions": [_submission(s) for s in participant.submissions],
+        "score_checks": score_checks,
+        "events": [
+            {"kind": e.kind, "phase": e.phase, "created_at": e.created_at, "payload": e.payload}
+            for e in events
+        ],
+        "events_truncated": len(events) == EVENT_LIMIT,
+    }
+
+
+def _submission(s: Submission) -> dict[str, Any]:
+    return {
+        "phase": s.phase,
+        "skill": s.skill,
+        "guided": s.guided,
+        "points": [{"q": q, "qd": qd} for q, qd in s.points],
+        "noise": s.noise,
+        "abs_det_phibar": s.abs_det_phibar,
+        "score": s.score,
+        "theta": {"k": s.theta_k, "d": s.theta_d},
+        "e_rmse": s.e_rmse,
+        "e_l2": s.e_l2,
+        "diverged": s.diverged,
+        "shown_at": s.shown_at,
+        "first_move_at": s.first_move_at,
+        "submitted_at": s.submitted_at,
+        "seconds_from_display": s.seconds_from_display,
+        "seconds_from_first_move": s.seconds_from_first_move,
+    }

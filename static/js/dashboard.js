@@ -1,0 +1,159 @@
+// The experimenter's live dashboard: polls the admin JSON and redraws counts, tables and charts.
+
+import { drawIntervalChart, formatNumber } from "./admin-chart.js";
+
+const root = document.getElementById("dashboard");
+const refreshMs = Number(root.dataset.refreshSeconds || 3) * 1000;
+const live = document.getElementById("live-status");
+const STATUS_LABEL = { completed: "completed", active: "active", dropped_out: "dropped out" };
+
+function cell(text, className = "") {
+  const td = document.createElement("td");
+  td.textContent = text;
+  if (className) td.className = className;
+  return td;
+}
+
+function timeOf(iso) {
+  return iso ? iso.replace("T", " ").replace(/\.\d+/, "").replace("+00:00", "").replace("Z", "") : "–";
+}
+
+async function getJSON(url) {
+  const response = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json" } });
+  if (response.status === 401) {
+    window.location.assign(`/admin/login?next=${encodeURIComponent("/admin")}`);
+    throw new Error("signed out");
+  }
+  if (!response.ok) throw new Error(`${url}: HTTP ${response.status}`);
+  return response.json();
+}
+
+function showProgress(progress) {
+  for (const [key, value] of Object.entries(progress.totals)) {
+    const total = root.querySelector(`[data-total="${key}"]`);
+    if (total) total.textContent = String(value);
+    const split = root.querySelector(`[data-split="${key}"]`);
+    if (split) split.textContent = progress.groups.map((g) => `${g} ${progress.by_group[g][key]}`).join(" · ");
+  }
+  const body = root.querySelector("#phase-table tbody");
+  body.replaceChildren(
+    ...progress.groups.map((group) => {
+      const row = document.createElement("tr");
+      const name = document.createElement("td");
+      const swatch = document.createElement("span");
+      swatch.className = `swatch ${group}`;
+      name.append(swatch, group);
+      row.append(name);
+      for (const phase of progress.phases) {
+        const now = phase.in_phase[group];
+        const td = cell(String(phase.submitted[group]), "num");
+        td.dataset.phase = String(phase.phase);
+        td.dataset.group = group;
+        td.title = `${phase.submitted[group]} submitted, ${now} working on it now`;
+        if (now) {
+          const working = document.createElement("span");
+          working.className = "subtle";
+          working.textContent = ` (+${now} now)`;
+          td.append(working);
+        }
+        row.append(td);
+      }
+      row.append(cell(String(progress.by_group[group].completed), "num"));
+      row.append(cell(String(progress.by_group[group].dropped_out), "num"));
+      return row;
+    }),
+  );
+  const recent = root.querySelector("#recent-table tbody");
+  if (progress.recent.length === 0) {
+    const row = document.createElement("tr");
+    const td = cell("Nobody has started yet. Share the study link above.", "subtle");
+    td.colSpan = 6;
+    row.append(td);
+    recent.replaceChildren(row);
+    return;
+  }
+  recent.replaceChildren(
+    ...progress.recent.map((p) => {
+      const row = document.createElement("tr");
+      const id = document.createElement("td");
+      const link = document.createElement("a");
+      link.href = `/admin/participants/${p.id}`;
+      link.textContent = `#${p.id}`;
+      id.append(link);
+      const badge = document.createElement("span");
+      badge.className = `badge ${p.status === "dropped_out" ? "dropped" : p.status}`;
+      badge.textContent = STATUS_LABEL[p.status];
+      const statusCell = cell("");
+      statusCell.append(badge);
+      row.append(id, cell(p.external_id || "–"), cell(p.group), cell(String(p.phase), "num"),
+        statusCell, cell(timeOf(p.last_seen_at)));
+      return row;
+    }),
+  );
+}
+
+function showResults(results) {
+  const categories = results.phases.map((p) => `P${p.phase} ${p.skill}`);
+  for (const [measure, label] of Object.entries(results.measures)) {
+    const values = {};
+    for (const group of results.groups) {
+      values[group] = results.phases.map((phase) => {
+        const c = phase.measures[measure].find((x) => x.group === group);
+        if (!c || c.mean === null) return null;
+        const sd = c.sd ?? 0;
+        return {
+          center: c.mean,
+          low: c.mean - sd,
+          high: c.mean + sd,
+          detail: `${label} mean ${formatNumber(c.mean)} ± ${formatNumber(c.sd)} (n = ${c.n}` +
+            `${c.n_diverged ? `, ${c.n_diverged} diverged` : ""})`,
+        };
+      });
+    }
+    drawIntervalChart(document.getElementById(`chart-${measure}`), {
+      categories,
+      series: results.groups.map((g) => ({ key: g, label: g })),
+      values,
+      mode: "point",
+      scale: "linear",
+      yLabel: label,
+      domain: measure === "abs_det_phibar" ? [0, 1] : undefined,
+    });
+  }
+  document.getElementById("results-note").textContent =
+    `${results.n_submissions} submissions, ${results.n_diverged} with a diverged learnt rollout. ` +
+    "No outliers removed here; the analysis page applies the 3-sd rule and the tests.";
+}
+
+async function refresh() {
+  try {
+    const [progress, results] = await Promise.all([
+      getJSON(root.dataset.progressUrl),
+      getJSON(root.dataset.resultsUrl),
+    ]);
+    showProgress(progress);
+    showResults(results);
+    live.classList.remove("stale");
+    live.textContent = `Live · updated ${new Date().toLocaleTimeString()}`;
+  } catch (error) {
+    live.classList.add("stale");
+    live.textContent = `Not updating (${error.message}); retrying`;
+  }
+  window.setTimeout(refresh, refreshMs);
+}
+
+for (const button of root.querySelectorAll("[data-copy]")) {
+  button.addEventListener("click", async () => {
+    const input = document.getElementById(button.dataset.copy);
+    input.select();
+    try {
+      await navigator.clipboard.writeText(input.value);
+      button.textContent = "Copied";
+    } catch {
+      button.textContent = "Press Ctrl+C";
+    }
+    window.setTimeout(() => { button.textContent = "Copy"; }, 1500);
+  });
+}
+
+refresh();
