@@ -4,7 +4,7 @@ Nothing here imports the web stack or the database; ``app.services.export`` load
 from a live database and :func:`read_submissions_csv` from an exported CSV.
 """
 
-from app.analysis.plan import AnalysisPlan, Comparison, plan_from_phases
+from app.analysis.plan import AnalysisPlan, Comparison, plan_from_design, plan_from_phases
 from app.analysis.records import (
     MEASURES,
     REQUIRED_COLUMNS,
@@ -47,6 +47,7 @@ __all__ = [
     "analyse",
     "outlier_mask",
     "parse_submissions_csv",
+    "plan_from_design",
     "plan_from_phases",
     "read_submissions_csv",
     "significance_stars",

@@ -18,6 +18,10 @@ from __future__ import annotations
 
 from collections.abc import Collection, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from app.design import StudyDesign
 
 
 @dataclass(frozen=True)
@@ -96,3 +100,11 @@ def plan_from_phases(phase_skills: Sequence[str], guided_phases: Collection[int]
     order = ("guidance", "retention", "generalisation", "transfer")
     comparisons.sort(key=lambda c: (order.index(c.name), c.earlier))
     return AnalysisPlan(skills, tuple(comparisons), tuple(range(1, guided)))
+
+
+def plan_from_design(design: StudyDesign) -> AnalysisPlan:
+    """The analysis plan of a study design: its phases' skills and its guided phases."""
+    return plan_from_phases(
+        [phase.skill for phase in design.phases],
+        {number for number, phase in enumerate(design.phases, start=1) if phase.guided_groups},
+    )

@@ -4,7 +4,8 @@ from __future__ import annotations
 
 import pytest
 
-from app.analysis import Comparison, plan_from_phases
+from app.analysis import Comparison, plan_from_design, plan_from_phases
+from app.design import default_design
 
 SPEC_PHASES = ["S1", "S2", "S1", "S2", "S1", "S2"]
 
@@ -39,3 +40,7 @@ def test_a_study_without_guidance_only_checks_the_groups_agree_everywhere() -> N
 def test_guided_phase_outside_the_study_is_refused() -> None:
     with pytest.raises(ValueError, match=r"guided phase\(s\) \[7\] not among phases 1..6"):
         plan_from_phases(SPEC_PHASES, guided_phases={7})
+
+
+def test_default_design_gives_the_spec_plan() -> None:
+    assert plan_from_design(default_design()) == plan_from_phases(SPEC_PHASES, guided_phases={3})

@@ -1,0 +1,225 @@
+"""The analysis report: the same tables as Markdown and as a standalone HTML page.
+
+Both renderings come from one list of :class:`Table` s, so they always agree; the HTML page
+embeds nothing from the web and shows the figure from a file beside it.
+"""
+
+from __future__ import annotations
+
+import html
+import json
+from collections.abc import Sequence
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+from app.analysis.figures import comparison_figure_png
+from app.analysis.records import MEASURES
+from app.analysis.stats import OUTLIER_SDS, Contrast, GroupSample, StudyAnalysis, Summary
+
+FIGURE_NAME = "comparisons.png"
+_MISSING = "–"
+
+
+@dataclass(frozen=True)
+class Table:
+    """A titled table of preformatted cells, with a sentence on how to read it."""
+
+    title: str
+    note: str
+    headers: tuple[str, ...]
+    rows: tuple[tuple[str, ...], ...]
+
+
+def analysis_json(analysis: StudyAnalysis) -> dict[str, Any]:
+    """The analysis as plain JSON types (no NaN: undefined values are ``None``)."""
+    return asdict(analysis)
+
+
+def _number(value: float | None, digits: int = 3) -> str:
+    return _MISSING if value is None else f"{value:.{digits}f}"
+
+
+def _mean_sd(summary: Summary) -> str:
+    if summary.mean is None:
+        return f"{_MISSING} (n = 0)"
+    return f"{_number(summary.mean)} ± {_number(summary.sd)} (n = {summary.n})"
+
+
+def _removed(samples: Sequence[GroupSample]) -> str:
+    return ", ".join(f"{s.group} {len(s.removed)}" for s in samples)
+
+
+def _t(t: float | None, df: float | None, p: float | None) -> str:
+    if t is None or df is None:
+        return _MISSING
+    return f"t({df:.4g}) = {t:.3f}, p = {_number(p)}"
+
+
+def _test_cells(contrast: Contrast) -> tuple[str, ...]:
+    test = contrast.test
+    if test is None:
+        return (_MISSING,) * 5
+    return (
+        _number(test.mean_difference),
+        f"[{_number(test.ci_low)}, {_number(test.ci_high)}]",
+        _t(test.t, test.df, test.p) + (f" {test.stars}" if test.stars else ""),
+        _t(test.welch_t, test.welch_df, test.welch_p),
+        _number(test.cohens_d),
+    )
+
+
+def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
+    """Every table of the report, in order."""
+    groups = analysis.groups
+    pair = " - ".join(groups[:2])
+    test_headers = ("difference", "95% CI", "Student", "Welch", "Cohen's d")
+    participants = Table(
+        "Participants",
+        f"Rollouts that left the divergence bound: {analysis.n_diverged} in all.",
+        ("group", "participants"),
+        tuple((g, str(analysis.n_participants[g])) for g in groups),
+    )
+    by_phase: dict[tuple[int, str], dict[str, Any]] = {}
+    for s in analysis.phases:
+        cell = by_phase.setdefault((s.phase, s.group), {"skill": s.skill, "diverged": 0})
+        cell[s.measure] = s.summary
+        cell["diverged"] = s.n_diverged
+    phases = Table(
+        "Per phase and group",
+        "Mean ± sd (ddof = 1) of every submission, before the outlier rule.",
+        ("phase", "skill", "group", *MEASURES.values(), "diverged"),
+        tuple(
+            (
+                f"P{phase}",
+                c["skill"],
+                group,
+                *(_mean_sd(c[m]) for m in MEASURES),
+                str(c["diverged"]),
+            )
+            for (phase, group), c in by_phase.items()
+        ),
+    )
+    baselines = Table(
+        "Baseline check",
+        f"Levels of the phases before any guidance, {pair}: they should not differ.",
+        ("phase", "measure", *groups, *test_headers, "removed"),
+        tuple(
+            (
+                f"P{b.later} ({b.skill})",
+                MEASURES[b.measure],
+                *(_mean_sd(s.summary) for s in b.samples),
+                *_test_cells(b),
+                _removed(b.samples),
+            )
+            for b in analysis.baselines
+        ),
+    )
+    comparisons = Table(
+        "Comparisons",
+        f"Change later - earlier per participant, {pair}; two-tailed t-tests; "
+        "* p < 0.05, ** p < 0.01 (Student).",
+        ("comparison", "measure", *groups, *test_headers, "removed", "missing a phase"),
+        tuple(
+            (
+                c.label,
+                MEASURES[c.measure],
+                *(_mean_sd(s.summary) for s in c.samples),
+                *_test_cells(c),
+                _removed(c.samples),
+                ", ".join(f"{s.group} {s.n_missing}" for s in c.samples),
+            )
+            for c in analysis.comparisons
+        ),
+    )
+    outliers = Table(
+        "Removed as outliers",
+        f"Values outside mean ± {OUTLIER_SDS:g} sd of their group, removed before the test.",
+        ("contrast", "measure", "group", "participant", "value"),
+        tuple(
+            (c.label, MEASURES[c.measure], s.group, o.participant_id, f"{o.value:.6g}")
+            for c in analysis.baselines + analysis.comparisons
+            for s in c.samples
+            for o in s.removed
+        ),
+    )
+    return participants, phases, baselines, comparisons, outliers
+
+
+def render_markdown(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> str:
+    """The report as Markdown; ``figure`` is the PNG's path relative to the report, if any."""
+    lines = ["# Analysis of the human study", ""]
+    if figure is not None:
+        lines += [f"![Change per comparison and group, mean ± sd]({figure})", ""]
+    for table in report_tables(analysis):
+        lines += [f"## {table.title}", "", table.note, ""]
+        if not table.rows:
+            lines += ["None.", ""]
+            continue
+        lines.append("| " + " | ".join(table.headers) + " |")
+        lines.append("|" + " --- |" * len(table.headers))
+        lines += [
+            "| " + " | ".join(cell.replace("|", "\\|") for cell in row) + " |" for row in table.rows
+        ]
+        lines.append("")
+    return "\n".join(lines)
+
+
+_STYLE = (
+    "body{font-family:system-ui,sans-serif;margin:2rem;max-width:80rem}"
+    "table{border-collapse:collapse;margin-bottom:1.5rem}"
+    "th,td{border:1px solid #ccc;padding:.25rem .5rem;text-align:left;font-size:.9rem}"
+    "th{background:#f0f0f0}img{max-width:100%}"
+)
+
+
+def render_html(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> str:
+    """The report as a standalone HTML page; every cell is escaped."""
+    parts = [
+        "<!doctype html>",
+        '<html lang="en"><head><meta charset="utf-8">',
+        "<title>Analysis of the human study</title>",
+        f"<style>{_STYLE}</style></head><body>",
+        "<h1>Analysis of the human study</h1>",
+    ]
+    if figure is not None:
+        parts.append(
+            f'<img src="{html.escape(figure)}" alt="Change per comparison and group, mean ± sd">'
+        )
+    for table in report_tables(analysis):
+        parts += [f"<h2>{html.escape(table.title)}</h2>", f"<p>{html.escape(table.note)}</p>"]
+        if not table.rows:
+            parts.append("<p>None.</p>")
+            continue
+        head = "".join(f"<th>{html.escape(h)}</th>" for h in table.headers)
+        body = "".join(
+            "<tr>" + "".join(f"<td>{html.escape(cell)}</td>" for cell in row) + "</tr>"
+            for row in table.rows
+        )
+        parts.append(f"<table><thead><tr>{head}</tr></thead><tbody>{body}</tbody></table>")
+    parts.append("</body></html>")
+    return "\n".join(parts)
+
+
+def write_report(analysis: StudyAnalysis, out_dir: Path) -> list[Path]:
+    """Write ``report.md``, ``report.html``, ``analysis.json`` and the figure into ``out_dir``.
+
+    The figure is left out when the study has no comparisons. Returns the written paths.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    figure: str | None = None
+    if analysis.comparisons:
+        path = out_dir / FIGURE_NAME
+        path.write_bytes(comparison_figure_png(analysis))
+        written.append(path)
+        figure = FIGURE_NAME
+    for name, text in (
+        ("report.md", render_markdown(analysis, figure)),
+        ("report.html", render_html(analysis, figure)),
+        ("analysis.json", json.dumps(analysis_json(analysis), indent=2, allow_nan=False)),
+    ):
+        path = out_dir / name
+        path.write_text(text + "\n", encoding="utf-8")
+        written.append(path)
+    return written
