@@ -1,0 +1,170 @@
+// The participant's side of the study API: JSON requests, a visible message with a retry
+// when the server cannot be reached, and the event log (page views, focus, first moves).
+
+export const PARTICIPANTS_URL = "/api/participants";
+export const DRAFT_URL = "/api/participants/me/draft";
+export const DEMONSTRATIONS_URL = "/api/participants/me/demonstrations";
+const EVENTS_URL = "/api/participants/me/events";
+
+export class ApiError extends Error {
+  // status 0 means the request never got an answer (offline, server restarting).
+  constructor(status, message) {
+    super(message);
+    this.status = status;
+  }
+
+  get retryable() {
+    return this.status === 0 || this.status >= 500;
+  }
+}
+
+function detailMessage(body, response) {
+  // FastAPI answers {"detail": "text"} or, for validation errors, {"detail": [{loc, msg}]}.
+  const detail = body && body.detail;
+  if (typeof detail === "string") return detail;
+  if (Array.isArray(detail) && detail.length > 0) {
+    return detail.map((item) => `${(item.loc || []).slice(1).join(".")}: ${item.msg}`).join("; ");
+  }
+  return `The server answered ${response.status} ${response.statusText}.`;
+}
+
+// `keepalive` lets a request finish while the page is being left.
+export async function apiRequest(method, url, body, { keepalive = false } = {}) {
+  const options = {
+    method,
+    keepalive,
+    credentials: "same-origin",
+    headers: { Accept: "application/json" },
+  };
+  if (body !== undefined) {
+    options.headers["Content-Type"] = "application/json";
+    options.body = JSON.stringify(body);
+  }
+  let response;
+  try {
+    response = await fetch(url, options);
+  } catch {
+    throw new ApiError(0, "The server could not be reached. Please check your connection.");
+  }
+  if (response.status === 401) {
+    // The session cookie is gone (cleared, or another browser): start again from the link.
+    window.location.assign("/");
+  }
+  const text = await response.text();
+  let data = null;
+  try {
+    data = text ? JSON.parse(text) : null;
+  } catch {
+    data = null;
+  }
+  if (!response.ok) throw new ApiError(response.status, detailMessage(data, response));
+  return data;
+}
+
+// --- the status banner -------------------------------------------------------------------
+
+const banner = document.getElementById("status");
+const bannerMessage = document.getElementById("status-message");
+const bannerRetry = document.getElementById("status-retry");
+let retryAction = null;
+let shownFor = null;
+
+bannerRetry.addEventListener("click", () => {
+  const action = retryAction;
+  hideStatus();
+  if (action) action();
+});
+
+// `what` names the action the message is about, so that its later success can clear it.
+export function showStatus(message, { retry = null, what = null } = {}) {
+  bannerMessage.textContent = message;
+  retryAction = retry;
+  shownFor = what;
+  bannerRetry.hidden = retry === null;
+  banner.hidden = false;
+}
+
+export function hideStatus() {
+  banner.hidden = true;
+  retryAction = null;
+  shownFor = null;
+}
+
+// Runs `request` until it gets an answer: a lost connection or a server error shows what
+// failed with a "Try again" button instead of losing the participant's work. Answers the
+// participant must act on (4xx) are passed to the caller.
+export function untilAnswered(request, what) {
+  return new Promise((resolve, reject) => {
+    const attempt = () => {
+      request().then(
+        (value) => {
+          if (shownFor === what) hideStatus();
+          resolve(value);
+        },
+        (error) => {
+          if (error instanceof ApiError && error.retryable) {
+            showStatus(`${what} failed: ${error.message}`, { retry: attempt, what });
+          } else {
+            reject(error);
+          }
+        },
+      );
+    };
+    attempt();
+  });
+}
+
+// --- events --------------------------------------------------------------------------------
+
+// Events that could not be delivered wait here and go with the next one, so that a short
+// outage loses nothing; the client's clock is kept because the server stamps arrival time.
+const pendingEvents = [];
+
+async function deliver(event) {
+  const response = await fetch(EVENTS_URL, {
+    method: "POST",
+    credentials: "same-origin",
+    keepalive: true,
+    headers: { "Content-Type": "application/json" },
+    body: JSON.stringify(event),
+  });
+  if (!response.ok && response.status >= 500) throw new Error(String(response.status));
+}
+
+async function drainEvents() {
+  while (pendingEvents.length > 0) {
+    try {
+      await deliver(pendingEvents[0]);
+    } catch {
+      return;
+    }
+    pendingEvents.shift();
+  }
+}
+
+// Drains run one after another, so that no event is sent twice.
+let delivery = Promise.resolve();
+
+function flushEvents() {
+  delivery = delivery.then(drainEvents);
+  return delivery;
+}
+
+export function logEvent(kind, phase = null, detail = {}) {
+  pendingEvents.push({
+    kind,
+    phase,
+    detail: { ...detail, client_time: new Date().toISOString() },
+  });
+  return flushEvents();
+}
+
+window.addEventListener("online", flushEvents);
+
+// A page view, and the page being hidden or shown again (another tab, a minimised window).
+export function logPageActivity(page, phase = null) {
+  logEvent("page_view", phase, { page });
+  document.addEventListener("visibilitychange", () => {
+    logEvent(document.visibilityState === "hidden" ? "blur" : "focus", phase, { page });
+  });
+}

@@ -1,0 +1,155 @@
+// One trial: play the movement to teach, let the participant set the via points, keep the
+// sliders saved on the server as they move, and submit after an in-page confirmation.
+
+import {
+  ApiError,
+  DEMONSTRATIONS_URL,
+  DRAFT_URL,
+  apiRequest,
+  logEvent,
+  logPageActivity,
+  showStatus,
+  untilAnswered,
+} from "./api.js";
+import { TrajectoryPlayer } from "./pendulum.js";
+import { ViaPointControls, describePoint, drawViaPoints } from "./viapoints.js";
+
+// Long enough to send one request per slider gesture, short enough that a reload a moment
+// later still finds the sliders where they were.
+const DRAFT_DELAY_MS = 400;
+
+const trial = document.getElementById("trial");
+const phase = Number(trial.dataset.phase);
+const vMax = Number(trial.dataset.vMax);
+const form = document.getElementById("via-points");
+export const controls = new ViaPointControls(form);
+const pointsCanvas = document.getElementById("points-canvas");
+const submitButton = document.getElementById("submit");
+const dialog = document.getElementById("confirm-dialog");
+
+logPageActivity("study", phase);
+
+// A page brought back by the browser's back button shows a phase that may be over.
+window.addEventListener("pageshow", (event) => {
+  if (event.persisted) window.location.reload();
+});
+
+function goToCurrentPhase() {
+  window.location.assign(trial.dataset.nextUrl);
+}
+
+// --- the drawing of the chosen points -----------------------------------------------------
+
+function drawPoints() {
+  drawViaPoints(pointsCanvas, controls.points(), controls.colours(), vMax);
+}
+
+drawPoints();
+window.addEventListener("resize", drawPoints);
+
+// --- the movement to teach ------------------------------------------------------------------
+
+const replayButton = document.getElementById("replay");
+const clock = document.getElementById("target-clock");
+replayButton.disabled = true;
+
+untilAnswered(() => apiRequest("GET", trial.dataset.trajectoryUrl), "Loading the movement").then(
+  (trajectory) => {
+    const player = new TrajectoryPlayer(document.getElementById("target-canvas"), trajectory, {
+      vMax,
+      onFrame: (time) => {
+        clock.textContent = `t = ${time.toFixed(2)} s`;
+      },
+    });
+    replayButton.addEventListener("click", () => player.play());
+    replayButton.disabled = false;
+    player.play();
+    logEvent("trial_shown", phase);
+  },
+);
+
+// --- keeping the sliders on the server ------------------------------------------------------
+
+let draftTimer = null;
+
+function draftBody() {
+  return { phase, points: controls.points() };
+}
+
+function saveDraft() {
+  draftTimer = null;
+  // The retry reads the sliders again, so it saves what they show when it runs.
+  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), "Saving your sliders").catch(
+    (error) => {
+      if (error instanceof ApiError && error.status === 409) goToCurrentPhase();
+      else showStatus(error.message);
+    },
+  );
+}
+
+// Leaving the page within the delay still saves the last move.
+window.addEventListener("pagehide", () => {
+  if (draftTimer === null) return;
+  clearTimeout(draftTimer);
+  draftTimer = null;
+  apiRequest("PUT", DRAFT_URL, draftBody(), { keepalive: true }).catch(() => {});
+});
+
+let moved = false;
+
+controls.onInput((index, coordinate) => {
+  if (!moved) {
+    moved = true;
+    logEvent("slider_move", phase, { point: index + 1, coordinate });
+  }
+  drawPoints();
+  clearTimeout(draftTimer);
+  draftTimer = setTimeout(saveDraft, DRAFT_DELAY_MS);
+});
+
+// --- submitting -----------------------------------------------------------------------------
+
+const summary = document.getElementById("confirm-summary");
+
+submitButton.addEventListener("click", () => {
+  summary.replaceChildren(
+    ...controls.points().map((point, index) => {
+      const item = document.createElement("li");
+      item.textContent = `Via point ${index + 1}: ${describePoint(point)}`;
+      return item;
+    }),
+  );
+  dialog.returnValue = "";
+  dialog.showModal();
+});
+
+function setBusy(busy) {
+  form.querySelectorAll("fieldset").forEach((fieldset) => {
+    fieldset.disabled = busy;
+  });
+  submitButton.disabled = busy;
+  submitButton.textContent = busy ? "Submitting…" : "Submit my via points";
+}
+
+dialog.addEventListener("close", () => {
+  if (dialog.returnValue !== "confirm") return;
+  clearTimeout(draftTimer);
+  draftTimer = null;
+  setBusy(true);
+  // The body is fixed at confirmation; a retry after a lost answer sends it unchanged and
+  // the server answers with the first result.
+  const body = draftBody();
+  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), "Submitting").then(
+    (result) => {
+      window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
+    },
+    (error) => {
+      if (error instanceof ApiError && error.status === 409) {
+        goToCurrentPhase();
+        return;
+      }
+      setBusy(false);
+      showStatus(error.message);
+    },
+  );
+});

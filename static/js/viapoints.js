@@ -1,0 +1,87 @@
+// The via point sliders (angles in degrees on screen, radians in the API) and the drawing
+// of the chosen points: the pendulum pose of each with an arrow for its velocity.
+
+import { drawPendulum, drawScene, drawVelocityArrow, fitCanvas } from "./pendulum.js";
+
+// Exactly representable for the box edges: 180 / 180 * pi is pi, so q never leaves the domain.
+export const degreesToRadians = (degrees) => (degrees / 180) * Math.PI;
+
+function direction(qd) {
+  if (qd > 0) return "anticlockwise";
+  if (qd < 0) return "clockwise";
+  return "at rest";
+}
+
+export function describePoint(point) {
+  const degrees = Math.round((point.q * 180) / Math.PI);
+  return `${degrees}°, ${point.qd.toFixed(1)} rad/s ${direction(point.qd)}`;
+}
+
+export class ViaPointControls {
+  // `root` holds one [data-via-point] fieldset per point, each with a q and a qd range input.
+  constructor(root) {
+    this.fieldsets = [...root.querySelectorAll("[data-via-point]")];
+    this.inputs = this.fieldsets.map((fieldset) => {
+      const q = fieldset.querySelector('[data-coordinate="q"]');
+      const qd = fieldset.querySelector('[data-coordinate="qd"]');
+      return {
+        q,
+        qd,
+        qReadout: fieldset.querySelector(`output[for="${q.id}"]`),
+        qdReadout: fieldset.querySelector(`output[for="${qd.id}"]`),
+      };
+    });
+    for (const pair of this.inputs) {
+      pair.q.addEventListener("input", () => this.showValues());
+      pair.qd.addEventListener("input", () => this.showValues());
+    }
+    this.showValues();
+  }
+
+  points() {
+    return this.inputs.map(({ q, qd }) => ({
+      q: degreesToRadians(Number(q.value)),
+      qd: Number(qd.value),
+    }));
+  }
+
+  // The colour of each point is its fieldset's, set in the style sheet.
+  colours() {
+    return this.fieldsets.map((fieldset) =>
+      getComputedStyle(fieldset).getPropertyValue("--point-colour").trim(),
+    );
+  }
+
+  // Calls `listener(pointIndex, coordinate)` whenever the participant moves a slider.
+  onInput(listener) {
+    this.inputs.forEach((pair, index) => {
+      pair.q.addEventListener("input", () => listener(index, "q"));
+      pair.qd.addEventListener("input", () => listener(index, "qd"));
+    });
+  }
+
+  showValues() {
+    for (const { q, qd, qReadout, qdReadout } of this.inputs) {
+      const degrees = Number(q.value);
+      const velocity = Number(qd.value);
+      qReadout.textContent = `${degrees}°`;
+      qdReadout.textContent = `${velocity.toFixed(1)} rad/s`;
+      q.setAttribute("aria-valuetext", `${degrees} degrees`);
+      qd.setAttribute(
+        "aria-valuetext",
+        `${velocity.toFixed(1)} radians per second ${direction(velocity)}`,
+      );
+    }
+  }
+}
+
+// Draws every point's pose, numbered and in its colour.
+export function drawViaPoints(canvas, points, colours, vMax) {
+  const geometry = fitCanvas(canvas);
+  drawScene(geometry);
+  points.forEach((point, index) => {
+    const colour = colours[index];
+    drawPendulum(geometry, point.q, colour, String(index + 1));
+    drawVelocityArrow(geometry, point.q, point.qd, vMax, colour);
+  });
+}
