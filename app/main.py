@@ -20,7 +20,8 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
-from app.routes import admin, pages
+from app.routes import admin, api, pages
+from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
@@ -104,10 +105,27 @@ def _field_name(loc: Sequence[Any]) -> str:
 
 async def _validation_error(_request: Request, exc: RequestValidationError) -> JSONResponse:
     errors = [
-        {"field": _field_name(error["loc"]), "message": error["msg"]} for error in exc.errors()
+        {"field": _field_name(error["loc"]), "message": error["msg"].removeprefix("Value error, ")}
+        for error in exc.errors()
     ]
     detail = "; ".join(f"{error['field']}: {error['message']}" for error in errors)
     return JSONResponse(status_code=422, content={"detail": detail, "errors": errors})
+
+
+_STATUS_OF: dict[type[ServiceError], int] = {
+    NotAuthenticated: 401,
+    NotFound: 404,
+    Conflict: 409,
+}
+
+
+async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
+    if isinstance(exc, InvalidInput):
+        errors = [{"field": exc.field, "message": exc.reason}]
+        return JSONResponse(status_code=422, content={"detail": exc.message, "errors": errors})
+    status = next(code for kind, code in _STATUS_OF.items() if isinstance(exc, kind))
+    headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
+    return JSONResponse(status_code=status, content={"detail": exc.message}, headers=headers)
 
 
 def create_app(settings: Settings | None = None) -> FastAPI:
@@ -121,7 +139,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.state.design = design_from_settings(settings.study_file)
     app.state.engine = create_db_engine(settings.database_url)
     app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
+    app.add_exception_handler(ServiceError, _service_error)  # type: ignore[arg-type]
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    app.include_router(api.router)
     app.include_router(pages.router)
     app.include_router(admin.router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR, check_dir=False), name="static")

@@ -1,0 +1,1 @@
+"""Protocol and persistence: what the routes call; they hold no HTTP knowledge."""

@@ -1,0 +1,103 @@
+"""The append-only event log, hash-chained so that an edit or a deletion shows.
+
+Each row stores ``prev_hash`` (the hash of the row before it, or 64 zeros for the first)
+and ``hash = sha256(prev_hash + canonical JSON of the row)``, where the row is its
+participant, kind, phase, payload and creation time. Changing any of those in any row, or
+deleting or reordering rows, breaks the chain from that row on (:func:`first_broken_event`);
+cutting rows off the end is seen by comparing the last hash with one noted earlier (a backup).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.orm import Session
+
+from app.db import lock_for_update
+from app.models import Event
+
+GENESIS_HASH = "0" * 64
+# Advisory lock key (PostgreSQL) for appending to the chain; any constant unique to it.
+EVENT_CHAIN_LOCK = 0x7465_6163_6801
+
+
+def canonical_json(value: Any) -> str:
+    """Sorted keys, no spaces, UTF-8, no NaN: the same text for the same data on every run."""
+    return json.dumps(
+        value, sort_keys=True, separators=(",", ":"), ensure_ascii=False, allow_nan=False
+    )
+
+
+def event_hash(
+    prev_hash: str,
+    *,
+    participant_id: int | None,
+    kind: str,
+    phase: int | None,
+    payload: dict[str, Any] | None,
+    created_at: datetime,
+) -> str:
+    row = {
+        "participant_id": participant_id,
+        "kind": kind,
+        "phase": phase,
+        "payload": payload,
+        "created_at": created_at.isoformat(),
+    }
+    return hashlib.sha256((prev_hash + canonical_json(row)).encode()).hexdigest()
+
+
+def append_event(
+    session: Session,
+    *,
+    participant_id: int | None,
+    kind: str,
+    phase: int | None,
+    payload: dict[str, Any] | None,
+    created_at: datetime,
+) -> Event:
+    """Add one row at the end of the chain (committed with the caller's transaction)."""
+    lock_for_update(session, EVENT_CHAIN_LOCK)
+    prev_hash = session.scalar(select(Event.hash).order_by(Event.id.desc()).limit(1))
+    prev_hash = prev_hash or GENESIS_HASH
+    event = Event(
+        participant_id=participant_id,
+        kind=kind,
+        phase=phase,
+        payload=payload,
+        created_at=created_at,
+        prev_hash=prev_hash,
+        hash=event_hash(
+            prev_hash,
+            participant_id=participant_id,
+            kind=kind,
+            phase=phase,
+            payload=payload,
+            created_at=created_at,
+        ),
+    )
+    session.add(event)
+    session.flush()
+    return event
+
+
+def first_broken_event(session: Session) -> int | None:
+    """The id of the first row whose link or content does not match, or None if intact."""
+    expected_prev = GENESIS_HASH
+    for event in session.scalars(select(Event).order_by(Event.id)):
+        recomputed = event_hash(
+            event.prev_hash,
+            participant_id=event.participant_id,
+            kind=event.kind,
+            phase=event.phase,
+            payload=event.payload,
+            created_at=event.created_at,
+        )
+        if event.prev_hash != expected_prev or event.hash != recomputed:
+            return event.id
+        expected_prev = event.hash
+    return None

@@ -1,0 +1,163 @@
+"""Participants: enrolment, token authentication, the saved sliders and client events.
+
+A participant is known by a random token (``secrets.token_urlsafe(32)``, 256 bits) that
+only their browser holds; the database keeps its SHA-256, so a copy of the database lets
+nobody act as a participant. The token, not the recruiter's id, resumes a session.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import secrets
+from datetime import datetime
+from typing import Any
+
+from sqlalchemy import select
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from app.design import StudyDesign
+from app.models import Draft, Participant
+from app.services.errors import Conflict, InvalidInput, NotAuthenticated
+from app.services.events import append_event
+from app.services.protocol import require_current_phase, take_slot
+from app.services.trials import validate_points
+
+TOKEN_BYTES = 32
+NOISE_SEED_BITS = 63  # fits a signed 64-bit column on every backend
+
+
+def hash_token(token: str) -> str:
+    return hashlib.sha256(token.encode()).hexdigest()
+
+
+def _external_id_taken(external_id: str) -> Conflict:
+    return Conflict(
+        f"participant id {external_id!r} has already started this study; it cannot start "
+        "again (return to the browser you started in to continue)"
+    )
+
+
+def create_participant(
+    session: Session,
+    design: StudyDesign,
+    *,
+    assignment_seed: int,
+    external_id: str | None,
+    recruiter_params: dict[str, str],
+    now: datetime,
+) -> tuple[Participant, str]:
+    """Enrol a consenting participant, assign their group, commit; (participant, token)."""
+    if external_id is not None and session.scalar(
+        select(Participant.id).where(Participant.external_id == external_id)
+    ):
+        raise _external_id_taken(external_id)
+    token = secrets.token_urlsafe(TOKEN_BYTES)
+    slot = take_slot(session, design, assignment_seed, now)
+    participant = Participant(
+        token_hash=hash_token(token),
+        external_id=external_id,
+        recruiter_params=recruiter_params,
+        group=slot.group,
+        assigned_at=now,
+        noise_seed=secrets.randbits(NOISE_SEED_BITS),
+        current_phase=1,
+        created_at=now,
+        consented_at=now,
+        last_seen_at=now,
+    )
+    session.add(participant)
+    try:
+        session.flush()
+    except IntegrityError:
+        # Two first requests with the same recruiter id raced past the check above.
+        session.rollback()
+        raise _external_id_taken(external_id or "") from None
+    slot.participant_id = participant.id
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="consent",
+        phase=None,
+        payload={"slot": slot.slot, "block": slot.block},
+        created_at=now,
+    )
+    session.commit()
+    return participant, token
+
+
+def authenticate(session: Session, token: str | None, now: datetime) -> Participant:
+    """The participant holding ``token``, with ``last_seen_at`` updated and committed.
+
+    Committing here keeps the write lock short: the route's own work (a simulation, say)
+    runs after it, outside any transaction.
+    """
+    if not token:
+        raise NotAuthenticated(
+            "not signed in: send the participant token as the teachlab_participant cookie "
+            "or an 'Authorization: Bearer' header"
+        )
+    participant = session.scalar(
+        select(Participant).where(Participant.token_hash == hash_token(token))
+    )
+    if participant is None:
+        raise NotAuthenticated("the participant token is not valid")
+    participant.last_seen_at = now
+    session.commit()
+    return participant
+
+
+def save_draft(
+    session: Session,
+    participant: Participant,
+    design: StudyDesign,
+    *,
+    phase: int,
+    points: list[tuple[float, float]],
+    now: datetime,
+) -> None:
+    """Keep the sliders' values of the current phase so that a reload restores them."""
+    validate_points(points, design)
+    session.refresh(participant)
+    require_current_phase(participant, phase)
+    draft = session.get(Draft, participant.id)
+    values = [[q, qd] for q, qd in points]
+    if draft is None:
+        session.add(
+            Draft(participant_id=participant.id, phase=phase, points=values, updated_at=now)
+        )
+    else:
+        draft.phase, draft.points, draft.updated_at = phase, values, now
+    session.commit()
+
+
+def current_draft(session: Session, participant: Participant) -> list[tuple[float, float]] | None:
+    """The saved sliders of the participant's current phase, if any."""
+    draft = session.get(Draft, participant.id)
+    if draft is None or draft.phase != participant.current_phase:
+        return None
+    return [(float(q), float(qd)) for q, qd in draft.points]
+
+
+def record_client_event(
+    session: Session,
+    participant: Participant,
+    design: StudyDesign,
+    *,
+    kind: str,
+    phase: int | None,
+    detail: dict[str, Any] | None,
+    now: datetime,
+) -> None:
+    """Log what the participant's browser reports (page views, focus, trial display...)."""
+    if phase is not None and phase > design.phases_total:
+        raise InvalidInput("phase", f"must be in 1..{design.phases_total}, got {phase}")
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind=kind,
+        phase=phase,
+        payload=detail,
+        created_at=now,
+    )
+    session.commit()

@@ -1,0 +1,150 @@
+"""The study protocol: permuted-block group assignment and the phase state machine.
+
+Assignment. Slot n of the sequence lies in block b = n // block_size; block b holds every
+group block_size / len(groups) times in the order of a permutation drawn by
+``numpy.random.default_rng([assignment_seed, b])``, so the sequence is reproducible from
+the seed alone. A participant who has been silent for longer than the design's inactivity
+timeout without completing gives their slot back; the next arrival takes the lowest free
+slot before a new one is opened, so every block fills up with people who finish and the
+groups stay balanced among finishers. Releasing and taking a slot happen in one
+transaction that holds the write lock (SQLite: BEGIN IMMEDIATE; PostgreSQL: an advisory
+lock), so simultaneous arrivals, in one process or many, never share a slot.
+
+State machine. A participant is in exactly one phase at a time, 1..phases_total; the
+phase advances only by submitting it, and after the last one the participant is
+completed and can do nothing more.
+"""
+
+from __future__ import annotations
+
+import secrets
+from datetime import datetime, timedelta
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.db import lock_for_update
+from app.design import PhaseDesign, StudyDesign
+from app.models import AssignmentSlot, Participant
+from app.services.errors import Conflict
+from app.services.events import append_event
+
+# Advisory lock key (PostgreSQL) for the assignment sequence.
+ASSIGNMENT_LOCK = 0x7465_6163_6802
+COMPLETION_CODE_ALPHABET = "ABCDEFGHJKLMNPQRSTUVWXYZ23456789"
+COMPLETION_CODE_LENGTH = 10
+
+
+def block_groups(groups: tuple[str, ...], block_size: int, seed: int, block: int) -> list[str]:
+    """The groups of permuted block ``block``, in order of arrival.
+
+    Each of the g groups appears block_size / g times; the order is
+    ``default_rng([seed, block]).permutation`` of the groups repeated.
+    """
+    if block_size % len(groups):
+        raise ValueError(f"block_size {block_size} is not a multiple of {len(groups)} groups")
+    repeated = np.repeat(np.array(groups, dtype=object), block_size // len(groups))
+    return [str(group) for group in np.random.default_rng([seed, block]).permutation(repeated)]
+
+
+def release_inactive_slots(session: Session, design: StudyDesign, now: datetime) -> list[int]:
+    """Free the slots of participants silent for longer than the timeout; their ids."""
+    cutoff = now - timedelta(minutes=design.inactivity_timeout_minutes)
+    stale = session.execute(
+        select(AssignmentSlot, Participant.id)
+        .join(Participant, AssignmentSlot.participant_id == Participant.id)
+        .where(Participant.completed_at.is_(None), Participant.last_seen_at < cutoff)
+    ).all()
+    for slot, _ in stale:
+        slot.participant_id = None
+        slot.released_at = now
+    session.flush()
+    return [participant_id for _, participant_id in stale]
+
+
+def take_slot(session: Session, design: StudyDesign, seed: int, now: datetime) -> AssignmentSlot:
+    """The slot (and so the group) of the next arrival, locked for this transaction.
+
+    The caller sets ``participant_id`` once the participant row exists.
+    """
+    lock_for_update(session, ASSIGNMENT_LOCK)
+    released = release_inactive_slots(session, design, now)
+    for participant_id in released:
+        append_event(
+            session,
+            participant_id=participant_id,
+            kind="slot_released",
+            phase=None,
+            payload={"inactive_minutes": design.inactivity_timeout_minutes},
+            created_at=now,
+        )
+    slot = session.scalars(
+        select(AssignmentSlot)
+        .where(AssignmentSlot.participant_id.is_(None))
+        .order_by(AssignmentSlot.slot)
+        .limit(1)
+    ).first()
+    if slot is None:
+        number = session.scalar(select(func.count()).select_from(AssignmentSlot)) or 0
+        block, position = divmod(number, design.block_size)
+        group = block_groups(design.groups, design.block_size, seed, block)[position]
+        slot = AssignmentSlot(slot=number, block=block, group=group, assigned_at=now)
+        session.add(slot)
+    slot.assigned_at = now
+    slot.released_at = None
+    session.flush()
+    return slot
+
+
+def current_phase_design(participant: Participant, design: StudyDesign) -> PhaseDesign:
+    return design.phase(participant.current_phase)
+
+
+def is_guided_now(participant: Participant, design: StudyDesign) -> bool:
+    """Whether the participant may ask for the score in the trial they are in."""
+    if participant.completed_at is not None:
+        return False
+    return design.is_guided(participant.current_phase, participant.group)
+
+
+def require_active(participant: Participant) -> None:
+    if participant.completed_at is not None:
+        raise Conflict("you have already completed the study")
+
+
+def require_current_phase(participant: Participant, phase: int) -> None:
+    """Refuse to act in any phase but the participant's current one."""
+    require_active(participant)
+    if phase != participant.current_phase:
+        raise Conflict(
+            f"phase {phase} is not your current phase; you are in phase {participant.current_phase}"
+        )
+
+
+def require_guided(participant: Participant, design: StudyDesign) -> None:
+    require_active(participant)
+    if not is_guided_now(participant, design):
+        raise Conflict(
+            f"the score is not available in phase {participant.current_phase}: "
+            "this trial is not guided"
+        )
+
+
+def next_phase_after(phase: int, design: StudyDesign) -> int | None:
+    return phase + 1 if phase < design.phases_total else None
+
+
+def new_completion_code() -> str:
+    """A random code to paste into the recruiter's site (no look-alike characters)."""
+    return "".join(secrets.choice(COMPLETION_CODE_ALPHABET) for _ in range(COMPLETION_CODE_LENGTH))
+
+
+def advance(participant: Participant, design: StudyDesign, now: datetime) -> None:
+    """Move past the current phase; after the last one the participant is completed."""
+    following = next_phase_after(participant.current_phase, design)
+    if following is None:
+        participant.completed_at = now
+        participant.completion_code = new_completion_code()
+    else:
+        participant.current_phase = following

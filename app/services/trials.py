@@ -1,0 +1,223 @@
+"""A trial: checking the via points, the score of a guided trial, and the submission.
+
+On submission the server does the work of SPEC section 4: noise eps drawn from the
+participant's own generator ``default_rng([noise_seed, phase])``, then
+``app.teaching.evaluate_demonstration`` (learner, rollouts, |det Phibar|, score, E_RMSE,
+E_l2). Everything it needs and everything it gives is stored, so that a result can be
+recomputed from the database alone. The simulation runs outside any transaction, so
+other participants are not held up by the write lock while it runs.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import datetime
+
+import numpy as np
+from sqlalchemy import func, select
+from sqlalchemy.orm import Session
+
+from app.design import StudyDesign
+from app.models import Event, Participant, Submission
+from app.services.errors import InvalidInput
+from app.services.events import append_event
+from app.services.protocol import (
+    advance,
+    current_phase_design,
+    is_guided_now,
+    next_phase_after,
+    require_current_phase,
+    require_guided,
+)
+from app.teaching import (
+    PendulumFeatures,
+    evaluate_demonstration,
+    get_skill,
+    teacher_actions,
+    teaching_score,
+)
+
+# The learner's ridge parameter (SPEC section 1).
+RIDGE_LAMBDA = 1e-6
+
+Points = Sequence[tuple[float, float]]
+
+
+def validate_points(points: Points, design: StudyDesign) -> None:
+    """Exactly ``points_per_trial`` points, each finite and inside the study's box."""
+    if len(points) != design.points_per_trial:
+        raise InvalidInput(
+            "points", f"expected exactly {design.points_per_trial} points, got {len(points)}"
+        )
+    for index, point in enumerate(points):
+        for name, value, (low, high) in zip(
+            ("q", "qd"), point, (design.q_range, design.qd_range), strict=True
+        ):
+            if not (math.isfinite(value) and low <= value <= high):
+                raise InvalidInput(
+                    f"points[{index}].{name}",
+                    f"must be a number in [{low:.6g}, {high:.6g}], got {value}",
+                )
+
+
+def score_points(
+    session: Session, participant: Participant, design: StudyDesign, points: Points, now: datetime
+) -> float:
+    """100 |det Phibar| of ``points``, only in a guided trial; every request is logged."""
+    validate_points(points, design)
+    session.refresh(participant)
+    require_guided(participant, design)
+    score = teaching_score(np.asarray(points, dtype=float), v_max=design.v_max)
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="score_check",
+        phase=participant.current_phase,
+        payload={"points": [list(point) for point in points], "score": score},
+        created_at=now,
+    )
+    session.commit()
+    return score
+
+
+def draw_noise(
+    noise_seed: int, phase: int, skill_name: str, points: Points, sigma: float
+) -> list[float]:
+    """The eps_i of the teacher's actions in ``phase``: the participant's own stream."""
+    skill = get_skill(skill_name)
+    features = PendulumFeatures().transform(np.asarray(points, dtype=float))
+    rng = np.random.default_rng([noise_seed, phase])
+    _, eps = teacher_actions(np.asarray(skill.theta_star), features, sigma, rng)
+    return [float(value) for value in eps]
+
+
+@dataclass(frozen=True)
+class SubmissionOutcome:
+    next_phase: int | None
+    completed: bool
+    completion_code: str | None
+    created: bool  # False for a repeat of a phase already submitted
+
+
+def _outcome(
+    submission: Submission, participant: Participant, design: StudyDesign, *, created: bool
+) -> SubmissionOutcome:
+    following = next_phase_after(submission.phase, design)
+    return SubmissionOutcome(
+        next_phase=following,
+        completed=following is None,
+        completion_code=participant.completion_code if following is None else None,
+        created=created,
+    )
+
+
+def _existing(session: Session, participant: Participant, phase: int) -> Submission | None:
+    return session.scalar(
+        select(Submission).where(
+            Submission.participant_id == participant.id, Submission.phase == phase
+        )
+    )
+
+
+def _first_event_at(
+    session: Session, participant: Participant, kind: str, phase: int
+) -> datetime | None:
+    return session.scalar(
+        select(func.min(Event.created_at)).where(
+            Event.participant_id == participant.id, Event.kind == kind, Event.phase == phase
+        )
+    )
+
+
+def _seconds_since(start: datetime | None, end: datetime) -> float | None:
+    return None if start is None else (end - start).total_seconds()
+
+
+def submit_demonstration(
+    session: Session,
+    participant: Participant,
+    design: StudyDesign,
+    *,
+    phase: int,
+    points: Points,
+    now: datetime,
+) -> SubmissionOutcome:
+    """Store the one submission of ``phase`` and advance; a repeat returns the first outcome."""
+    validate_points(points, design)
+    session.refresh(participant)
+    existing = _existing(session, participant, phase)
+    if existing is not None:
+        return _outcome(existing, participant, design, created=False)
+    require_current_phase(participant, phase)
+    skill_name = current_phase_design(participant, design).skill
+    guided = is_guided_now(participant, design)
+    # Release the write lock while the simulation runs; the checks are repeated after it.
+    session.commit()
+
+    noise = draw_noise(participant.noise_seed, phase, skill_name, points, design.sigma)
+    result = evaluate_demonstration(
+        get_skill(skill_name),
+        np.asarray(points, dtype=float),
+        np.asarray(noise),
+        v_max=design.v_max,
+        lam=RIDGE_LAMBDA,
+    )
+
+    # Row lock on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises writers).
+    session.refresh(participant, with_for_update=True)
+    existing = _existing(session, participant, phase)
+    if existing is not None:  # a concurrent copy of this request got there first
+        return _outcome(existing, participant, design, created=False)
+    require_current_phase(participant, phase)
+    shown_at = _first_event_at(session, participant, "trial_shown", phase)
+    first_move_at = _first_event_at(session, participant, "slider_move", phase)
+    submission = Submission(
+        participant_id=participant.id,
+        phase=phase,
+        skill=skill_name,
+        guided=guided,
+        points=[[float(q), float(qd)] for q, qd in points],
+        noise=noise,
+        sigma=design.sigma,
+        v_max=design.v_max,
+        lam=RIDGE_LAMBDA,
+        phi=result.phi,
+        phibar=result.phibar,
+        abs_det_phibar=result.abs_det_phibar,
+        score=result.score,
+        theta_k=result.theta[0],
+        theta_d=result.theta[1],
+        e_rmse=result.e_rmse,
+        e_l2=result.e_l2,
+        diverged=result.diverged,
+        shown_at=shown_at,
+        first_move_at=first_move_at,
+        submitted_at=now,
+        seconds_from_display=_seconds_since(shown_at, now),
+        seconds_from_first_move=_seconds_since(first_move_at, now),
+    )
+    session.add(submission)
+    session.flush()
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="submission",
+        phase=phase,
+        # No score here: outside a guided trial it must appear in no log.
+        payload={"submission_id": submission.id, "points": submission.points},
+        created_at=now,
+    )
+    advance(participant, design, now)
+    if participant.completed_at is not None:
+        append_event(
+            session,
+            participant_id=participant.id,
+            kind="completed",
+            phase=phase,
+            payload=None,
+            created_at=now,
+        )
+    session.commit()
+    return _outcome(submission, participant, design, created=True)
