@@ -94,9 +94,87 @@ def _run_study(args: argparse.Namespace) -> int:
     return 0
 
 
+# --- migrate and serve ---------------------------------------------------------------------
+
+
+def _migrate(database_url: str) -> None:
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from app.db import migrate_to_head
+
+    try:
+        migrate_to_head(database_url)
+    except SQLAlchemyError as exc:
+        shown = make_url(database_url).render_as_string(hide_password=True)
+        reason = getattr(exc, "orig", None) or exc
+        raise CommandError(f"cannot migrate the database {shown}: {reason}") from None
+
+
+def _add_migrate(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "migrate",
+        help="bring the database (TEACHLAB_DATABASE_URL) up to the latest schema",
+        description="Apply every pending Alembic migration to TEACHLAB_DATABASE_URL.",
+    )
+    p.set_defaults(run=_run_migrate)
+
+
+def _run_migrate(args: argparse.Namespace) -> int:
+    from app.config import get_settings
+
+    _migrate(get_settings().database_url)
+    return 0
+
+
+def _port(text: str) -> int:
+    value = _positive_int(text)
+    if value > 65535:
+        raise argparse.ArgumentTypeError(f"expected a port in 1..65535, got {value}")
+    return value
+
+
+def _add_serve(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "serve",
+        help="run the study server (migrates the database first)",
+        description="Migrate the database to the latest schema, then serve the participant "
+        "pages, the API and the experimenter's dashboard with uvicorn.",
+    )
+    p.add_argument("--host", help="address to listen on (default: TEACHLAB_HOST, 127.0.0.1)")
+    p.add_argument("--port", type=_port, help="port (default: TEACHLAB_PORT, 8000)")
+    p.set_defaults(run=_run_serve)
+
+
+def _run_serve(args: argparse.Namespace) -> int:
+    import uvicorn
+
+    from app.config import get_settings
+    from app.design import DesignError
+    from app.main import create_app
+
+    settings = get_settings()
+    try:
+        app = create_app(settings)
+    except DesignError as exc:
+        raise CommandError(str(exc)) from None
+    _migrate(settings.database_url)
+    uvicorn.run(
+        app,
+        host=args.host or settings.host,
+        port=args.port or settings.port,
+        log_level=settings.log_level,
+    )
+    return 0
+
+
 # --- entry point ---------------------------------------------------------------------------
 
-_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [_add_study]
+_COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
+    _add_study,
+    _add_migrate,
+    _add_serve,
+]
 
 
 def build_parser() -> argparse.ArgumentParser:
