@@ -14,6 +14,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 from scipy import stats
 
@@ -117,3 +118,102 @@ def sample_size(effect: float, alpha: float = 0.05, power: float = 0.8) -> Sampl
         n_per_group=high,
         achieved_power=t_test_power(effect, high, high, alpha),
     )
+
+
+@dataclass(frozen=True)
+class ContrastPower:
+    """What a pilot's contrast says about the sample size of the real study.
+
+    Attributes
+    ----------
+    label : str
+        The contrast, e.g. ``"guidance: P1 -> P3 (S1)"``.
+    measure : str
+        The measure compared, e.g. ``"abs_det_phibar"``.
+    n_per_group : tuple of int
+        The pilot's group sizes after the outlier rule.
+    effect : float or None
+        The pilot's Cohen's d, None when no test was possible.
+    pilot_power : float or None
+        The power the pilot's own group sizes had against that effect.
+    needed : SampleSize or None
+        The participants per group to detect it at the planned alpha and power; None when
+        the effect is missing, zero or too small to plan for.
+    """
+
+    label: str
+    measure: str
+    n_per_group: tuple[int, ...]
+    effect: float | None
+    pilot_power: float | None
+    needed: SampleSize | None
+
+
+def contrast_powers(
+    analysis: dict[str, Any], alpha: float = 0.05, power: float = 0.8
+) -> list[ContrastPower]:
+    """The sample size each comparison of an analysis calls for.
+
+    ``analysis`` is the JSON form of an analysis (``analysis.json`` of a report, from
+    ``app.analysis.report.analysis_json``), so a report written on another machine can be
+    planned from.
+
+    Raises
+    ------
+    ValueError
+        When ``analysis`` is not such a document, or ``alpha``/``power`` are invalid.
+    """
+    _check_level("alpha", alpha)
+    _check_level("power", power)
+    if power <= alpha:
+        raise ValueError(f"power ({power}) must be larger than alpha ({alpha})")
+    try:
+        comparisons = analysis["comparisons"]
+        rows = []
+        for contrast in comparisons:
+            sizes = tuple(int(sample["summary"]["n"]) for sample in contrast["samples"])
+            test = contrast["test"]
+            effect = None if test is None else test["cohens_d"]
+            rows.append((contrast["label"], contrast["measure"], sizes, effect))
+    except (KeyError, TypeError) as exc:
+        raise ValueError(f"not an analysis document: missing or malformed {exc}") from None
+    out = []
+    for label, measure, sizes, effect in rows:
+        pilot_power = None
+        needed = None
+        if effect is not None and len(sizes) == 2 and min(sizes) >= 2:
+            pilot_power = t_test_power(effect, sizes[0], sizes[1], alpha)
+        if effect:
+            try:
+                needed = sample_size(effect, alpha, power)
+            except ValueError:
+                needed = None  # an effect too small to plan any study for
+        out.append(ContrastPower(label, measure, sizes, effect, pilot_power, needed))
+    return out
+
+
+def power_table_markdown(rows: list[ContrastPower], alpha: float, power: float) -> str:
+    """The sample-size plan as a Markdown table."""
+    lines = [
+        f"## Sample size for the study (two-tailed t-test, alpha {alpha:g}, power {power:g})",
+        "",
+        "Cohen's d of each comparison in this data, the power these group sizes had against "
+        "it, and the participants per group a study needs to detect it.",
+        "",
+        "| comparison | measure | n per group | Cohen's d | power here | needed per group "
+        "| achieved power |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for row in rows:
+        sizes = " + ".join(str(n) for n in row.n_per_group)
+        effect = "–" if row.effect is None else f"{row.effect:.3f}"
+        here = "–" if row.pilot_power is None else f"{row.pilot_power:.3f}"
+        if row.needed is None:
+            needed, achieved = "no effect to plan for", "–"
+        else:
+            needed, achieved = str(row.needed.n_per_group), f"{row.needed.achieved_power:.3f}"
+        lines.append(
+            f"| {row.label} | {row.measure} | {sizes} | {effect} | {here} | {needed} "
+            f"| {achieved} |"
+        )
+    return "\n".join(lines)

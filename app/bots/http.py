@@ -1,0 +1,144 @@
+"""A bot's session over the participant API, as the participant's browser runs it.
+
+The bot consents (``POST /api/participants``), reads its trial (``GET /api/participants/me``
+and the skill's playback), reports the trial display and its first slider move as the page
+does (so the submission's timings are recorded), asks for the score in a guided trial and
+submits its points. A 409 from the server is a :class:`~app.bots.session.ProtocolError`;
+any other failure is a :class:`PilotError` naming the request and the server's message.
+"""
+
+from __future__ import annotations
+
+import asyncio
+from typing import Any
+
+import httpx
+import numpy as np
+
+from app.bots.session import ProtocolError
+from app.bots.teachers import Points, SliderBox, Trial
+
+PLAYBACK_FPS = 60
+"""Frames per second of the playback the bot asks for, as the participant page does."""
+
+
+class PilotError(RuntimeError):
+    """The study server answered a bot with an error it cannot carry on from."""
+
+
+def _detail(response: httpx.Response) -> str:
+    try:
+        body = response.json()
+    except ValueError:
+        return response.text[:200]
+    return str(body.get("detail", body)) if isinstance(body, dict) else str(body)
+
+
+def checked(response: httpx.Response, *expected: int) -> httpx.Response:
+    """``response`` if its status is one of ``expected``; otherwise the matching error."""
+    if response.status_code in expected:
+        return response
+    request = response.request
+    message = f"{request.method} {request.url.path}: {response.status_code} {_detail(response)}"
+    if response.status_code == httpx.codes.CONFLICT:
+        raise ProtocolError(message)
+    raise PilotError(message)
+
+
+class Playbacks:
+    """The target behaviour of each skill, fetched once per pilot and shared by its bots."""
+
+    def __init__(self, client: httpx.AsyncClient, fps: int = PLAYBACK_FPS) -> None:
+        self._client = client
+        self._fps = fps
+        self._loaded: dict[str, asyncio.Task[tuple[np.ndarray, np.ndarray]]] = {}
+
+    async def get(self, skill: str) -> tuple[np.ndarray, np.ndarray]:
+        if skill not in self._loaded:
+            self._loaded[skill] = asyncio.ensure_future(self._fetch(skill))
+        return await self._loaded[skill]
+
+    async def _fetch(self, skill: str) -> tuple[np.ndarray, np.ndarray]:
+        response = checked(
+            await self._client.get(f"/api/skills/{skill}/trajectory", params={"fps": self._fps}),
+            200,
+        )
+        body = response.json()
+        states = np.column_stack((np.asarray(body["q"], float), np.asarray(body["qd"], float)))
+        return np.asarray(body["times"], dtype=float), states
+
+
+class HttpSession:
+    """A participant's session on the server behind ``client``; see the module doc."""
+
+    def __init__(
+        self,
+        client: httpx.AsyncClient,
+        token: str,
+        playbacks: Playbacks,
+    ) -> None:
+        self._client = client
+        self._auth = {"Authorization": f"Bearer {token}"}
+        self._playbacks = playbacks
+
+    @classmethod
+    async def join(
+        cls,
+        client: httpx.AsyncClient,
+        external_id: str,
+        playbacks: Playbacks,
+    ) -> HttpSession:
+        """Consent as participant ``external_id`` and start the session."""
+        response = checked(
+            await client.post(
+                "/api/participants", json={"external_id": external_id, "consent": True}
+            ),
+            201,
+        )
+        return cls(client, response.json()["token"], playbacks)
+
+    async def next_trial(self) -> Trial | None:
+        me = checked(await self._client.get("/api/participants/me", headers=self._auth), 200)
+        state = me.json()
+        if state["completed"]:
+            return None
+        times, states = await self._playbacks.get(state["skill"])
+        domain = state["domain"]
+        trial = Trial(
+            phase=state["phase"],
+            skill=state["skill"],
+            guided=state["guided"],
+            n_points=state["points_per_trial"],
+            box=SliderBox(q_range=tuple(domain["q"]), qd_range=tuple(domain["qd"])),
+            times=times,
+            states=states,
+        )
+        await self._event("trial_shown", trial.phase)
+        return trial
+
+    async def score(self, points: Points) -> float:
+        response = await self._client.post(
+            "/api/participants/me/score", json={"points": _as_json(points)}, headers=self._auth
+        )
+        return float(checked(response, 200).json()["score"])
+
+    async def submit(self, trial: Trial, points: Points) -> None:
+        await self._event("slider_move", trial.phase)
+        response = await self._client.post(
+            "/api/participants/me/demonstrations",
+            json={"phase": trial.phase, "points": _as_json(points)},
+            headers=self._auth,
+        )
+        checked(response, 201)
+
+    async def _event(self, kind: str, phase: int) -> None:
+        response = await self._client.post(
+            "/api/participants/me/events",
+            json={"kind": kind, "phase": phase, "detail": None},
+            headers=self._auth,
+        )
+        checked(response, 204)
+
+
+def _as_json(points: Points) -> list[dict[str, Any]]:
+    return [{"q": float(q), "qd": float(qd)} for q, qd in points]

@@ -1,0 +1,450 @@
+"""Simulated teachers of the robot: the participants of a pilot study.
+
+A teacher sees what a participant sees in a trial (the target behaviour as it is played
+back, the slider box, whether the score may be checked) and picks the via points to submit.
+In a guided trial the driver of the study asks the teacher for a :class:`ScoreSearch`, an
+ask/tell loop: the teacher proposes points, the driver fetches their score (over HTTP or from
+the science core) and tells it back. A teacher that does not learn from guidance returns a
+search that never asks, so it never sees a score; no teacher asks outside a guided trial
+because the driver only opens a search in one.
+
+Every teacher draws from its own seeded generator, so a pilot is reproducible, and every
+point it returns lies on the sliders' grid inside the box, as a browser would send it.
+"""
+
+from __future__ import annotations
+
+import math
+from abc import ABC, abstractmethod
+from collections.abc import Callable
+from dataclasses import dataclass, field
+from typing import ClassVar, Protocol
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from app.teaching import FeatureMap, PendulumFeatures, optimal_demonstrations
+
+Points = NDArray[np.float64]
+"""Via points as rows (q, qd), shape (N, 2)."""
+
+
+@dataclass(frozen=True)
+class SliderBox:
+    """The sliders of a trial: the box q in ``q_range``, qd in ``qd_range`` and the step sizes.
+
+    A range input takes the values ``min + k * step``; :meth:`snap` puts points there.
+    The default steps are the participant page's: whole degrees and 0.01 rad/s.
+    """
+
+    q_range: tuple[float, float] = (-math.pi, math.pi)
+    qd_range: tuple[float, float] = (-5.0, 5.0)
+    q_step: float = math.pi / 180
+    qd_step: float = 0.01
+
+    def __post_init__(self) -> None:
+        for name, (low, high) in (("q_range", self.q_range), ("qd_range", self.qd_range)):
+            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+                raise ValueError(f"{name} must be finite with min < max, got {(low, high)}")
+        if not (self.q_step > 0 and self.qd_step > 0):
+            raise ValueError("slider steps must be > 0")
+
+    @property
+    def low(self) -> NDArray[np.float64]:
+        return np.array([self.q_range[0], self.qd_range[0]])
+
+    @property
+    def high(self) -> NDArray[np.float64]:
+        return np.array([self.q_range[1], self.qd_range[1]])
+
+    @property
+    def span(self) -> NDArray[np.float64]:
+        return self.high - self.low
+
+    @property
+    def v_max(self) -> float:
+        """The velocity bound V of the index's normalisation (the box is symmetric in qd)."""
+        return max(abs(self.qd_range[0]), abs(self.qd_range[1]))
+
+    def snap(self, points: ArrayLike) -> Points:
+        """Round each coordinate to the nearest slider position and keep it inside the box."""
+        arr = np.asarray(points, dtype=float).reshape(-1, 2)
+        step = np.array([self.q_step, self.qd_step])
+        snapped = self.low + np.round((arr - self.low) / step) * step
+        return np.clip(snapped, self.low, self.high)
+
+    def uniform(self, rng: np.random.Generator, n_points: int) -> Points:
+        """``n_points`` slider positions drawn uniformly from the box."""
+        return self.snap(rng.uniform(self.low, self.high, size=(n_points, 2)))
+
+
+@dataclass(frozen=True)
+class Trial:
+    """What a participant is shown in one phase.
+
+    Attributes
+    ----------
+    phase : int
+        The 1-based phase number.
+    skill : str
+        The name of the skill being taught.
+    guided : bool
+        Whether the score may be checked in this trial.
+    n_points : int
+        How many via points to submit.
+    box : SliderBox
+        The sliders.
+    times : ndarray, shape (M,)
+        Frame times of the target behaviour's playback [s].
+    states : ndarray, shape (M, 2)
+        The target state (q, qd) in each frame.
+    """
+
+    phase: int
+    skill: str
+    guided: bool
+    n_points: int
+    box: SliderBox
+    times: NDArray[np.float64] = field(compare=False, repr=False)
+    states: NDArray[np.float64] = field(compare=False, repr=False)
+
+
+class ScoreSearch(Protocol):
+    """An ask/tell search for high-scoring points in a guided trial.
+
+    The driver calls :meth:`ask`; while it returns points it fetches their score and passes
+    it to :meth:`tell`. When :meth:`ask` returns None the teacher submits ``best_points``.
+    """
+
+    def ask(self) -> Points | None: ...
+
+    def tell(self, score: float) -> None: ...
+
+    @property
+    def best_points(self) -> Points: ...
+
+
+class KeepPoints:
+    """The search of a teacher that ignores guidance: it asks nothing and keeps its points."""
+
+    def __init__(self, points: Points) -> None:
+        self._points = points
+
+    def ask(self) -> Points | None:
+        return None
+
+    def tell(self, score: float) -> None:
+        raise RuntimeError("tell() without a pending ask()")
+
+    @property
+    def best_points(self) -> Points:
+        return self._points
+
+
+class HillClimb:
+    """Stochastic hill climbing on the sliders, one score check at a time.
+
+    The first check scores the starting points; each later one moves a single slider of the
+    best points so far (as a person moves one slider at a time) by a normal step with
+    standard deviation ``step`` times that slider's range, snapped to the slider grid, and
+    keeps the move when its score is higher. The search ends after ``budget`` checks or once
+    the best score reaches ``satisfied``.
+
+    Parameters
+    ----------
+    start : ndarray, shape (N, 2)
+        The points chosen before the first check.
+    box : SliderBox
+    budget : int
+        The largest number of score checks, >= 1.
+    step : float
+        Step size as a share of the slider's range, > 0.
+    satisfied : float
+        A score at which the teacher stops checking, in (0, 100].
+    rng : numpy.random.Generator
+    """
+
+    def __init__(
+        self,
+        start: Points,
+        box: SliderBox,
+        *,
+        budget: int,
+        step: float,
+        satisfied: float,
+        rng: np.random.Generator,
+    ) -> None:
+        if budget < 1:
+            raise ValueError(f"budget must be >= 1 score check, got {budget}")
+        self._box = box
+        self._budget = budget
+        self._step = step
+        self._satisfied = satisfied
+        self._rng = rng
+        self._best = box.snap(start)
+        self._best_score = -math.inf
+        self._pending: Points | None = None
+        self.checks = 0
+
+    def ask(self) -> Points | None:
+        if self._pending is not None:
+            raise RuntimeError("ask() twice without tell()")
+        if self.checks >= self._budget or self._best_score >= self._satisfied:
+            return None
+        candidate = self._best if self.checks == 0 else self._move_one_slider()
+        self._pending = candidate
+        return candidate
+
+    def tell(self, score: float) -> None:
+        if self._pending is None:
+            raise RuntimeError("tell() without a pending ask()")
+        self.checks += 1
+        if score > self._best_score:
+            self._best, self._best_score = self._pending, score
+        self._pending = None
+
+    @property
+    def best_points(self) -> Points:
+        return self._best
+
+    @property
+    def best_score(self) -> float:
+        """The highest score seen, -inf before the first check."""
+        return self._best_score
+
+    def _move_one_slider(self) -> Points:
+        moved = self._best.copy()
+        row = self._rng.integers(moved.shape[0])
+        column = self._rng.integers(2)
+        moved[row, column] += self._rng.normal(0.0, self._step * self._box.span[column])
+        return self._box.snap(moved)
+
+
+class Teacher(ABC):
+    """A simulated participant; subclasses say how the points are chosen.
+
+    Parameters
+    ----------
+    seed : int, numpy.random.SeedSequence or None
+        Seed of the teacher's own generator.
+    """
+
+    name: ClassVar[str]
+
+    def __init__(self, seed: int | np.random.SeedSequence | None = None) -> None:
+        self.seed = seed
+        self._rng = np.random.default_rng(seed)
+
+    @abstractmethod
+    def choose_points(self, trial: Trial) -> Points:
+        """The points picked before any score check: the submission of an unguided trial."""
+
+    def refine(self, trial: Trial, points: Points) -> ScoreSearch:
+        """The score search of a guided trial, starting from ``points``; by default none."""
+        return KeepPoints(points)
+
+
+class RandomTeacher(Teacher):
+    """Points drawn uniformly from the slider box, whatever the skill."""
+
+    name = "random"
+
+    def choose_points(self, trial: Trial) -> Points:
+        return trial.box.uniform(self._rng, trial.n_points)
+
+
+class NoviceTeacher(Teacher):
+    """What people do without help: a few nearby states of the target behaviour.
+
+    The first point is a frame of the playback drawn uniformly from the time the pendulum
+    visibly moves (until it stays within ``settle`` of its final state, as a share of its
+    initial distance from it); each further point is the frame a uniform ``gap`` seconds
+    later. Each slider is then set with normal error of standard deviation
+    ``angle_error`` [rad] and ``velocity_error`` [rad/s]. Neighbouring states have nearly
+    parallel feature vectors, so |det Phibar| is low (about 0.2 for S1, below 0.05 for S2,
+    whose states all lie close to one line through the origin of the feature plane).
+
+    Parameters
+    ----------
+    seed : int, SeedSequence or None
+    gap : (float, float)
+        Range of the time between consecutive points [s].
+    angle_error, velocity_error : float
+        Standard deviation of the slider setting error.
+    settle : float
+        Share of the initial distance from the final state below which the motion counts as
+        over.
+    """
+
+    name = "novice"
+
+    def __init__(
+        self,
+        seed: int | np.random.SeedSequence | None = None,
+        *,
+        gap: tuple[float, float] = (0.05, 0.3),
+        angle_error: float = math.radians(5.0),
+        velocity_error: float = 0.2,
+        settle: float = 0.05,
+    ) -> None:
+        super().__init__(seed)
+        if not 0 <= gap[0] <= gap[1]:
+            raise ValueError(f"gap must be (min, max) with 0 <= min <= max, got {gap}")
+        self.gap = gap
+        self.angle_error = angle_error
+        self.velocity_error = velocity_error
+        self.settle = settle
+
+    def choose_points(self, trial: Trial) -> Points:
+        times, states = trial.times, trial.states
+        distance = np.linalg.norm(states - states[-1], axis=1)
+        moving = np.flatnonzero(distance > self.settle * distance[0])
+        end = times[moving[-1]] if moving.size else times[-1]
+        picks = [self._rng.uniform(times[0], end)]
+        for _ in range(trial.n_points - 1):
+            picks.append(picks[-1] + self._rng.uniform(*self.gap))
+        frames = np.minimum(np.searchsorted(times, picks), len(times) - 1)
+        error = self._rng.normal(0.0, [self.angle_error, self.velocity_error], (len(frames), 2))
+        return trial.box.snap(states[frames] + error)
+
+
+@dataclass(frozen=True)
+class _Lesson:
+    skill: str
+    search: HillClimb
+
+
+class LearnerTeacher(NoviceTeacher):
+    """A novice who learns from guidance.
+
+    In a guided trial it climbs the score (:class:`HillClimb`, at most ``max_checks``
+    checks). In every later trial it starts from a fresh novice choice ``x_novice`` and keeps a
+    share ``r`` of what it learnt, the best points ``x_learnt`` of its last guided trial:
+    ``x = x_novice + r (x_learnt - x_novice)`` on the sliders, with ``r = retention`` for the
+    skill it was guided on and ``r = transfer`` for another skill. Before mixing, the learnt
+    points are ordered so that det Phibar has the sign of the fresh choice's (swapping two
+    points flips it), so that the mix does not pass through a zero of det Phibar.
+
+    Parameters
+    ----------
+    seed : int, SeedSequence or None
+    retention, transfer : float
+        Shares in [0, 1]; 0 is a novice again, 1 repeats the learnt points.
+    max_checks : int
+        Score checks per guided trial, >= 1.
+    step : float
+        Hill-climbing step as a share of a slider's range.
+    satisfied : float
+        Score at which the learner stops checking.
+    feature_map : FeatureMap or None
+        The features of the index, for the orientation; the pendulum's by default.
+    """
+
+    name = "learner"
+
+    def __init__(
+        self,
+        seed: int | np.random.SeedSequence | None = None,
+        *,
+        retention: float = 0.3,
+        transfer: float = 0.5,
+        max_checks: int = 30,
+        step: float = 0.15,
+        satisfied: float = 95.0,
+        feature_map: FeatureMap | None = None,
+    ) -> None:
+        super().__init__(seed)
+        for name, share in (("retention", retention), ("transfer", transfer)):
+            if not 0.0 <= share <= 1.0:
+                raise ValueError(f"{name} must be a share between 0 and 1, got {share}")
+        if max_checks < 1:
+            raise ValueError(f"max_checks must be >= 1, got {max_checks}")
+        self.retention = retention
+        self.transfer = transfer
+        self.max_checks = max_checks
+        self.step = step
+        self.satisfied = satisfied
+        self.feature_map = feature_map
+        self._lesson: _Lesson | None = None
+
+    def choose_points(self, trial: Trial) -> Points:
+        fresh = super().choose_points(trial)
+        if self._lesson is None:
+            return fresh
+        share = self.retention if trial.skill == self._lesson.skill else self.transfer
+        learnt = self._oriented_like(self._lesson.search.best_points, fresh, trial.box.v_max)
+        return trial.box.snap(fresh + share * (learnt - fresh))
+
+    def refine(self, trial: Trial, points: Points) -> ScoreSearch:
+        search = HillClimb(
+            points,
+            trial.box,
+            budget=self.max_checks,
+            step=self.step,
+            satisfied=self.satisfied,
+            rng=self._rng,
+        )
+        self._lesson = _Lesson(trial.skill, search)
+        return search
+
+    def _oriented_like(self, learnt: Points, fresh: Points, v_max: float) -> Points:
+        features = self.feature_map or PendulumFeatures()
+        if learnt.shape[0] != features.n_features:
+            return learnt  # sqrt(det(Phibar Phibar^T)) has no sign
+        sign_learnt = np.sign(np.linalg.det(features.normalised(learnt, v_max)))
+        sign_fresh = np.sign(np.linalg.det(features.normalised(fresh, v_max)))
+        if sign_learnt * sign_fresh < 0:
+            return learnt[[1, 0, *range(2, learnt.shape[0])]]
+        return learnt
+
+
+class OptimalTeacher(Teacher):
+    """The machine teacher's optimum (``app.teaching.optimal_demonstrations``) on the sliders."""
+
+    name = "optimal"
+
+    def choose_points(self, trial: Trial) -> Points:
+        best = optimal_demonstrations(
+            n_points=trial.n_points,
+            v_max=trial.box.v_max,
+            q_range=trial.box.q_range,
+            rng=self._rng,
+        )
+        return trial.box.snap(best.points)
+
+
+TeacherFactory = Callable[[np.random.SeedSequence], Teacher]
+
+TEACHERS: dict[str, type[Teacher]] = {
+    cls.name: cls for cls in (RandomTeacher, NoviceTeacher, LearnerTeacher, OptimalTeacher)
+}
+"""The teachers by the names the ``pilot`` command takes."""
+
+
+def teacher_factory(
+    name: str, *, retention: float = 0.3, transfer: float = 0.5, max_checks: int = 30
+) -> TeacherFactory:
+    """A function from a seed to a new teacher called ``name``.
+
+    ``retention``, ``transfer`` and ``max_checks`` apply to the learner only.
+
+    Raises
+    ------
+    KeyError
+        For an unknown name; the message lists the known teachers.
+    ValueError
+        For a share outside [0, 1] or ``max_checks`` < 1.
+    """
+    if name not in TEACHERS:
+        raise KeyError(f"unknown teacher {name!r}; known teachers: {', '.join(TEACHERS)}")
+    if name == LearnerTeacher.name:
+        # Build one now so that bad values fail here, not in the middle of a pilot.
+        LearnerTeacher(0, retention=retention, transfer=transfer, max_checks=max_checks)
+
+        def learner(seed: np.random.SeedSequence) -> Teacher:
+            return LearnerTeacher(
+                seed, retention=retention, transfer=transfer, max_checks=max_checks
+            )
+
+        return learner
+    return TEACHERS[name]
