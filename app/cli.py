@@ -12,6 +12,10 @@ import argparse
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from app.config import Settings
 
 
 class CommandError(Exception):
@@ -159,12 +163,244 @@ def _run_serve(args: argparse.Namespace) -> int:
     except DesignError as exc:
         raise CommandError(str(exc)) from None
     _migrate(settings.database_url)
-    uvicorn.run(
-        app,
-        host=args.host or settings.host,
-        port=args.port or settings.port,
-        log_level=settings.log_level,
+    host, port = args.host or settings.host, args.port or settings.port
+    _announce_admin_token(settings, host, port)
+    uvicorn.run(app, host=host, port=port, log_level=settings.log_level)
+    return 0
+
+
+def _announce_admin_token(settings: Settings, host: str, port: int) -> None:
+    """Print the experimenter's sign-in: the link with the token only at the first start."""
+    from app.services.admin_auth import (
+        AdminTokenError,
+        announce_admin_token,
+        load_admin_token,
+        local_base_url,
     )
+
+    try:
+        token = load_admin_token(settings)
+    except AdminTokenError as exc:
+        raise CommandError(str(exc)) from None
+    base_url = settings.public_url or local_base_url(host, port)
+    print(announce_admin_token(token, base_url), flush=True)
+
+
+# --- pilot and power ------------------------------------------------------------------------
+
+
+def _share(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected a share between 0 and 1, got {text!r}"
+        ) from None
+    if not 0.0 <= value <= 1.0:
+        raise argparse.ArgumentTypeError(f"expected a share between 0 and 1, got {text}")
+    return value
+
+
+def _probability(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number in (0, 1), got {text!r}") from None
+    if not 0.0 < value < 1.0:
+        raise argparse.ArgumentTypeError(f"expected a number strictly between 0 and 1, got {text}")
+    return value
+
+
+def _effect_size(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected an effect size d, got {text!r}") from None
+    if not (abs(value) < float("inf") and value != 0.0):
+        raise argparse.ArgumentTypeError(f"expected a finite effect size other than 0, got {text}")
+    return value
+
+
+def _teacher_name(text: str) -> str:
+    # Imported when the option is parsed, so that `teachlab --help` does not load numpy.
+    from app.bots.teachers import TEACHERS
+
+    if text not in TEACHERS:
+        raise argparse.ArgumentTypeError(
+            f"unknown teacher {text!r}; choose from {', '.join(TEACHERS)}"
+        )
+    return text
+
+
+def _add_power_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--alpha", type=_probability, default=0.05, help="significance level")
+    p.add_argument("--power", type=_probability, default=0.8, help="power to plan for")
+
+
+def _add_pilot(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "pilot",
+        help="pilot the study with simulated teachers, then analyse what was stored",
+        description="Take simulated teachers through the study's HTTP API (in-process on a "
+        "fresh temporary database, or against a running server with --url), then write the "
+        "analysis report and the sample size each comparison calls for to --out.",
+    )
+    p.add_argument("--participants", type=_positive_int, default=32, help="number of bots")
+    p.add_argument(
+        "--teacher",
+        type=_teacher_name,
+        default="learner",
+        help="random, novice, learner or optimal",
+    )
+    p.add_argument("--retention", type=_share, default=0.3, help="learner: share kept, same skill")
+    p.add_argument("--transfer", type=_share, default=0.5, help="learner: share kept, other skill")
+    p.add_argument(
+        "--max-checks", type=_positive_int, default=30, help="learner: score checks per trial"
+    )
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=1,
+        help="seed of the bots (and, in-process, of the group assignment)",
+    )
+    p.add_argument("--url", help="base URL of a running teachlab server (default: in-process)")
+    p.add_argument(
+        "--admin-token",
+        help="the server's admin token to read the results back (default: "
+        "TEACHLAB_ADMIN_TOKEN); only with --url",
+    )
+    p.add_argument("--concurrency", type=_positive_int, default=8, help="bots at once")
+    p.add_argument("--out", type=Path, default=Path("pilot-out"), help="folder for the report")
+    _add_power_options(p)
+    p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
+    p.set_defaults(run=_run_pilot)
+
+
+def _run_pilot(args: argparse.Namespace) -> int:
+    import tempfile
+
+    import httpx
+
+    from app.bots.http import PilotError
+    from app.bots.pilot import run_pilot
+    from app.bots.report import PilotDescription, write_pilot_report
+    from app.bots.session import ProtocolError
+    from app.bots.teachers import teacher_factory
+    from app.config import get_settings
+    from app.design import DesignError, design_from_settings
+
+    settings = get_settings()
+    try:
+        design = design_from_settings(settings.study_file)
+    except DesignError as exc:
+        raise CommandError(str(exc)) from None
+    admin_token = args.admin_token or (
+        settings.admin_token.get_secret_value() if settings.admin_token else None
+    )
+    if args.url and not admin_token:
+        raise CommandError(
+            "--url needs the server's admin token: --admin-token or TEACHLAB_ADMIN_TOKEN"
+        )
+    factory = teacher_factory(
+        args.teacher, retention=args.retention, transfer=args.transfer, max_checks=args.max_checks
+    )
+    from tqdm import tqdm
+
+    bar = tqdm(
+        total=args.participants,
+        unit="bot",
+        desc="pilot",
+        file=sys.stderr,
+        disable=args.no_progress,
+    )
+    try:
+        with tempfile.TemporaryDirectory(prefix="teachlab-pilot-") as work_dir:
+            data = run_pilot(
+                factory,
+                args.participants,
+                args.seed,
+                url=args.url,
+                admin_token=admin_token,
+                work_dir=Path(work_dir),
+                concurrency=args.concurrency,
+                progress=bar.update,
+            )
+    except httpx.HTTPError as exc:
+        raise CommandError(f"cannot talk to {args.url or 'the app'}: {exc}") from None
+    except (PilotError, ProtocolError) as exc:
+        raise CommandError(str(exc)) from None
+    finally:
+        bar.close()
+    learner = args.teacher == "learner"
+    description = PilotDescription(
+        teacher=args.teacher,
+        participants=args.participants,
+        seed=args.seed,
+        server=args.url or "in-process, fresh temporary SQLite database",
+        retention=args.retention if learner else None,
+        transfer=args.transfer if learner else None,
+        max_checks=args.max_checks if learner else None,
+    )
+    try:
+        written = write_pilot_report(
+            data, design, description, args.out, alpha=args.alpha, power=args.power
+        )
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    except OSError as exc:
+        raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
+    for path in written:
+        print(path)
+    return 0
+
+
+def _add_power(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "power",
+        help="participants per group for a two-tailed two-sample t-test",
+        description="Sample size per group for the study's t-test (noncentral t), from an "
+        "effect size or from every comparison of a pilot's (or any analysis') report.",
+    )
+    source = p.add_mutually_exclusive_group(required=True)
+    source.add_argument("--effect", type=_effect_size, metavar="D", help="Cohen's d to detect")
+    source.add_argument(
+        "--from",
+        dest="report_dir",
+        type=Path,
+        metavar="DIR",
+        help="a folder with analysis.json (the output of pilot or analyse)",
+    )
+    _add_power_options(p)
+    p.set_defaults(run=_run_power)
+
+
+def _run_power(args: argparse.Namespace) -> int:
+    import json
+
+    from app.bots.power import contrast_powers, power_table_markdown, sample_size
+
+    if args.power <= args.alpha:
+        raise CommandError(f"--power ({args.power}) must be larger than --alpha ({args.alpha})")
+    if args.effect is not None:
+        try:
+            result = sample_size(args.effect, args.alpha, args.power)
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+        print(
+            f"d = {result.effect:g}, alpha {result.alpha:g}, power {result.goal:g}: "
+            f"{result.n_per_group} per group ({result.n_total} in total), "
+            f"achieved power {result.achieved_power:.3f}"
+        )
+        return 0
+    path = args.report_dir / "analysis.json"
+    try:
+        document = json.loads(path.read_text(encoding="utf-8"))
+        rows = contrast_powers(document, args.alpha, args.power)
+    except OSError as exc:
+        raise CommandError(f"cannot read {path}: {exc.strerror}") from None
+    except ValueError as exc:  # json.JSONDecodeError is a ValueError too
+        raise CommandError(f"{path}: {exc}") from None
+    print(power_table_markdown(rows, args.alpha, args.power))
     return 0
 
 
@@ -174,6 +410,8 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_study,
     _add_migrate,
     _add_serve,
+    _add_pilot,
+    _add_power,
 ]
 
 

@@ -21,6 +21,7 @@ from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
 from app.routes import admin, api, pages
+from app.services.admin_auth import install_log_redaction
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
@@ -131,6 +132,7 @@ async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The teachlab app for ``settings`` (the environment's when omitted)."""
     settings = settings or get_settings()
+    install_log_redaction()  # the sign-in link's ?token= never reaches the access log
     app = FastAPI(
         title="teachlab",
         summary="Participants teach a simulated pendulum robot by demonstration.",

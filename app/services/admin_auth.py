@@ -184,6 +184,15 @@ def load_admin_token(settings: Settings, cwd: Path | None = None) -> AdminToken:
     )
 
 
+def local_base_url(host: str, port: int) -> str:
+    """The server's address for a link; a wildcard bind is reached on 127.0.0.1."""
+    if host in {"", "0.0.0.0", "::"}:
+        host = "127.0.0.1"
+    if ":" in host:
+        host = f"[{host}]"
+    return f"http://{host}:{port}"
+
+
 def sign_in_link(base_url: str, token: AdminToken) -> str:
     """The link that signs a browser in, as Jupyter prints it."""
     return f"{base_url.rstrip('/')}/admin/login?token={token.value}"
