@@ -1,0 +1,128 @@
+"""One demonstration, end to end: the teacher's noisy actions, learning, and its errors.
+
+This is what the server stores for a submission and what ``teachlab verify`` recomputes,
+so it is deterministic given the noise draws.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from app.teaching.features import PendulumFeatures, as_states
+from app.teaching.learner import RidgeLearner
+from app.teaching.metrics import l2_error, rmse_error
+from app.teaching.pendulum import simulate_rollout, target_rollout
+from app.teaching.quality import abs_det_phibar
+from app.teaching.skills import Skill
+
+
+def teacher_actions(
+    theta_star: ArrayLike, F: ArrayLike, sigma: float, rng: np.random.Generator
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The teacher's actions u_i = theta*^T phi(x_i) + eps_i, eps_i ~ N(0, sigma^2)
+    (eq. action_noise with the noise of the teacher model).
+
+    Parameters
+    ----------
+    theta_star : array_like, shape (s,)
+    F : array_like, shape (N, s)
+        Feature rows phi(x_i).
+    sigma : float
+        Noise standard deviation >= 0.
+    rng : numpy.random.Generator
+
+    Returns
+    -------
+    u, eps : ndarray, each of shape (N,)
+    """
+    features = np.asarray(F, dtype=float)
+    target = np.asarray(theta_star, dtype=float)
+    if features.ndim != 2 or target.shape != (features.shape[1],):
+        raise ValueError(
+            f"F must be (N, s) and theta_star (s,), got {features.shape} and {target.shape}"
+        )
+    if not (math.isfinite(sigma) and sigma >= 0):
+        raise ValueError(f"sigma must be a finite number >= 0, got {sigma}")
+    eps = rng.normal(0.0, sigma, size=features.shape[0])
+    return features @ target + eps, eps
+
+
+@dataclass(frozen=True)
+class DemonstrationResult:
+    """Everything stored about one demonstration (plain Python values, all finite).
+
+    Attributes
+    ----------
+    phi, phibar : list of list of float, shape (s, N)
+        Raw and normalised feature matrices, one column per point.
+    abs_det_phibar : float
+        In [0, 1].
+    score : float
+        100 abs_det_phibar.
+    theta : tuple of float
+        The learnt theta~ = (k, d).
+    e_rmse, e_l2 : float
+        Behaviour and model errors against the skill.
+    diverged : bool
+        Whether the learnt rollout hit the divergence rule.
+    """
+
+    phi: list[list[float]]
+    phibar: list[list[float]]
+    abs_det_phibar: float
+    score: float
+    theta: tuple[float, ...]
+    e_rmse: float
+    e_l2: float
+    diverged: bool
+
+
+def evaluate_demonstration(
+    skill: Skill,
+    points: ArrayLike,
+    eps: ArrayLike,
+    *,
+    v_max: float = 5.0,
+    lam: float = 1e-6,
+) -> DemonstrationResult:
+    """Teach ``skill`` with the states ``points`` and the noise draws ``eps``.
+
+    u = Phi^T theta* + eps; theta~ by ridge regression (eq. LipSolve); the learnt
+    controller is rolled out from the skill's start state and compared with the target
+    rollout (E_RMSE, eq. rmse) and theta* (E_l2, eq. l2norm).
+
+    Parameters
+    ----------
+    skill : Skill
+    points : array_like, shape (N, 2)
+        The demonstrated states (q, qd), inside the box |qd| <= v_max.
+    eps : array_like, shape (N,)
+        The noise on the teacher's actions.
+    v_max : float, default 5.0
+    lam : float, default 1e-6
+    """
+    states = as_states(points)
+    noise = np.asarray(eps, dtype=float)
+    if noise.shape != (states.shape[0],) or not np.all(np.isfinite(noise)):
+        raise ValueError(f"eps must be {states.shape[0]} finite numbers, one per point")
+    abs_det = abs_det_phibar(states, v_max)
+    features = PendulumFeatures()
+    F = features.transform(states)
+    u = F @ np.asarray(skill.theta_star, dtype=float) + noise
+    theta = RidgeLearner(lam=lam).fit(F, u).coef_
+    learnt = simulate_rollout(theta, skill.x0, skill.duration)
+    target = target_rollout(skill)
+    return DemonstrationResult(
+        phi=F.T.tolist(),
+        phibar=features.normalised(states, v_max).T.tolist(),
+        abs_det_phibar=abs_det,
+        score=100.0 * abs_det,
+        theta=tuple(float(t) for t in theta),
+        e_rmse=rmse_error(target.states, learnt.states),
+        e_l2=l2_error(theta, skill.theta_star),
+        diverged=learnt.diverged,
+    )

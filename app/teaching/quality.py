@@ -1,0 +1,213 @@
+"""The machine teacher: the teaching quality index, the expected teaching risk and the
+optimal demonstrations (paper section "Condition for Optimal Demonstrations")."""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.optimize import differential_evolution
+
+from app.teaching.features import FeatureMap, PendulumFeatures, as_states
+
+_NORM_SLACK = 1e-9
+"""Rounding allowance on ||phibar|| <= 1 for points on the box's edge."""
+
+
+def _normalised_features(
+    points: ArrayLike, v_max: float, feature_map: FeatureMap | None
+) -> NDArray[np.float64]:
+    fmap = PendulumFeatures() if feature_map is None else feature_map
+    phibar = fmap.normalised(as_states(points), v_max)
+    if phibar.shape[0] == 0:
+        raise ValueError("a demonstration needs at least one point")
+    if np.any(np.linalg.norm(phibar, axis=1) > 1.0 + _NORM_SLACK):
+        raise ValueError(
+            f"points lie outside the demonstration box (v_max = {v_max}): "
+            "their normalised features have norm > 1"
+        )
+    return phibar
+
+
+def _log_abs_det(phibar: NDArray[np.float64]) -> float:
+    """log sqrt(det((s/N) Phibar Phibar^T)) for feature rows ``phibar`` (N, s), N >= s.
+
+    sqrt(det(Phibar Phibar^T)) is the product of Phibar's singular values, so summing
+    their logs is a log-determinant like slogdet that neither overflows nor underflows
+    for many features and, unlike the Gram matrix, does not square the rounding error of
+    nearly dependent states. -inf for a singular set.
+    """
+    n_points, n_features = phibar.shape
+    singular_values = np.linalg.svd(phibar, compute_uv=False)
+    with np.errstate(divide="ignore"):
+        return float(np.sum(np.log(singular_values))) + 0.5 * n_features * math.log(
+            n_features / n_points
+        )
+
+
+def abs_det_phibar(
+    points: ArrayLike, v_max: float = 5.0, feature_map: FeatureMap | None = None
+) -> float:
+    """|det Phibar| of the demonstrated states, in [0, 1] (SPEC section 2).
+
+    Phibar is the s x N matrix of normalised feature columns phibar(x_i). For N = s this
+    is |det Phibar|; otherwise sqrt(det((s/N) Phibar Phibar^T)), which equals |det Phibar|
+    for N = s and stays in [0, 1] because ||phibar|| <= 1 (AM-GM on the eigenvalues);
+    fewer than s points cannot span the features and give 0. It is computed in logs
+    (see ``_log_abs_det``) so that it neither overflows nor underflows for many features.
+
+    Parameters
+    ----------
+    points : array_like, shape (N, 2)
+        Demonstrated states (q, qd) inside the box |qd| <= v_max.
+    v_max : float, default 5.0
+        The box's velocity bound V, which also scales phibar.
+    feature_map : FeatureMap, optional
+        Defaults to :class:`PendulumFeatures`.
+
+    Raises
+    ------
+    ValueError
+        If a point's normalised features have norm > 1 (it lies outside the box, e.g.
+        |qd| > v_max at sin q = +-1), or the input is malformed.
+    """
+    phibar = _normalised_features(points, v_max, feature_map)
+    if phibar.shape[0] < phibar.shape[1]:
+        return 0.0
+    return min(1.0, math.exp(_log_abs_det(phibar)))
+
+
+def teaching_score(
+    points: ArrayLike, v_max: float = 5.0, feature_map: FeatureMap | None = None
+) -> float:
+    """The teaching quality index s = 100 |det Phibar| of eq. score, in [0, 100].
+
+    See :func:`abs_det_phibar` for the definition and for N != s.
+    """
+    return 100.0 * abs_det_phibar(points, v_max, feature_map)
+
+
+def expected_teaching_risk(
+    Phi: ArrayLike, sigma: float, lam: float, theta_star: ArrayLike
+) -> float:
+    """The exact expected teaching risk E[||theta~ - theta*||^2] of eq. trisk_mse.
+
+    R = sigma^2 sum_i b_i / (b_i + lambda)^2 + lambda^2 theta*^T (Phi Phi^T + lambda I)^-2 theta*
+
+    where b_i are the eigenvalues of Phi Phi^T (the non-zero ones coincide with those of
+    Phi^T Phi used in the paper; zero ones add nothing), for ridge regression (eq.
+    LipSolve) on actions u = Phi^T theta* + eps, eps ~ N(0, sigma^2 I). The first term is
+    the variance, the second the squared bias of the regularised estimate.
+
+    Parameters
+    ----------
+    Phi : array_like, shape (s, N)
+        Raw feature matrix, one column per demonstrated state.
+    sigma : float
+        Standard deviation of the teacher's action noise.
+    lam : float
+        The ridge parameter lambda >= 0.
+    theta_star : array_like, shape (s,)
+    """
+    phi = np.asarray(Phi, dtype=float)
+    target = np.asarray(theta_star, dtype=float)
+    if phi.ndim != 2 or target.shape != (phi.shape[0],):
+        raise ValueError(
+            f"Phi must be (s, N) and theta_star (s,), got {phi.shape} and {target.shape}"
+        )
+    if not (np.all(np.isfinite(phi)) and np.all(np.isfinite(target))):
+        raise ValueError("Phi and theta_star must be finite numbers")
+    if not (math.isfinite(sigma) and sigma >= 0 and math.isfinite(lam) and lam >= 0):
+        raise ValueError(f"sigma and lam must be finite and >= 0, got {sigma} and {lam}")
+    gram = phi @ phi.T
+    eigenvalues = np.clip(np.linalg.eigvalsh(gram), 0.0, None)
+    if lam == 0 and np.any(eigenvalues <= 0):
+        return math.inf
+    variance = sigma**2 * float(np.sum(eigenvalues / (eigenvalues + lam) ** 2))
+    shifted = np.linalg.solve(gram + lam * np.eye(phi.shape[0]), target)
+    return variance + lam**2 * float(shifted @ shifted)
+
+
+@dataclass(frozen=True)
+class OptimalDemonstrations:
+    """The machine teacher's best demonstration set ("gold standard") and its index.
+
+    Attributes
+    ----------
+    points : ndarray, shape (N, 2)
+    score : float
+        Its teaching quality index, 100 |det Phibar|.
+    """
+
+    points: NDArray[np.float64]
+    score: float
+
+
+def optimal_demonstrations(
+    n_points: int = 2,
+    v_max: float = 5.0,
+    q_range: tuple[float, float] = (-math.pi, math.pi),
+    feature_map: FeatureMap | None = None,
+    rng: np.random.Generator | int | None = None,
+) -> OptimalDemonstrations:
+    """The N points of the box q in q_range, qd in [-V, V] that maximise the index.
+
+    Closed form for the pendulum features when q_range holds both -pi/2 and pi/2 and N is
+    even: the corners (+-pi/2, +-V) have ||phibar|| = 1, and taking (pi/2, V) and
+    (-pi/2, V) N/2 times each gives (2/N) Phibar Phibar^T = I, the Hadamard bound, so the
+    index is 100. Otherwise a numeric search (differential evolution, then L-BFGS-B
+    polishing) maximises log det((s/N) Phibar Phibar^T) over the box.
+
+    Parameters
+    ----------
+    n_points : int, default 2
+        N >= s.
+    v_max : float, default 5.0
+    q_range : (float, float), default (-pi, pi)
+    feature_map : FeatureMap, optional
+        Defaults to :class:`PendulumFeatures`.
+    rng : numpy.random.Generator or int, optional
+        Seed of the numeric search; None means seed 0, so the gold standard is
+        reproducible.
+    """
+    fmap = PendulumFeatures() if feature_map is None else feature_map
+    q_low, q_high = (float(q_range[0]), float(q_range[1]))
+    if not (math.isfinite(q_low) and math.isfinite(q_high) and q_low < q_high):
+        raise ValueError(f"q_range must be finite with low < high, got {q_range}")
+    if not (math.isfinite(v_max) and v_max > 0):
+        raise ValueError(f"v_max must be a finite number > 0, got {v_max}")
+    if n_points < fmap.n_features:
+        raise ValueError(
+            f"n_points must be at least the number of features {fmap.n_features}, got {n_points}"
+        )
+    if (
+        isinstance(fmap, PendulumFeatures)
+        and n_points % 2 == 0
+        and q_low <= -math.pi / 2
+        and q_high >= math.pi / 2
+    ):
+        points = np.tile([[math.pi / 2, v_max], [-math.pi / 2, v_max]], (n_points // 2, 1))
+    else:
+        points = _search_optimum(n_points, v_max, (q_low, q_high), fmap, rng)
+    return OptimalDemonstrations(points=points, score=teaching_score(points, v_max, fmap))
+
+
+def _search_optimum(
+    n_points: int,
+    v_max: float,
+    q_range: tuple[float, float],
+    fmap: FeatureMap,
+    rng: np.random.Generator | int | None,
+) -> NDArray[np.float64]:
+    def negative_log_det(flat: NDArray[np.float64]) -> float:
+        log_abs_det = _log_abs_det(fmap.normalised(flat.reshape(n_points, 2), v_max))
+        # A finite penalty for singular sets keeps the search's arithmetic finite.
+        return -log_abs_det if math.isfinite(log_abs_det) else 1e3
+
+    bounds = [q_range, (-v_max, v_max)] * n_points
+    result = differential_evolution(
+        negative_log_det, bounds, rng=0 if rng is None else rng, tol=1e-10, polish=True
+    )
+    return np.asarray(result.x, dtype=float).reshape(n_points, 2)
