@@ -142,4 +142,3 @@ def run_local_pilot(
 
     asyncio.run(everyone())
     return records
-

@@ -103,9 +103,7 @@ async def exported_records(
         for row in csv.DictReader(io.StringIO(participants.text))
         if row.get("external_id") in wanted
     }
-    submissions = checked(
-        await client.get("/api/admin/export/submissions.csv", headers=auth), 200
-    )
+    submissions = checked(await client.get("/api/admin/export/submissions.csv", headers=auth), 200)
     records = parse_submissions_csv(io.StringIO(submissions.text), "submissions.csv")
     return [record for record in records if record.participant_id in ids]
 
@@ -159,9 +157,7 @@ def run_pilot(
         )
     if work_dir is None:
         raise ValueError("an in-process pilot needs a folder for its database")
-    return asyncio.run(
-        _in_process(work_dir, teacher, n_participants, seed, concurrency, progress)
-    )
+    return asyncio.run(_in_process(work_dir, teacher, n_participants, seed, concurrency, progress))
 
 
 async def _against_url(

@@ -213,7 +213,6 @@ def power_table_markdown(rows: list[ContrastPower], alpha: float, power: float) 
         else:
             needed, achieved = str(row.needed.n_per_group), f"{row.needed.achieved_power:.3f}"
         lines.append(
-            f"| {row.label} | {row.measure} | {sizes} | {effect} | {here} | {needed} "
-            f"| {achieved} |"
+            f"| {row.label} | {row.measure} | {sizes} | {effect} | {here} | {needed} | {achieved} |"
         )
     return "\n".join(lines)

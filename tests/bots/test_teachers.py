@@ -187,8 +187,9 @@ def test_no_retention_is_a_novice_again() -> None:
             dets.append(abs_det_phibar(learner.choose_points(trial(5, "S1"))))
         return float(np.mean(dets))
 
-    novice = np.mean([abs_det_phibar(NoviceTeacher(s).choose_points(trial(5, "S1"))) for s in
-                      range(150)])
+    novice = np.mean(
+        [abs_det_phibar(NoviceTeacher(s).choose_points(trial(5, "S1"))) for s in range(150)]
+    )
     assert later_det(0.0) == pytest.approx(novice, abs=0.05)
     assert later_det(0.6) > novice + 0.15
 
