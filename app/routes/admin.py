@@ -17,11 +17,14 @@ from typing import Annotated, Any, Literal
 from urllib.parse import quote, urlsplit
 
 from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, status
-from fastapi.responses import RedirectResponse, Response
+from fastapi.responses import RedirectResponse, Response, StreamingResponse
 from fastapi.templating import Jinja2Templates
 
+from app.analysis import StudyAnalysis
+from app.analysis.figures import comparison_figure_png
+from app.analysis.report import analysis_json, report_tables
 from app.config import Settings
-from app.db import SessionDep
+from app.db import SessionDep, utcnow
 from app.design import StudyDesign
 from app.services import dashboard
 from app.services.admin_auth import (
@@ -31,6 +34,7 @@ from app.services.admin_auth import (
     SlidingWindowLimiter,
     load_admin_token,
 )
+from app.services.export import MEDIA_TYPES, UnknownTable, iter_table, iter_zip
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
 
@@ -292,6 +296,101 @@ def participant(participant_id: int, session: SessionDep, design: DesignDep) -> 
     if detail is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
     return detail
+
+
+def _analysis(session: SessionDep, design: DesignDep) -> StudyAnalysis:
+    analysis = dashboard.live_analysis(session, design)
+    if analysis is None:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, "nothing to analyse yet: no participant has submitted"
+        )
+    return analysis
+
+
+AnalysisDep = Annotated[StudyAnalysis, Depends(_analysis)]
+_NOTHING_YET = {409: {"description": "No submission yet, so nothing to analyse."}}
+
+
+@api.get("/analysis", responses=_NOTHING_YET)
+def analysis(study: AnalysisDep) -> dict[str, Any]:
+    """SPEC section 5 over the live data: per-phase summaries, baselines, comparisons."""
+    return analysis_json(study)
+
+
+@api.get(
+    "/analysis/figure.png",
+    response_class=Response,
+    responses={200: {"content": {"image/png": {}}}, **_NOTHING_YET},
+)
+def analysis_figure(study: AnalysisDep) -> Response:
+    """The paper's figure (mean change +- sd per group, stars) as PNG."""
+    if not study.comparisons:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT, "the study has no comparisons to plot (no guided phase)"
+        )
+    return Response(
+        comparison_figure_png(study),
+        media_type="image/png",
+        headers={"Cache-Control": "no-store"},
+    )
+
+
+def _attachment(filename: str) -> dict[str, str]:
+    return {
+        "Content-Disposition": f'attachment; filename="{filename}"',
+        "Cache-Control": "no-store",
+    }
+
+
+@api.get(
+    "/export/{table}.{file_format}",
+    response_class=StreamingResponse,
+    responses={
+        200: {"content": {MEDIA_TYPES["csv"]: {}, MEDIA_TYPES["json"]: {}}},
+        404: {"description": "No such table."},
+    },
+)
+def export_table(
+    request: Request, table: str, file_format: Literal["csv", "json"], design: DesignDep
+) -> StreamingResponse:
+    """One table (participants, submissions, events, summary) as CSV or JSON, streamed."""
+    try:
+        chunks = iter_table(request.app.state.engine, table, file_format, design)
+    except UnknownTable as exc:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
+    return StreamingResponse(
+        chunks, media_type=MEDIA_TYPES[file_format], headers=_attachment(f"{table}.{file_format}")
+    )
+
+
+@api.get(
+    "/export.zip",
+    response_class=StreamingResponse,
+    responses={200: {"content": {MEDIA_TYPES["zip"]: {}}}},
+)
+def export_zip(request: Request, design: DesignDep) -> StreamingResponse:
+    """Every table as CSV and JSON with codebook.md, in one zip, streamed."""
+    stamp = utcnow().strftime("%Y%m%dT%H%M%SZ")
+    return StreamingResponse(
+        iter_zip(request.app.state.engine, design),
+        media_type=MEDIA_TYPES["zip"],
+        headers=_attachment(f"teachlab-export-{stamp}.zip"),
+    )
+
+
+@pages.get("/analysis", dependencies=[Depends(require_admin_page)])
+def analysis_page(request: Request, session: SessionDep, design: DesignDep) -> Response:
+    """The report of the live data: its tables, an interactive chart and the paper's figure."""
+    study = dashboard.live_analysis(session, design)
+    return TEMPLATES.TemplateResponse(
+        request,
+        "admin/analysis.html",
+        {
+            "design": design,
+            "tables": report_tables(study) if study is not None else (),
+            "has_figure": study is not None and bool(study.comparisons),
+        },
+    )
 
 
 router = APIRouter()

@@ -15,7 +15,8 @@ from typing import Any, Literal
 from sqlalchemy import case, func, select
 from sqlalchemy.orm import Session
 
-from app.analysis import MEASURES, SubmissionRecord, plan_from_phases
+from app.analysis import MEASURES, StudyAnalysis, SubmissionRecord, analyse
+from app.analysis.plan import plan_from_design
 from app.analysis.stats import phase_summaries
 from app.db import utcnow
 from app.design import StudyDesign
@@ -203,8 +204,7 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
 def results(session: Session, design: StudyDesign) -> Results:
     """|det Phibar| and E_RMSE by group and phase, as the analysis summarises them."""
     records = submission_records(session)
-    plan = plan_from_phases([p.skill for p in design.phases], [])
-    summaries = phase_summaries(records, plan, design.groups)
+    summaries = phase_summaries(records, plan_from_design(design), design.groups)
     phases = []
     for number, phase in enumerate(design.phases, start=1):
         measures = {
@@ -223,6 +223,14 @@ def results(session: Session, design: StudyDesign) -> Results:
         n_diverged=sum(r.diverged for r in records),
         phases=tuple(phases),
     )
+
+
+def live_analysis(session: Session, design: StudyDesign) -> StudyAnalysis | None:
+    """SPEC section 5's analysis of every submission so far; None before the first one."""
+    records = submission_records(session)
+    if not records:
+        return None
+    return analyse(records, plan_from_design(design), design.groups)
 
 
 def participant_detail(

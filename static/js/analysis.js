@@ -1,0 +1,66 @@
+// The analysis page's interactive chart: mean change +- sd per comparison and group.
+
+import { drawIntervalChart, formatNumber } from "./admin-chart.js";
+
+const root = document.getElementById("analysis");
+const svg = document.getElementById("comparison-chart");
+const buttons = root.querySelectorAll("[data-measure]");
+const LABELS = { abs_det_phibar: "change in |det Φ̄|", e_rmse: "change in E_RMSE" };
+
+function testLine(test) {
+  if (!test) return "no test (fewer than two values in a group)";
+  if (test.t === null) return "no test (both groups constant)";
+  return `t(${test.df}) = ${formatNumber(test.t)}, p = ${formatNumber(test.p)}; ` +
+    `Welch p = ${formatNumber(test.welch_p)}; d = ${formatNumber(test.cohens_d)}; ` +
+    `95% CI [${formatNumber(test.ci_low)}, ${formatNumber(test.ci_high)}]`;
+}
+
+function draw(analysis, measure) {
+  const contrasts = analysis.comparisons.filter((c) => c.measure === measure);
+  const values = {};
+  for (const group of analysis.groups) {
+    values[group] = contrasts.map((c) => {
+      const sample = c.samples.find((s) => s.group === group);
+      const { n, mean, sd } = sample.summary;
+      if (mean === null) return null;
+      return {
+        center: mean,
+        low: mean - (sd ?? 0),
+        high: mean + (sd ?? 0),
+        detail: `mean ${formatNumber(mean)} ± ${formatNumber(sd)}, n = ${n}` +
+          `\nremoved as outliers: ${sample.removed.length}, missing a phase: ${sample.n_missing}` +
+          `\n${testLine(c.test)}`,
+      };
+    });
+  }
+  drawIntervalChart(svg, {
+    categories: contrasts.map((c) => `${c.name} P${c.earlier}→P${c.later}`),
+    series: analysis.groups.map((g) => ({ key: g, label: g })),
+    values,
+    mode: "bar",
+    scale: "linear",
+    yLabel: LABELS[measure],
+    annotations: contrasts.map((c) => (c.test ? c.test.stars : "")),
+    emptyText: "No participant has both phases of a comparison yet",
+  });
+  for (const button of buttons) button.setAttribute("aria-pressed", String(button.dataset.measure === measure));
+}
+
+async function main() {
+  const response = await fetch(root.dataset.analysisUrl, { credentials: "same-origin" });
+  if (!response.ok) {
+    document.getElementById("chart-note").textContent = `Could not load the analysis (HTTP ${response.status}).`;
+    return;
+  }
+  const analysis = await response.json();
+  let measure = "abs_det_phibar";
+  draw(analysis, measure);
+  for (const button of buttons) {
+    button.addEventListener("click", () => {
+      measure = button.dataset.measure;
+      draw(analysis, measure);
+    });
+  }
+}
+
+main();
