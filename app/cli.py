@@ -71,9 +71,12 @@ def _run_study(args: argparse.Namespace) -> int:
         skills = [get_skill(name) for name in args.skills]
     except KeyError as exc:
         raise CommandError(str(exc.args[0])) from None
-    config = StudyConfig(
-        skills=tuple(skills), sigmas=tuple(args.sigmas), trials=args.trials, seed=args.seed
-    )
+    try:
+        config = StudyConfig(
+            skills=tuple(skills), sigmas=tuple(args.sigmas), trials=args.trials, seed=args.seed
+        )
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
     progress = None
     bar = None
     if not args.no_progress:

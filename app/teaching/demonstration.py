@@ -21,7 +21,11 @@ from app.teaching.skills import Skill
 
 
 def teacher_actions(
-    theta_star: ArrayLike, F: ArrayLike, sigma: float, rng: np.random.Generator
+    theta_star: ArrayLike,
+    F: ArrayLike,
+    sigma: float,
+    rng: np.random.Generator,
+    n_draws: int | None = None,
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
     """The teacher's actions u_i = theta*^T phi(x_i) + eps_i, eps_i ~ N(0, sigma^2)
     (eq. action_noise with the noise of the teacher model).
@@ -34,10 +38,13 @@ def teacher_actions(
     sigma : float
         Noise standard deviation >= 0.
     rng : numpy.random.Generator
+    n_draws : int, optional
+        Draw this many independent noise vectors at once (one column each), for
+        repeated teaching on the same states.
 
     Returns
     -------
-    u, eps : ndarray, each of shape (N,)
+    u, eps : ndarray, each of shape (N,), or (N, n_draws) when ``n_draws`` is given
     """
     features = np.asarray(F, dtype=float)
     target = np.asarray(theta_star, dtype=float)
@@ -47,8 +54,13 @@ def teacher_actions(
         )
     if not (math.isfinite(sigma) and sigma >= 0):
         raise ValueError(f"sigma must be a finite number >= 0, got {sigma}")
-    eps = rng.normal(0.0, sigma, size=features.shape[0])
-    return features @ target + eps, eps
+    if n_draws is None:
+        eps = rng.normal(0.0, sigma, size=features.shape[0])
+        return features @ target + eps, eps
+    if n_draws < 1:
+        raise ValueError(f"n_draws must be at least 1, got {n_draws}")
+    eps = rng.normal(0.0, sigma, size=(n_draws, features.shape[0])).T
+    return (features @ target)[:, None] + eps, eps
 
 
 @dataclass(frozen=True)
