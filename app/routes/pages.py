@@ -1,5 +1,194 @@
-"""The participant's HTML pages: consent, instructions, the trials and completion."""
+"""The participant's HTML pages: consent, instructions, the current trial and completion.
 
-from fastapi import APIRouter
+The pages hold no protocol of their own: who the participant is, their phase and whether
+the trial is guided come from the same services as the JSON API, and the browser scripts
+do the rest through that API. Whether a trial is guided is decided here, on the server: a
+trial that is not guided is rendered without the score panel and without its script, so
+neither its page nor its data mention the score.
 
-router = APIRouter()
+Every page needs the participant's cookie except the consent page; without one a page
+sends the visitor to the consent page, and with one the consent page sends them on to
+where they are in the study.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Annotated
+
+from fastapi import APIRouter, Depends, Request
+from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.templating import Jinja2Templates
+
+from app.db import SessionDep
+from app.design import StudyDesign
+from app.models import Participant
+from app.routes.api import DesignDep, current_participant, my_state
+from app.services.errors import NotAuthenticated
+
+TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
+
+# Query parameters that carry the recruiter's participant id, in order of preference
+# (Prolific's, then a generic one); every other parameter is kept as recruiter context.
+RECRUITER_ID_PARAMS = ("PROLIFIC_PID", "participant")
+# The velocity slider's resolution [rad/s]; angles move in whole degrees.
+VELOCITY_STEP = 0.1
+# A page shows one participant's state at one moment: never serve it from a cache.
+NO_STORE = {"Cache-Control": "no-store"}
+
+router = APIRouter(include_in_schema=False)
+
+
+def _participant_or_none(request: Request, session: SessionDep) -> Participant | None:
+    try:
+        return current_participant(request, session)
+    except NotAuthenticated:
+        return None
+
+
+MaybeParticipantDep = Annotated[Participant | None, Depends(_participant_or_none)]
+
+
+@dataclass(frozen=True)
+class SliderRange:
+    """The sliders' bounds: whole degrees for the angle, VELOCITY_STEP for the velocity.
+
+    The bounds are rounded inwards so that no slider position lies outside the study's box.
+    """
+
+    q_min: int
+    q_max: int
+    qd_min: float
+    qd_max: float
+    qd_step: float = VELOCITY_STEP
+
+    @classmethod
+    def of(cls, design: StudyDesign) -> SliderRange:
+        q_low, q_high = design.q_range
+        qd_low, qd_high = design.qd_range
+        return cls(
+            q_min=math.ceil(math.degrees(q_low)),
+            q_max=math.floor(math.degrees(q_high)),
+            qd_min=round(math.ceil(qd_low / VELOCITY_STEP) * VELOCITY_STEP, 1),
+            qd_max=round(math.floor(qd_high / VELOCITY_STEP) * VELOCITY_STEP, 1),
+        )
+
+
+@dataclass(frozen=True)
+class SliderPosition:
+    """Where one via point's sliders start: the saved draft, or at rest hanging down."""
+
+    index: int
+    q_degrees: int
+    qd: float
+
+    @classmethod
+    def of(cls, index: int, q: float, qd: float, sliders: SliderRange) -> SliderPosition:
+        # The draft was set on these sliders, so rounding to their steps gives it back.
+        q_degrees = round(math.degrees(q))
+        velocity = round(round(qd / VELOCITY_STEP) * VELOCITY_STEP, 1)
+        return cls(
+            index=index,
+            q_degrees=min(max(q_degrees, sliders.q_min), sliders.q_max),
+            qd=min(max(velocity, sliders.qd_min), sliders.qd_max),
+        )
+
+
+def _redirect(request: Request, page: str) -> RedirectResponse:
+    return RedirectResponse(request.url_for(page), status_code=303, headers=NO_STORE)
+
+
+def _page_of(participant: Participant) -> str:
+    """The page that shows where the participant is in the study."""
+    return "study_page" if participant.completed_at is None else "done_page"
+
+
+def _render(request: Request, template: str, **context: object) -> HTMLResponse:
+    return TEMPLATES.TemplateResponse(request, template, context, headers=NO_STORE)
+
+
+@router.get("/", name="consent_page")
+def consent_page(request: Request, participant: MaybeParticipantDep, design: DesignDep) -> Response:
+    """The study link: what the study is and records, and the consent checkbox."""
+    if participant is not None:
+        return _redirect(request, _page_of(participant))
+    params = dict(request.query_params)
+    id_param = next((name for name in RECRUITER_ID_PARAMS if params.get(name)), None)
+    external_id = params.pop(id_param) if id_param else None
+    return _render(
+        request,
+        "consent.html",
+        external_id=external_id,
+        recruiter=params,
+        phases_total=design.phases_total,
+        points_per_trial=design.points_per_trial,
+    )
+
+
+@router.get("/instructions", name="instructions_page")
+def instructions_page(
+    request: Request, participant: MaybeParticipantDep, design: DesignDep
+) -> Response:
+    """The interactive walk-through: the robot, a via point to set, the task."""
+    if participant is None:
+        return _redirect(request, "consent_page")
+    if participant.completed_at is not None:
+        return _redirect(request, "done_page")
+    sliders = SliderRange.of(design)
+    return _render(
+        request,
+        "instructions.html",
+        skill=design.phase(1).skill,
+        v_max=design.v_max,
+        sliders=sliders,
+        points=[SliderPosition.of(1, 0.0, 0.0, sliders)],
+        phase=participant.current_phase,
+        phases_total=design.phases_total,
+        points_per_trial=design.points_per_trial,
+    )
+
+
+@router.get("/study", name="study_page")
+def study_page(
+    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
+) -> Response:
+    """The participant's current trial, with their saved sliders."""
+    if participant is None:
+        return _redirect(request, "consent_page")
+    state = my_state(participant, session, design)
+    if state.completed:
+        return _redirect(request, "done_page")
+    sliders = SliderRange.of(design)
+    starts = [(point.q, point.qd) for point in state.draft or []]
+    if len(starts) != state.points_per_trial:
+        starts = [(0.0, 0.0)] * state.points_per_trial
+    return _render(
+        request,
+        "study.html",
+        trial=state,
+        v_max=design.v_max,
+        sliders=sliders,
+        points=[SliderPosition.of(i, q, qd, sliders) for i, (q, qd) in enumerate(starts, 1)],
+    )
+
+
+@router.get("/done", name="done_page")
+def done_page(
+    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
+) -> Response:
+    """The completion code, or the recruiter's completion link with the code in it."""
+    if participant is None:
+        return _redirect(request, "consent_page")
+    state = my_state(participant, session, design)
+    if not state.completed:
+        return _redirect(request, "study_page")
+    if state.completion_url is not None:
+        return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
+    return _render(
+        request,
+        "done.html",
+        completion_code=state.completion_code,
+        phases_total=state.phases_total,
+    )

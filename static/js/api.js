@@ -5,6 +5,12 @@ export const PARTICIPANTS_URL = "/api/participants";
 export const DRAFT_URL = "/api/participants/me/draft";
 export const DEMONSTRATIONS_URL = "/api/participants/me/demonstrations";
 const EVENTS_URL = "/api/participants/me/events";
+// Smooth on any screen; the server downsamples its 10 kHz rollout to this rate.
+const PLAYBACK_FPS = 60;
+
+export function trajectoryUrl(skill) {
+  return `/api/skills/${encodeURIComponent(skill)}/trajectory?fps=${PLAYBACK_FPS}`;
+}
 
 export class ApiError extends Error {
   // status 0 means the request never got an answer (offline, server restarting).

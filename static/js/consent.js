@@ -27,7 +27,7 @@ form.addEventListener("submit", (event) => {
   button.disabled = true;
   const body = {
     external_id: form.dataset.externalId || null,
-    recruiter: JSON.parse(form.dataset.recruiter),
+    recruiter_params: JSON.parse(form.dataset.recruiter),
     consent: true,
   };
   untilAnswered(() => apiRequest("POST", PARTICIPANTS_URL, body), "Starting the study").then(

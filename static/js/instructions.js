@@ -1,7 +1,7 @@
 // The walk-through: the robot moving, then a via point set by the participant (the step is
 // done when the sliders show what it asks), then the task of each phase.
 
-import { apiRequest, logPageActivity, untilAnswered } from "./api.js";
+import { apiRequest, logPageActivity, trajectoryUrl, untilAnswered } from "./api.js";
 import { TrajectoryPlayer } from "./pendulum.js";
 import { ViaPointControls, drawViaPoints } from "./viapoints.js";
 
@@ -37,7 +37,7 @@ steps.forEach((step, index) => {
 
 const replayButton = root.querySelector("[data-replay]");
 replayButton.disabled = true;
-untilAnswered(() => apiRequest("GET", root.dataset.trajectoryUrl), "Loading the movement").then(
+untilAnswered(() => apiRequest("GET", trajectoryUrl(root.dataset.skill)), "Loading the movement").then(
   (trajectory) => {
     const player = new TrajectoryPlayer(document.getElementById("intro-canvas"), trajectory, {
       vMax,

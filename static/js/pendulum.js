@@ -60,7 +60,13 @@ export function drawScene(geometry) {
   ctx.fillStyle = "#64748b";
   ctx.font = "12px system-ui, sans-serif";
   ctx.textAlign = "center";
-  ctx.fillText("0°", pivotX, pivotY + length + 28);
+  ctx.textBaseline = "middle";
+  ctx.fillText("0°", pivotX, pivotY + length + 26);
+  ctx.fillText("180°", pivotX, pivotY - length - 16);
+  ctx.textAlign = "left";
+  ctx.fillText("90°", pivotX + length + 10, pivotY);
+  ctx.textAlign = "right";
+  ctx.fillText("−90°", pivotX - length - 10, pivotY);
 }
 
 // The rod and the bob at angle q; `label` is written on the bob.

@@ -9,6 +9,7 @@ import {
   logEvent,
   logPageActivity,
   showStatus,
+  trajectoryUrl,
   untilAnswered,
 } from "./api.js";
 import { TrajectoryPlayer } from "./pendulum.js";
@@ -53,7 +54,7 @@ const replayButton = document.getElementById("replay");
 const clock = document.getElementById("target-clock");
 replayButton.disabled = true;
 
-untilAnswered(() => apiRequest("GET", trial.dataset.trajectoryUrl), "Loading the movement").then(
+untilAnswered(() => apiRequest("GET", trajectoryUrl(trial.dataset.skill)), "Loading the movement").then(
   (trajectory) => {
     const player = new TrajectoryPlayer(document.getElementById("target-canvas"), trajectory, {
       vMax,

@@ -1,0 +1,350 @@
+"""One participant of each group takes part in the study in a real browser.
+
+They go through consent, the instructions and all six phases, moving the sliders with the
+keyboard and the mouse, as issue 3 describes. What is checked comes from SPEC section 4
+and the issue: the score button exists only in the target group's P3 and shows
+100 |det Phibar| of the points on the sliders; no other trial mentions a score anywhere
+(page, scripts, data); a reload or a second tab finds the same phase and sliders; a
+submission whose answer is lost is retried safely; and the database holds exactly the
+points on the sliders, in radians. Each page is saved as a screenshot in test-artifacts/.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+import time
+from collections.abc import Callable
+from pathlib import Path
+
+import httpx
+import pytest
+from conftest import LiveServer
+from playwright.sync_api import Page, Route, ViewportSize, expect
+
+from app.teaching import teaching_score
+
+pytestmark = pytest.mark.browser
+
+PHASES = 6
+V_MAX = 5.0
+# Permuted blocks of 4 hold two of each group, so a run of one group is at most 4 long.
+MAX_ENROLMENTS = 5
+LAPTOP: ViewportSize = {"width": 1280, "height": 800}
+PHONE: ViewportSize = {"width": 390, "height": 844}
+SAVE_TIMEOUT_SECONDS = 5.0
+
+# Per phase: (angle of point 1 by keyboard [deg], where to click velocity 1 (fraction of
+# the slider), where to click angle 2, velocity steps of point 2 by keyboard).
+MOVES = {
+    1: (90, 0.85, 0.25, 20),
+    2: (-60, 0.30, 0.70, -15),
+    3: (45, 0.90, 0.20, 40),
+    4: (120, 0.40, 0.60, -30),
+    5: (-90, 0.75, 0.35, 10),
+    6: (30, 0.15, 0.80, -45),
+}
+
+
+def is_guided(group: str, phase: int) -> bool:
+    """SPEC section 4: only the target group, only in P3."""
+    return group == "target" and phase == 3
+
+
+def radians(degrees: float) -> float:
+    # The pages' conversion, so that the stored value can be compared exactly.
+    return degrees / 180 * math.pi
+
+
+def slider_points(page: Page) -> list[tuple[float, float]]:
+    """The via points the sliders show, in the API's units (radians, rad/s)."""
+    return [
+        (radians(float(page.input_value(f"#q-{i}"))), float(page.input_value(f"#qd-{i}")))
+        for i in (1, 2)
+    ]
+
+
+def press(page: Page, selector: str, key: str, times: int) -> None:
+    page.focus(selector)
+    for _ in range(times):
+        page.keyboard.press(key)
+
+
+def click_slider(page: Page, selector: str, fraction: float) -> None:
+    box = page.locator(selector).bounding_box()
+    assert box is not None
+    page.mouse.click(box["x"] + fraction * box["width"], box["y"] + box["height"] / 2)
+
+
+def shoot(page: Page, folder: Path, name: str) -> None:
+    page.screenshot(path=folder / f"{name}.png", full_page=True)
+
+
+def wait_for_saved_draft(
+    server: LiveServer, participant_id: int, points: list[tuple[float, float]]
+) -> None:
+    """Wait until the server holds the sliders' values (they are saved shortly after a move)."""
+    deadline = time.monotonic() + SAVE_TIMEOUT_SECONDS
+    saved = None
+    while time.monotonic() < deadline:
+        rows = server.query("SELECT points FROM draft WHERE participant_id = ?", participant_id)
+        saved = [tuple(point) for point in json.loads(rows[0]["points"])] if rows else None
+        if saved == points:
+            return
+        time.sleep(0.05)
+    pytest.fail(f"the sliders {points} were not saved; the server holds {saved}")
+
+
+# --- consent and instructions ---------------------------------------------------------------
+
+
+def consent(page: Page, server: LiveServer, external_id: str, folder: Path) -> tuple[int, str]:
+    """Give consent (after trying without); the participant's (id, group)."""
+    page.goto(server.url(f"/?PROLIFIC_PID={external_id}&STUDY_ID=browser&SESSION_ID=s1"))
+    expect(page.get_by_role("heading", name="Teach a robot a movement")).to_be_visible()
+    expect(page.get_by_text(external_id)).to_be_visible()
+    shoot(page, folder, "01-consent")
+
+    page.get_by_role("button", name="Start the study").click()
+    expect(page.locator("#consent-error")).to_contain_text("tick the box")
+    shoot(page, folder, "02-consent-refused")
+    assert page.url.startswith(server.url("/?"))
+    assert not server.query("SELECT id FROM participant WHERE external_id = ?", external_id)
+
+    page.get_by_label("I have read the information above").focus()
+    page.keyboard.press("Space")
+    page.keyboard.press("Tab")
+    page.keyboard.press("Enter")
+    page.wait_for_url(server.url("/instructions"))
+    (row,) = server.query(
+        'SELECT id, "group", recruiter_params FROM participant WHERE external_id = ?',
+        external_id,
+    )
+    assert json.loads(row["recruiter_params"]) == {"STUDY_ID": "browser", "SESSION_ID": "s1"}
+    return row["id"], row["group"]
+
+
+def enrol_into(
+    group: str,
+    visitors: Callable[..., Page],
+    server: LiveServer,
+    viewport: ViewportSize,
+    folder: Path,
+) -> tuple[Page, int]:
+    """A new participant of ``group``: new visitors consent until one is assigned to it."""
+    for attempt in range(MAX_ENROLMENTS):
+        page = visitors(viewport)
+        participant_id, assigned = consent(page, server, f"browser-{group}-{attempt}", folder)
+        if assigned == group:
+            return page, participant_id
+        page.context.close()
+    pytest.fail(f"no participant was assigned to {group!r} in {MAX_ENROLMENTS} enrolments")
+
+
+def follow_instructions(page: Page, server: LiveServer, folder: Path) -> None:
+    step = page.locator("[data-step]:not([hidden])")
+    expect(step.get_by_role("heading", name="Meet the robot")).to_be_visible()
+    expect(step.get_by_role("button", name="Replay")).to_be_enabled()
+    shoot(page, folder, "03-instructions-robot")
+    step.get_by_role("button", name="Next").click()
+
+    expect(step.get_by_role("heading", name="What is a via point?")).to_be_visible()
+    next_button = step.get_by_role("button", name="Next")
+    expect(next_button).to_be_disabled()
+    press(page, "#q-1", "ArrowRight", 90)
+    expect(page.locator("#task-angle")).to_have_class("task is-done")
+    expect(next_button).to_be_disabled()
+    click_slider(page, "#qd-1", 0.1)
+    assert float(page.input_value("#qd-1")) <= -2.0
+    expect(next_button).to_be_enabled()
+    shoot(page, folder, "04-instructions-via-point")
+    next_button.click()
+
+    expect(step.get_by_role("heading", name="Your task")).to_be_visible()
+    shoot(page, folder, "05-instructions-task")
+    step.get_by_role("link", name="Start phase 1").click()
+    page.wait_for_url(server.url("/study"))
+
+
+# --- one phase -----------------------------------------------------------------------------
+
+
+def set_sliders(page: Page, phase: int) -> list[tuple[float, float]]:
+    """Move every slider of the phase, by keyboard and by mouse; the points they show."""
+    angle_1, velocity_click_1, angle_click_2, velocity_steps_2 = MOVES[phase]
+    start = float(page.input_value("#q-1"))
+    press(page, "#q-1", "ArrowRight" if angle_1 > start else "ArrowLeft", abs(int(angle_1 - start)))
+    assert float(page.input_value("#q-1")) == angle_1
+    expect(page.locator("#q-1-readout")).to_have_text(f"{angle_1}°")
+    click_slider(page, "#qd-1", velocity_click_1)
+    click_slider(page, "#q-2", angle_click_2)
+    before = float(page.input_value("#qd-2"))
+    press(page, "#qd-2", "ArrowUp" if velocity_steps_2 > 0 else "ArrowDown", abs(velocity_steps_2))
+    assert float(page.input_value("#qd-2")) == pytest.approx(before + velocity_steps_2 / 10)
+    expect(page.locator("#qd-2-readout")).to_have_text(
+        f"{float(page.input_value('#qd-2')):.1f} rad/s"
+    )
+    return slider_points(page)
+
+
+def check_no_score_anywhere(page: Page) -> None:
+    """A trial that is not guided mentions no score: not its page, scripts or data."""
+    expect(page.locator("#check-score")).to_have_count(0)
+    assert "score" not in page.content().lower()
+    # Every script and data file the page loaded, cached ones too (their bodies refetched).
+    loaded = page.evaluate("performance.getEntriesByType('resource').map((entry) => entry.name)")
+    fetched = [url for url in loaded if url.endswith(".js") or "/trajectory" in url]
+    assert any(url.endswith("/trial.js") for url in fetched)
+    for url in fetched:
+        assert "score" not in httpx.get(url).text.lower(), f"{url} mentions the score"
+
+
+def check_the_score(page: Page, folder: Path, name: str) -> None:
+    """The score shown is 100 |det Phibar| of the points on the sliders, each time asked."""
+    button = page.get_by_role("button", name="Check score")
+    for _ in range(2):
+        points = slider_points(page)
+        expected = teaching_score(points, v_max=V_MAX)
+        button.click()
+        # The bar shows the server's answer: wait for it to be this check's.
+        page.wait_for_function(
+            "expected => Math.abs(document.getElementById('score-meter').value - expected) < 1e-9",
+            arg=expected,
+        )
+        expect(page.locator("#score-note")).to_be_hidden()
+        shown = float(page.inner_text("#score-value"))
+        assert shown == pytest.approx(expected, abs=0.05)
+        shoot(page, folder, name)
+        # Moving a slider marks the shown score as out of date until it is checked again.
+        press(page, "#q-2", "ArrowLeft", 25)
+        expect(page.locator("#score-note")).to_be_visible()
+
+
+def check_reload_and_second_tab(
+    page: Page, server: LiveServer, participant_id: int, phase: int, points: list
+) -> None:
+    wait_for_saved_draft(server, participant_id, points)
+    page.reload()
+    expect(page.locator("#phase-label")).to_have_text(f"Phase {phase} of {PHASES}")
+    assert slider_points(page) == points
+    second_tab = page.context.new_page()
+    second_tab.goto(server.url("/"))
+    second_tab.wait_for_url(server.url("/study"))
+    expect(second_tab.locator("#phase-label")).to_have_text(f"Phase {phase} of {PHASES}")
+    assert slider_points(second_tab) == points
+    second_tab.close()
+
+
+def lose_first_answer(route: Route) -> None:
+    """The request reaches the server, but its answer never reaches the page."""
+    route.fetch()
+    route.abort("connectionreset")
+
+
+def submit(page: Page, folder: Path, name: str, *, cancel_first: bool, lose_answer: bool) -> None:
+    submit_button = page.get_by_role("button", name="Submit my via points")
+    dialog = page.locator("#confirm-dialog")
+    if cancel_first:
+        submit_button.click()
+        expect(dialog).to_be_visible()
+        page.keyboard.press("Escape")
+        expect(dialog).to_be_hidden()
+    submit_button.click()
+    expect(dialog).to_be_visible()
+    expect(dialog.locator("li")).to_have_count(2)
+    shoot(page, folder, f"{name}-confirm")
+    if lose_answer:
+        page.route("**/api/participants/me/demonstrations", lose_first_answer, times=1)
+    dialog.get_by_role("button", name="Submit").click()
+    if lose_answer:
+        banner = page.locator("#status")
+        expect(banner).to_be_visible()
+        expect(banner).to_contain_text("could not be reached")
+        shoot(page, folder, f"{name}-network-error")
+        banner.get_by_role("button", name="Try again").click()
+
+
+def teach_phase(
+    page: Page, server: LiveServer, participant_id: int, group: str, phase: int, folder: Path
+) -> list[tuple[float, float]]:
+    """Do one phase; the points submitted."""
+    expect(page.locator("#phase-label")).to_have_text(f"Phase {phase} of {PHASES}")
+    expect(page.get_by_role("button", name="Replay the movement")).to_be_enabled()
+    name = f"{10 + phase}-phase-{phase}"
+    points = set_sliders(page, phase)
+    if phase == 2:
+        check_reload_and_second_tab(page, server, participant_id, phase, points)
+    if is_guided(group, phase):
+        check_the_score(page, folder, f"{name}-score")
+        points = slider_points(page)
+    else:
+        check_no_score_anywhere(page)
+    shoot(page, folder, name)
+    submit(page, folder, name, cancel_first=phase == 1, lose_answer=phase == 4)
+    return points
+
+
+# --- the whole study -----------------------------------------------------------------------
+
+
+@pytest.mark.parametrize(("group", "viewport"), [("target", LAPTOP), ("control", PHONE)])
+def test_a_participant_takes_part_from_consent_to_completion(
+    group: str,
+    viewport: ViewportSize,
+    live_server: LiveServer,
+    visitors: Callable[..., Page],
+    artifacts_dir: Path,
+) -> None:
+    folder = artifacts_dir / f"participant-{group}"
+    folder.mkdir(exist_ok=True)
+    page, participant_id = enrol_into(group, visitors, live_server, viewport, folder)
+    follow_instructions(page, live_server, folder)
+
+    submitted: dict[int, list[tuple[float, float]]] = {}
+    for phase in range(1, PHASES + 1):
+        page.wait_for_url(live_server.url("/study"))
+        submitted[phase] = teach_phase(page, live_server, participant_id, group, phase, folder)
+
+    page.wait_for_url(live_server.url("/done"))
+    code = page.inner_text("#completion-code")
+    shoot(page, folder, "20-done")
+
+    (participant,) = live_server.query(
+        "SELECT completed_at, completion_code FROM participant WHERE id = ?", participant_id
+    )
+    assert participant["completed_at"] is not None
+    assert participant["completion_code"] == code
+    rows = live_server.query(
+        "SELECT phase, guided, points, seconds_from_first_move FROM submission "
+        "WHERE participant_id = ? ORDER BY phase",
+        participant_id,
+    )
+    assert [row["phase"] for row in rows] == list(range(1, PHASES + 1))
+    for row in rows:
+        assert bool(row["guided"]) == is_guided(group, row["phase"])
+        assert [tuple(point) for point in json.loads(row["points"])] == submitted[row["phase"]]
+        assert row["seconds_from_first_move"] is not None
+    kinds = {
+        (row["kind"], row["phase"])
+        for row in live_server.query(
+            "SELECT kind, phase FROM event WHERE participant_id = ?", participant_id
+        )
+    }
+    for phase in range(1, PHASES + 1):
+        assert {("page_view", phase), ("trial_shown", phase), ("slider_move", phase)} <= kinds
+    assert (("score_check", 3) in kinds) == (group == "target")
+
+    # Coming back with the cookie leads to where the participant is: the end.
+    page.goto(live_server.url("/"))
+    page.wait_for_url(live_server.url("/done"))
+    page.goto(live_server.url("/study"))
+    page.wait_for_url(live_server.url("/done"))
+
+
+def test_pages_without_a_participant_lead_to_the_consent_page(
+    live_server: LiveServer, page: Page
+) -> None:
+    for path in ("/instructions", "/study", "/done"):
+        page.goto(live_server.url(path))
+        page.wait_for_url(live_server.url("/"))
+        expect(page.get_by_role("button", name="Start the study")).to_be_visible()
