@@ -2,9 +2,10 @@
 
 SQLite is the default: a single file in WAL mode (readers never wait for the writer) with
 foreign keys enforced and a busy timeout. Every SQLite transaction begins with
-``BEGIN IMMEDIATE``: it takes the write lock at once, so two processes that read and then
-write (an assignment, a submission, an event appended to the hash chain) queue on the busy
-timeout instead of failing with "database is locked" when a read lock cannot be upgraded.
+``BEGIN IMMEDIATE`` (except on :func:`reading` engines): it takes the write lock at once,
+so two processes that read and then write (an assignment, a submission, an event appended
+to the hash chain) queue on the busy timeout instead of failing with "database is locked"
+when a read lock cannot be upgraded.
 ``TEACHLAB_DATABASE_URL=postgresql+psycopg://...`` runs the same code on PostgreSQL, where
 the services serialise those writes with an advisory lock (:func:`lock_for_update`).
 """
@@ -84,6 +85,18 @@ def _configure_sqlite(engine: Engine) -> None:
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
         connection.exec_driver_sql("BEGIN IMMEDIATE")
+
+
+_SQLITE_BEGIN_OPTION = "teachlab_sqlite_begin"
+
+
+def reading(engine: Engine) -> Engine:
+    """``engine`` for work that only reads (an export, a dashboard, a check).
+
+    On SQLite its transactions begin DEFERRED: they read a snapshot and never hold the
+    write lock, so a long export does not make participants wait.
+    """
+    return engine.execution_options(**{_SQLITE_BEGIN_OPTION: "DEFERRED"})
 
 
 def create_db_engine(url: str) -> Engine:

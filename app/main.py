@@ -20,7 +20,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
-from app.routes import admin, api, pages
+from app.routes import admin, api, health, pages
 from app.services.admin_auth import install_log_redaction
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
 
@@ -53,7 +53,7 @@ class BodySizeLimit:
             message = await receive()
             if message["type"] != "http.request":
                 # The client went away: let the app see the disconnect.
-                await self.app(scope, _replay([message]), send)
+                await self.app(scope, _replay([message], receive), send)
                 return
             chunk = message.get("body", b"")
             size += len(chunk)
@@ -63,7 +63,7 @@ class BodySizeLimit:
             chunks.append(chunk)
             more = message.get("more_body", False)
         body = {"type": "http.request", "body": b"".join(chunks), "more_body": False}
-        await self.app(scope, _replay([body]), send)
+        await self.app(scope, _replay([body], receive), send)
 
     async def _refuse(self, send: Send) -> None:
         content = json.dumps(
@@ -82,13 +82,15 @@ class BodySizeLimit:
         await send({"type": "http.response.body", "body": content})
 
 
-def _replay(messages: list[Message]) -> Receive:
+def _replay(messages: list[Message], then: Receive) -> Receive:
+    """Give ``messages`` first, then the client's own (a response that streams, such as a
+    static file, waits on it for a disconnect: answering one at once would cut it short)."""
     pending = list(messages)
 
     async def receive() -> Message:
         if pending:
             return pending.pop(0)
-        return {"type": "http.disconnect"}
+        return await then()
 
     return receive
 
@@ -146,5 +148,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(api.router)
     app.include_router(pages.router)
     app.include_router(admin.router)
+    app.include_router(health.router)
     app.mount("/static", StaticFiles(directory=STATIC_DIR, check_dir=False), name="static")
     return app

@@ -1,0 +1,110 @@
+"""A fresh database per test, the app wired to it, and a client that acts as participants.
+
+The database tests run on a temporary SQLite file and, when ``TEACHLAB_TEST_POSTGRES_URL``
+names a PostgreSQL server (scripts/test starts a throw-away one), on a fresh PostgreSQL
+database too.
+"""
+
+from __future__ import annotations
+
+import os
+import uuid
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from sqlalchemy import Engine, create_engine, text
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session, sessionmaker
+from study_client import BASE_URL, Enrolled, enrol_in_group
+
+import app.models  # noqa: F401 (registers the tables)
+from app.config import Settings
+from app.db import Base, create_db_engine, get_session, reading
+from app.main import create_app
+
+POSTGRES_URL = os.environ.get("TEACHLAB_TEST_POSTGRES_URL")
+BACKENDS = ["sqlite", "postgresql"] if POSTGRES_URL else ["sqlite"]
+
+
+@pytest.fixture(params=BACKENDS)
+def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
+    """An empty database of each backend, dropped after the test."""
+    if request.param == "sqlite":
+        yield f"sqlite:///{tmp_path / 'study.db'}"
+        return
+    assert POSTGRES_URL is not None
+    name = f"teachlab_test_{uuid.uuid4().hex[:12]}"
+    server = create_engine(POSTGRES_URL, isolation_level="AUTOCOMMIT")
+    with server.connect() as connection:
+        connection.execute(text(f'CREATE DATABASE "{name}"'))
+    try:
+        yield make_url(POSTGRES_URL).set(database=name).render_as_string(hide_password=False)
+    finally:
+        with server.connect() as connection:
+            connection.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        server.dispose()
+
+
+@pytest.fixture
+def engine(database_url: str) -> Iterator[Engine]:
+    """The study's tables on the fresh database (the migration test checks they agree)."""
+    engine = create_db_engine(database_url)
+    Base.metadata.create_all(engine)
+    yield engine
+    engine.dispose()
+
+
+@pytest.fixture
+def db(engine: Engine) -> sessionmaker[Session]:
+    """Opens sessions for looking at (or tampering with) what the server stored.
+
+    Each ``with db() as session:`` is a new transaction, so it sees the latest rows; it
+    reads without taking SQLite's write lock, so the app is never kept waiting.
+    """
+    return sessionmaker(reading(engine), expire_on_commit=False)
+
+
+@pytest.fixture
+def settings(database_url: str) -> Settings:
+    return Settings(database_url=database_url, admin_token="test-admin-token-0123456789abcdef")
+
+
+def app_on(settings: Settings, engine: Engine) -> FastAPI:
+    """A new app (as after a server restart) whose requests use ``engine``."""
+    application = create_app(settings)
+
+    def session_on_engine() -> Iterator[Session]:
+        with Session(engine, expire_on_commit=False) as request_session:
+            yield request_session
+
+    application.dependency_overrides[get_session] = session_on_engine
+    return application
+
+
+@pytest.fixture
+def web_app(settings: Settings, engine: Engine) -> Iterator[FastAPI]:
+    application = app_on(settings, engine)
+    yield application
+    application.state.engine.dispose()
+
+
+@pytest.fixture
+def client(web_app: FastAPI) -> Iterator[TestClient]:
+    """An httpx client on the app; it keeps cookies like a browser."""
+    with TestClient(web_app, base_url=BASE_URL) as test_client:
+        yield test_client
+
+
+@pytest.fixture
+def participant(client: TestClient, db: sessionmaker[Session]) -> Enrolled:
+    """A consenting participant of the control group (never guided in the paper's study)."""
+    return enrol_in_group(client, db, "control")
+
+
+@pytest.fixture
+def target_participant(client: TestClient, db: sessionmaker[Session]) -> Enrolled:
+    """A consenting participant of the target group (guided in P3)."""
+    return enrol_in_group(client, db, "target")

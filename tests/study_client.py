@@ -1,0 +1,77 @@
+"""Acting as participants through the API, and via points written from SPEC section 2.
+
+The index here is computed from the formula, not by app.teaching, so the tests check the
+server against the specification rather than against itself.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+from fastapi.testclient import TestClient
+from sqlalchemy.orm import Session, sessionmaker
+
+from app.models import Participant
+from app.services.participants import hash_token
+
+BASE_URL = "http://testserver"
+V_MAX = 5.0
+# (pi/2, V) and (-pi/2, V): the box's maximum, |det Phibar| = 1 (SPEC section 2).
+BEST = [{"q": math.pi / 2, "qd": V_MAX}, {"q": -math.pi / 2, "qd": V_MAX}]
+ORDINARY = [{"q": 1.2, "qd": -0.5}, {"q": -0.3, "qd": 2.5}]
+
+
+def spec_score(points: list[dict[str, float]], v_max: float = V_MAX) -> float:
+    """100 |det Phibar| with phibar(x) = (sin q, qd / V) / sqrt(2), for two points."""
+    (a, b), (c, d) = (
+        (math.sin(p["q"]) / math.sqrt(2), p["qd"] / v_max / math.sqrt(2)) for p in points
+    )
+    return 100 * abs(a * d - b * c)
+
+
+@dataclass(frozen=True)
+class Enrolled:
+    """A consenting participant, as their browser would hold them."""
+
+    token: str
+    participant_id: int
+    group: str
+
+    @property
+    def headers(self) -> dict[str, str]:
+        return {"Authorization": f"Bearer {self.token}"}
+
+
+def enrol(
+    client: TestClient, db: sessionmaker[Session], external_id: str | None = None
+) -> Enrolled:
+    """Enrol one participant through the API, without keeping their cookie in ``client``."""
+    response = client.post("/api/participants", json={"external_id": external_id, "consent": True})
+    assert response.status_code == 201, response.text
+    client.cookies.clear()
+    token = response.json()["token"]
+    with db() as session:
+        participant = session.query(Participant).filter_by(token_hash=hash_token(token)).one()
+    return Enrolled(token=token, participant_id=participant.id, group=participant.group)
+
+
+def enrol_in_group(client: TestClient, db: sessionmaker[Session], group: str) -> Enrolled:
+    """Enrol participants until one lands in ``group`` (one block always holds every group)."""
+    for _ in range(client.app.state.design.block_size):  # type: ignore[attr-defined]
+        enrolled = enrol(client, db)
+        if enrolled.group == group:
+            return enrolled
+    raise AssertionError(f"no participant assigned to {group!r} within one block")
+
+
+def submit(
+    client: TestClient, enrolled: Enrolled, phase: int, points: list[dict[str, float]]
+) -> dict:
+    response = client.post(
+        "/api/participants/me/demonstrations",
+        json={"phase": phase, "points": points},
+        headers=enrolled.headers,
+    )
+    assert response.status_code == 201, response.text
+    return response.json()
