@@ -1,0 +1,706 @@
+"""The study's data as files: CSV and JSON per table, and a zip bundle with a codebook.
+
+Four tables: ``participants``, ``submissions`` (one row per participant and phase),
+``events`` (the append-only log) and ``summary`` (one wide row per participant with every
+phase's |det Phibar|, E_RMSE and diverged flag). Every export streams: rows are selected
+as plain column tuples with ``yield_per`` (a server-side cursor on PostgreSQL; SQLite reads
+its cursor lazily) and written out in batches, so memory does not grow with the study.
+
+An export reads one consistent snapshot (:func:`read_snapshot`) without taking the write
+lock, so participants keep submitting while a large study is exported. The routes wrap
+:func:`iter_csv`, :func:`iter_json` and :func:`iter_zip` in a ``StreamingResponse``;
+``teachlab export`` writes the same bytes to files with :func:`write_export`.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import json
+import math
+import zipfile
+from collections.abc import Callable, Iterable, Iterator
+from contextlib import contextmanager
+from dataclasses import dataclass
+from datetime import datetime
+from itertools import groupby
+from pathlib import Path
+from typing import Any
+
+from sqlalchemy import Engine, select
+from sqlalchemy.orm import Session
+
+from app.db import reading, utcnow
+from app.design import StudyDesign
+from app.models import Event, Participant, Submission
+from app.services.dashboard import inactivity_cutoff, participant_status
+from app.teaching import PendulumFeatures, get_skill
+
+#: Rows fetched from the database per round trip.
+FETCH_ROWS = 1000
+#: Rows encoded per chunk handed to the client.
+CHUNK_ROWS = 500
+
+MEDIA_TYPES = {
+    "csv": "text/csv; charset=utf-8",
+    "json": "application/json",
+    "zip": "application/zip",
+}
+
+
+class UnknownTable(ValueError):
+    """A table name that is not one of :data:`TABLES`."""
+
+
+@dataclass(frozen=True)
+class Column:
+    """One exported column, as the codebook explains it."""
+
+    name: str
+    type: str
+    unit: str
+    meaning: str
+
+
+Row = dict[str, Any]
+
+
+# --- columns ------------------------------------------------------------------------------
+
+_TIMESTAMP = "timestamp"
+_UTC = "UTC, ISO 8601"
+
+
+def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
+    return (
+        Column("participant_id", "integer", "", "The participant's number in this database."),
+        Column(
+            "external_id", "text", "", "The recruiter's participant id (e.g. PROLIFIC_PID), if any."
+        ),
+        Column(
+            "recruiter_params",
+            "JSON object",
+            "",
+            "The recruiter's other query parameters on the study link (e.g. STUDY_ID).",
+        ),
+        Column("group", "text", "", f"Assigned group, one of {', '.join(design.groups)}."),
+        Column(
+            "noise_seed",
+            "integer",
+            "",
+            "Seed of the participant's own noise generator; phase k draws from "
+            "numpy.random.default_rng([noise_seed, k]).",
+        ),
+        Column("current_phase", "integer", "", "The phase the participant is on (or last did)."),
+        Column(
+            "status",
+            "text",
+            "",
+            "completed, active, or dropped_out (unfinished and not seen for "
+            f"{design.inactivity_timeout_minutes:g} minutes) at the time of the export.",
+        ),
+        Column("assigned_at", _TIMESTAMP, _UTC, "When the group was assigned."),
+        Column("created_at", _TIMESTAMP, _UTC, "When the participant record was created."),
+        Column("consented_at", _TIMESTAMP, _UTC, "When the participant gave consent."),
+        Column("last_seen_at", _TIMESTAMP, _UTC, "The participant's last request."),
+        Column(
+            "completed_at", _TIMESTAMP, _UTC, "When the last phase was submitted; empty if not."
+        ),
+        Column("completion_code", "text", "", "The code shown at the end (e.g. for Prolific)."),
+    )
+
+
+def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
+    n = design.points_per_trial
+    s = PendulumFeatures().n_features
+    points = [
+        column
+        for i in range(1, n + 1)
+        for column in (
+            Column(f"q_{i}", "number", "rad", f"Angle of via point {i}, from the hanging rest."),
+            Column(f"qd_{i}", "number", "rad/s", f"Angular velocity of via point {i}."),
+        )
+    ]
+    noise = [
+        Column(
+            f"noise_{i}",
+            "number",
+            "N m",
+            f"The noise eps_{i} ~ N(0, sigma) added to the teacher's action at point {i}.",
+        )
+        for i in range(1, n + 1)
+    ]
+    features = ("sin q", "qd")
+    phi = [
+        Column(
+            f"{name}_{r}_{i}",
+            "number",
+            unit,
+            f"{label} row {r} ({features[r - 1]}{scale}) of point {i}.",
+        )
+        for name, unit, label, scale in (
+            ("phi", "1 | rad/s", "Phi, raw feature", ""),
+            ("phibar", "", "Phibar, normalised feature", f" / {design.v_max:g}, over sqrt 2"),
+        )
+        for r in range(1, s + 1)
+        for i in range(1, n + 1)
+    ]
+    return (
+        Column("participant_id", "integer", "", "The participant (see participants)."),
+        Column("group", "text", "", "The participant's group."),
+        Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        Column("skill", "text", "", "The skill taught in the phase."),
+        Column("guided", "boolean", "", "Whether the participant could ask for the score."),
+        *points,
+        Column(
+            "abs_det_phibar",
+            "number",
+            "dimensionless, [0, 1]",
+            "|det Phibar| of the via points (sqrt(det((s/N) Phibar Phibar^T)) when N != s).",
+        ),
+        Column("score", "number", "dimensionless, [0, 100]", "The index 100 |det Phibar|."),
+        *noise,
+        Column("theta_k", "number", "1/s^2", "Learnt stiffness k of theta~ = (k, d)."),
+        Column("theta_d", "number", "1/s", "Learnt damping d of theta~ = (k, d)."),
+        Column(
+            "e_rmse",
+            "number",
+            "state units (rad, rad/s)",
+            "E_RMSE: mean over the 3 s rollout's steps of the Euclidean distance between the "
+            "target and the learnt state (eq. rmse).",
+        ),
+        Column("e_l2", "number", "as theta", "E_l2 = ||theta~ - theta*|| (eq. l2norm)."),
+        Column(
+            "diverged",
+            "boolean",
+            "",
+            "The learnt rollout left |q|, |qd| <= 1e6 and was held there; E_RMSE counts that.",
+        ),
+        Column(
+            "seconds_from_display",
+            "number",
+            "s",
+            "From the trial being shown to the submission; empty if the page never said.",
+        ),
+        Column(
+            "seconds_from_first_move",
+            "number",
+            "s",
+            "From the first slider move to the submission; empty if no slider moved.",
+        ),
+        Column("shown_at", _TIMESTAMP, _UTC, "When the trial was first shown."),
+        Column("submitted_at", _TIMESTAMP, _UTC, "When the submission was stored."),
+        Column("first_move_at", _TIMESTAMP, _UTC, "The first slider move of the phase."),
+        Column("sigma", "number", "N m", "The noise standard deviation of the submission."),
+        Column("v_max", "number", "rad/s", "The velocity bound V of the box and of Phibar."),
+        Column("lam", "number", "", "The ridge parameter lambda of the learner."),
+        *phi,
+    )
+
+
+def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
+    return (
+        Column("event_id", "integer", "", "Position in the append-only log."),
+        Column("participant_id", "integer", "", "The participant, if the event has one."),
+        Column(
+            "kind",
+            "text",
+            "",
+            "consent, page_view, focus, blur, trial_shown, slider_move, score_check "
+            "(payload: points and score), submission, completed, ...",
+        ),
+        Column("phase", "integer", "", "The phase the event belongs to, if any."),
+        Column("payload", "JSON object", "", "The event's details."),
+        Column("created_at", _TIMESTAMP, _UTC, "When the event was logged."),
+        Column("prev_hash", "text", "SHA-256 hex", "The hash of the previous event."),
+        Column(
+            "hash",
+            "text",
+            "SHA-256 hex",
+            "sha256(prev_hash + canonical JSON of participant_id, kind, phase, payload, "
+            "created_at): an edited or deleted row breaks the chain.",
+        ),
+    )
+
+
+def _summary_columns(design: StudyDesign) -> tuple[Column, ...]:
+    per_phase = []
+    for number, phase in enumerate(design.phases, start=1):
+        guided = f", guided for {', '.join(phase.guided_groups)}" if phase.guided_groups else ""
+        what = f"phase {number} ({phase.skill}{guided})"
+        per_phase += [
+            Column(f"p{number}_abs_det_phibar", "number", "[0, 1]", f"|det Phibar| in {what}."),
+            Column(f"p{number}_e_rmse", "number", "state units", f"E_RMSE in {what}."),
+            Column(
+                f"p{number}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."
+            ),
+        ]
+    return (
+        Column("participant_id", "integer", "", "The participant (see participants)."),
+        Column("group", "text", "", "The participant's group."),
+        Column("completed_at", _TIMESTAMP, _UTC, "When the last phase was submitted."),
+        Column("phases_submitted", "integer", "", "How many phases the participant submitted."),
+        *per_phase,
+    )
+
+
+# --- rows ---------------------------------------------------------------------------------
+
+
+def _participant_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    cutoff = inactivity_cutoff(design, utcnow())
+    rows = session.execute(
+        select(
+            Participant.id,
+            Participant.external_id,
+            Participant.recruiter_params,
+            Participant.group,
+            Participant.noise_seed,
+            Participant.current_phase,
+            Participant.assigned_at,
+            Participant.created_at,
+            Participant.consented_at,
+            Participant.last_seen_at,
+            Participant.completed_at,
+            Participant.completion_code,
+        )
+        .order_by(Participant.id)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    for row in rows:
+        yield {
+            "participant_id": row.id,
+            "external_id": row.external_id,
+            "recruiter_params": row.recruiter_params,
+            "group": row.group,
+            "noise_seed": row.noise_seed,
+            "current_phase": row.current_phase,
+            "status": participant_status(row.completed_at, row.last_seen_at, cutoff),
+            "assigned_at": row.assigned_at,
+            "created_at": row.created_at,
+            "consented_at": row.consented_at,
+            "last_seen_at": row.last_seen_at,
+            "completed_at": row.completed_at,
+            "completion_code": row.completion_code,
+        }
+
+
+def _indexed(prefix: str, values: list[Any], n: int, what: str) -> Row:
+    if len(values) > n:
+        raise ValueError(f"{what} has {len(values)} values, but the study exports {n}")
+    return {f"{prefix}_{i}": values[i - 1] if i <= len(values) else None for i in range(1, n + 1)}
+
+
+def _matrix(prefix: str, matrix: list[list[float]], rows: int, n: int, what: str) -> Row:
+    out: Row = {}
+    for r in range(1, rows + 1):
+        values = matrix[r - 1] if r <= len(matrix) else []
+        out |= _indexed(f"{prefix}_{r}", values, n, what)
+    return out
+
+
+def _points(points: list[list[float]], n: int, what: str) -> Row:
+    if len(points) > n:
+        raise ValueError(f"{what} has {len(points)} points, but the study exports {n}")
+    row: Row = {}
+    for i in range(1, n + 1):
+        q, qd = points[i - 1] if i <= len(points) else (None, None)
+        row[f"q_{i}"] = q
+        row[f"qd_{i}"] = qd
+    return row
+
+
+def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    n = design.points_per_trial
+    s = PendulumFeatures().n_features
+    rows = session.execute(
+        select(*Submission.__table__.columns, Participant.group)
+        .join(Participant, Submission.participant_id == Participant.id)
+        .order_by(Submission.participant_id, Submission.phase)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    for row in rows:
+        what = f"submission of participant {row.participant_id}, phase {row.phase}"
+        yield {
+            "participant_id": row.participant_id,
+            "group": row.group,
+            "phase": row.phase,
+            "skill": row.skill,
+            "guided": row.guided,
+            **_points(row.points, n, what),
+            "abs_det_phibar": row.abs_det_phibar,
+            "score": row.score,
+            **_indexed("noise", row.noise, n, what),
+            "theta_k": row.theta_k,
+            "theta_d": row.theta_d,
+            "e_rmse": row.e_rmse,
+            "e_l2": row.e_l2,
+            "diverged": row.diverged,
+            "seconds_from_display": row.seconds_from_display,
+            "seconds_from_first_move": row.seconds_from_first_move,
+            "shown_at": row.shown_at,
+            "submitted_at": row.submitted_at,
+            "first_move_at": row.first_move_at,
+            "sigma": row.sigma,
+            "v_max": row.v_max,
+            "lam": row.lam,
+            **_matrix("phi", row.phi, s, n, what),
+            **_matrix("phibar", row.phibar, s, n, what),
+        }
+
+
+def _event_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    rows = session.execute(
+        select(
+            Event.id,
+            Event.participant_id,
+            Event.kind,
+            Event.phase,
+            Event.payload,
+            Event.created_at,
+            Event.prev_hash,
+            Event.hash,
+        )
+        .order_by(Event.id)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    for row in rows:
+        yield {
+            "event_id": row.id,
+            "participant_id": row.participant_id,
+            "kind": row.kind,
+            "phase": row.phase,
+            "payload": row.payload,
+            "created_at": row.created_at,
+            "prev_hash": row.prev_hash,
+            "hash": row.hash,
+        }
+
+
+def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    rows = session.execute(
+        select(
+            Participant.id,
+            Participant.group,
+            Participant.completed_at,
+            Submission.phase,
+            Submission.abs_det_phibar,
+            Submission.e_rmse,
+            Submission.diverged,
+        )
+        .outerjoin(Submission, Submission.participant_id == Participant.id)
+        .order_by(Participant.id, Submission.phase)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    phases = range(1, design.phases_total + 1)
+    for participant_id, group in groupby(rows, key=lambda row: row.id):
+        submitted = list(group)
+        first = submitted[0]
+        by_phase = {row.phase: row for row in submitted if row.phase is not None}
+        row: Row = {
+            "participant_id": participant_id,
+            "group": first.group,
+            "completed_at": first.completed_at,
+            "phases_submitted": len(by_phase),
+        }
+        for number in phases:
+            cell = by_phase.get(number)
+            row[f"p{number}_abs_det_phibar"] = None if cell is None else cell.abs_det_phibar
+            row[f"p{number}_e_rmse"] = None if cell is None else cell.e_rmse
+            row[f"p{number}_diverged"] = None if cell is None else cell.diverged
+        yield row
+
+
+@dataclass(frozen=True)
+class _Table:
+    columns: Callable[[StudyDesign], tuple[Column, ...]]
+    rows: Callable[[Session, StudyDesign], Iterator[Row]]
+    description: str
+
+
+_TABLES: dict[str, _Table] = {
+    "participants": _Table(_participant_columns, _participant_rows, "One row per participant."),
+    "submissions": _Table(
+        _submission_columns,
+        _submission_rows,
+        "One row per participant and phase: the via points and what they taught the learner.",
+    ),
+    "events": _Table(
+        _event_columns,
+        _event_rows,
+        "The append-only, hash-chained event log: every score check, page view, focus "
+        "change, slider move and submission.",
+    ),
+    "summary": _Table(
+        _summary_columns,
+        _summary_rows,
+        "One wide row per participant with every phase's |det Phibar|, E_RMSE and diverged "
+        "flag (empty for a phase not submitted), the shape statistics programs want.",
+    ),
+}
+
+#: The exported tables, in the order of the bundle.
+TABLES: tuple[str, ...] = tuple(_TABLES)
+
+
+def _table(name: str) -> _Table:
+    try:
+        return _TABLES[name]
+    except KeyError:
+        raise UnknownTable(f"unknown table {name!r}; the tables are {', '.join(TABLES)}") from None
+
+
+def table_columns(table: str, design: StudyDesign) -> tuple[Column, ...]:
+    """The columns of ``table`` for a study, in file order (UnknownTable for a bad name)."""
+    return _table(table).columns(design)
+
+
+def iter_rows(session: Session, table: str, design: StudyDesign) -> Iterator[Row]:
+    """The rows of ``table`` as dicts of Python values (datetimes aware UTC, JSON as dicts)."""
+    return _table(table).rows(session, design)
+
+
+# --- encodings ----------------------------------------------------------------------------
+
+
+def _csv_cell(value: Any) -> str:
+    if value is None:
+        return ""
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, float):
+        return repr(_finite(value))
+    if isinstance(value, datetime):
+        return value.isoformat()
+    if isinstance(value, dict | list):
+        return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
+    return str(value)
+
+
+def _finite(value: float) -> float:
+    if not math.isfinite(value):
+        raise ValueError(f"refusing to export the non-finite number {value}")
+    return value
+
+
+def _json_value(value: Any) -> Any:
+    return value.isoformat() if isinstance(value, datetime) else value
+
+
+def encode_csv(columns: Iterable[str], rows: Iterable[Row]) -> Iterator[str]:
+    """CSV text in chunks: a header line, then the rows (empty cell = no value)."""
+    names = list(columns)
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(names)
+    for count, row in enumerate(rows, start=1):
+        writer.writerow([_csv_cell(row[name]) for name in names])
+        if count % CHUNK_ROWS == 0:
+            yield buffer.getvalue()
+            buffer.seek(0)
+            buffer.truncate()
+    yield buffer.getvalue()
+
+
+def encode_json(columns: Iterable[str], rows: Iterable[Row]) -> Iterator[str]:
+    """A JSON array of objects in chunks, one object per row with the columns as keys."""
+    names = list(columns)
+    parts = ["["]
+    for count, row in enumerate(rows):
+        item = json.dumps({name: _json_value(row[name]) for name in names}, allow_nan=False)
+        parts.append(("\n" if count == 0 else ",\n") + item)
+        if len(parts) >= CHUNK_ROWS:
+            yield "".join(parts)
+            parts = []
+    parts.append("\n]\n")
+    yield "".join(parts)
+
+
+_ENCODERS = {"csv": encode_csv, "json": encode_json}
+
+
+# --- snapshots and streams ----------------------------------------------------------------
+
+
+@contextmanager
+def read_snapshot(engine: Engine) -> Iterator[Session]:
+    """A session that reads one consistent snapshot of the database and holds no write lock.
+
+    SQLite begins it deferred (:func:`app.db.reading`); PostgreSQL runs it REPEATABLE READ,
+    read only, so every table of a bundle comes from the same moment.
+    """
+    with reading(engine).connect() as connection:
+        if connection.dialect.name == "postgresql":
+            connection.execution_options(
+                isolation_level="REPEATABLE READ", postgresql_readonly=True
+            )
+        with Session(bind=connection) as session:
+            yield session
+
+
+def iter_table(engine: Engine, table: str, file_format: str, design: StudyDesign) -> Iterator[str]:
+    """Stream ``table`` as ``"csv"`` or ``"json"`` text chunks from one snapshot.
+
+    The table name and format are checked at once (UnknownTable, ValueError), before the
+    first chunk is asked for, so a route can answer 404 instead of failing mid-stream.
+    """
+    spec = _table(table)
+    encoder = _ENCODERS.get(file_format)
+    if encoder is None:
+        raise ValueError(f"unknown format {file_format!r}; the formats are csv, json")
+    names = [column.name for column in spec.columns(design)]
+
+    def chunks() -> Iterator[str]:
+        with read_snapshot(engine) as session:
+            yield from encoder(names, spec.rows(session, design))
+
+    return chunks()
+
+
+def iter_csv(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
+    """:func:`iter_table` as CSV."""
+    return iter_table(engine, table, "csv", design)
+
+
+def iter_json(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
+    """:func:`iter_table` as JSON."""
+    return iter_table(engine, table, "json", design)
+
+
+class _ZipSink:
+    """A write-only file that hands out what was written since it was last drained."""
+
+    def __init__(self) -> None:
+        self._chunks: list[bytes] = []
+
+    def write(self, data: bytes) -> int:
+        self._chunks.append(bytes(data))
+        return len(data)
+
+    def flush(self) -> None:
+        """Nothing is buffered here; zipfile calls it."""
+
+    def drain(self) -> bytes:
+        data = b"".join(self._chunks)
+        self._chunks.clear()
+        return data
+
+
+def _counting(rows: Iterator[Row], counts: dict[str, int], table: str) -> Iterator[Row]:
+    counts[table] = 0
+    for row in rows:
+        counts[table] += 1
+        yield row
+
+
+def iter_zip(engine: Engine, design: StudyDesign) -> Iterator[bytes]:
+    """Stream a zip of every table as CSV and JSON, and ``codebook.md``, from one snapshot.
+
+    The zip is written to a non-seekable sink (sizes follow each member in a data
+    descriptor), so it is never held whole in memory. The codebook comes last, with the
+    row count of every table.
+    """
+    sink = _ZipSink()
+    counts: dict[str, int] = {}
+    with (
+        read_snapshot(engine) as session,
+        zipfile.ZipFile(sink, "w", compression=zipfile.ZIP_DEFLATED) as bundle,
+    ):
+        for table in TABLES:
+            spec = _TABLES[table]
+            names = [column.name for column in spec.columns(design)]
+            for file_format, encoder in _ENCODERS.items():
+                rows = _counting(spec.rows(session, design), counts, table)
+                with bundle.open(f"{table}.{file_format}", "w") as member:
+                    for chunk in encoder(names, rows):
+                        member.write(chunk.encode("utf-8"))
+                        yield sink.drain()
+        bundle.writestr("codebook.md", codebook_markdown(design, counts))
+    yield sink.drain()
+
+
+def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Path]:
+    """Write every table as CSV and JSON, ``codebook.md`` and ``export.zip`` into ``out_dir``.
+
+    The files are what the routes serve, read from one snapshot and streamed to disk; the
+    zip bundles the files just written. Returns the written paths.
+    """
+    out_dir.mkdir(parents=True, exist_ok=True)
+    written: list[Path] = []
+    counts: dict[str, int] = {}
+    with read_snapshot(engine) as session:
+        for table in TABLES:
+            spec = _TABLES[table]
+            names = [column.name for column in spec.columns(design)]
+            for file_format, encoder in _ENCODERS.items():
+                path = out_dir / f"{table}.{file_format}"
+                rows = _counting(spec.rows(session, design), counts, table)
+                with path.open("w", encoding="utf-8", newline="") as stream:
+                    stream.writelines(encoder(names, rows))
+                written.append(path)
+    codebook = out_dir / "codebook.md"
+    codebook.write_text(codebook_markdown(design, counts), encoding="utf-8")
+    written.append(codebook)
+    bundle = out_dir / "export.zip"
+    with zipfile.ZipFile(bundle, "w", compression=zipfile.ZIP_DEFLATED) as archive:
+        for path in written:
+            archive.write(path, arcname=path.name)
+    return [*written, bundle]
+
+
+# --- codebook -----------------------------------------------------------------------------
+
+
+def _design_section(design: StudyDesign) -> list[str]:
+    lines = [
+        "## The study's configuration",
+        "",
+        f"- Groups: {', '.join(design.groups)}, balanced by permuted blocks of "
+        f"{design.block_size}.",
+        f"- Via points per trial: N = {design.points_per_trial}, in the box q in [-pi, pi] rad, "
+        f"qd in [-{design.v_max:g}, {design.v_max:g}] rad/s (V = {design.v_max:g}).",
+        f"- Noise of the teacher's actions: eps ~ Normal(0, sigma = {design.sigma:g}).",
+        f"- Inactivity timeout: {design.inactivity_timeout_minutes:g} minutes.",
+        f"- Completion link: {design.completion_url or 'none'}.",
+        "- Learner: ridge regression theta~ = (Phi Phi^T + lambda I)^-1 Phi u on the features "
+        "phi(x) = (sin q, qd); rollouts of 3 s from (pi/2, 0) at 10 kHz (RK4).",
+        "",
+        "| skill | theta* = (k, d) | description |",
+        "| --- | --- | --- |",
+    ]
+    for name in design.skills:
+        skill = get_skill(name)
+        k, d = skill.theta_star
+        lines.append(f"| {name} | ({k:.6g}, {d:.6g}) | {skill.description} |")
+    lines += ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
+    for number, phase in enumerate(design.phases, start=1):
+        guided = ", ".join(phase.guided_groups) or "none"
+        lines.append(f"| {number} | {phase.skill} | {guided} |")
+    return [*lines, ""]
+
+
+def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = None) -> str:
+    """``codebook.md``: the study's configuration and every column of every table.
+
+    ``row_counts`` (table -> rows), when given, is stated under each table.
+    """
+    lines = [
+        "# teachlab export: codebook",
+        "",
+        "Each table comes as CSV (an empty cell is no value; booleans are true/false; JSON "
+        "cells are compact JSON) and as JSON (an array of objects with the same keys, null "
+        "for no value). Timestamps are UTC in ISO 8601. Units assume the pendulum's "
+        "m = 1 kg, l = 1 m.",
+        "",
+        *_design_section(design),
+    ]
+    for table, spec in _TABLES.items():
+        lines += [f"## {table}.csv, {table}.json", "", spec.description]
+        if row_counts is not None and table in row_counts:
+            lines.append(f"Rows in this export: {row_counts[table]}.")
+        lines += ["", "| column | type | unit | meaning |", "| --- | --- | --- | --- |"]
+        for column in spec.columns(design):
+            cells = (column.name, column.type, column.unit, column.meaning)
+            lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+        lines.append("")
+    return "\n".join(lines)
