@@ -150,6 +150,12 @@ def _add_serve(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--host", help="address to listen on (default: TEACHLAB_HOST, 127.0.0.1)")
     p.add_argument("--port", type=_port, help="port (default: TEACHLAB_PORT, 8000)")
+    p.add_argument(
+        "--workers",
+        type=_positive_int,
+        default=1,
+        help="worker processes (default 1; more than one wants PostgreSQL)",
+    )
     p.set_defaults(run=_run_serve)
 
 
@@ -168,7 +174,18 @@ def _run_serve(args: argparse.Namespace) -> int:
     _migrate(settings.database_url)
     host, port = args.host or settings.host, args.port or settings.port
     _announce_admin_token(settings, host, port)
-    uvicorn.run(app, host=host, port=port, log_level=settings.log_level)
+    if args.workers == 1:
+        uvicorn.run(app, host=host, port=port, log_level=settings.log_level)
+    else:
+        # Each worker process builds its own app (and engine) from the same environment.
+        uvicorn.run(
+            "app.main:create_app",
+            factory=True,
+            workers=args.workers,
+            host=host,
+            port=port,
+            log_level=settings.log_level,
+        )
     return 0
 
 
@@ -187,6 +204,88 @@ def _announce_admin_token(settings: Settings, host: str, port: int) -> None:
         raise CommandError(str(exc)) from None
     base_url = settings.public_url or local_base_url(host, port)
     print(announce_admin_token(token, base_url), flush=True)
+
+
+# --- backup and verify ----------------------------------------------------------------------
+
+
+def _add_database_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--db", metavar="URL", help="database URL (default: TEACHLAB_DATABASE_URL)")
+
+
+def _database_url(args: argparse.Namespace) -> str:
+    from app.config import get_settings
+
+    return args.db or get_settings().database_url
+
+
+def _add_backup(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "backup",
+        help="copy a live SQLite study database consistently",
+        description="Copy the SQLite database with SQLite's online backup API: one "
+        "consistent snapshot, taken while the server keeps running.",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="FILE", help="the copy to write")
+    _add_database_option(p)
+    p.set_defaults(run=_run_backup)
+
+
+def _run_backup(args: argparse.Namespace) -> int:
+    from app.services.integrity import IntegrityError, backup_sqlite
+
+    try:
+        result = backup_sqlite(_database_url(args), args.out)
+    except IntegrityError as exc:
+        raise CommandError(str(exc)) from None
+    except OSError as exc:
+        raise CommandError(f"cannot write {args.out}: {exc.strerror}") from None
+    print(f"copied {result.source} to {result.copy} ({result.pages} pages, integrity ok)")
+    return 0
+
+
+def _add_verify(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "verify",
+        help="recompute every submission and check the event log's hash chain",
+        description="Recompute every submission from its stored points and noise, and "
+        "check the SHA-256 chain of the event log. Every problem is printed with the "
+        "row's table and id; the exit status is 1 when there is any, 0 otherwise.",
+    )
+    _add_database_option(p)
+    p.set_defaults(run=_run_verify)
+
+
+def _run_verify(args: argparse.Namespace) -> int:
+    from sqlalchemy.engine import make_url
+    from sqlalchemy.exc import SQLAlchemyError
+
+    from app.db import create_db_engine
+    from app.services.integrity import IntegrityError, sqlite_database_path, verify_database
+
+    url = _database_url(args)
+    shown = make_url(url).render_as_string(hide_password=True)
+    try:
+        if make_url(url).get_backend_name() == "sqlite":
+            sqlite_database_path(url)  # never create an empty database by opening one
+        engine = create_db_engine(url)
+        try:
+            report = verify_database(engine)
+        finally:
+            engine.dispose()
+    except IntegrityError as exc:
+        raise CommandError(str(exc)) from None
+    except SQLAlchemyError as exc:
+        reason = getattr(exc, "orig", None) or exc
+        raise CommandError(f"cannot read the study database {shown}: {reason}") from None
+    for finding in report.findings:
+        print(finding)
+    verdict = "intact" if report.intact else f"{len(report.findings)} problem(s)"
+    print(
+        f"{shown}: {report.submissions} submissions recomputed, {report.events} events "
+        f"checked (chain head {report.chain_head}): {verdict}"
+    )
+    return 0 if report.intact else 1
 
 
 # --- pilot and power ------------------------------------------------------------------------
@@ -266,7 +365,11 @@ def _add_pilot(sub: argparse._SubParsersAction) -> None:
         default=1,
         help="seed of the bots (and, in-process, of the group assignment)",
     )
-    p.add_argument("--url", help="base URL of a running teachlab server (default: in-process)")
+    p.add_argument(
+        "--url",
+        help="base URL of a running teachlab server (default: in-process); the analysis "
+        "follows this machine's study file (TEACHLAB_STUDY_FILE), which must be the server's",
+    )
     p.add_argument(
         "--admin-token",
         help="the server's admin token to read the results back (default: "
@@ -413,6 +516,8 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_study,
     _add_migrate,
     _add_serve,
+    _add_backup,
+    _add_verify,
     _add_pilot,
     _add_power,
 ]

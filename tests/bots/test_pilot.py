@@ -19,10 +19,11 @@ from app.bots.pilot import PilotData, run_pilot
 from app.bots.session import ProtocolError
 from app.bots.teachers import teacher_factory
 from app.config import get_settings
-from app.db import migrate_to_head
+from app.db import create_db_engine, migrate_to_head
 from app.design import default_design
 from app.main import create_app
 from app.models import Event, Participant, Submission
+from app.services.integrity import verify_database
 from app.teaching import evaluate_demonstration, get_skill
 
 LEARNERS = 12
@@ -95,6 +96,20 @@ def test_stored_results_recompute_from_points_and_noise(
         assert row.e_l2 == pytest.approx(again.e_l2, rel=1e-12)
         assert row.diverged == again.diverged
         np.testing.assert_allclose(row.phibar, again.phibar, rtol=1e-12, atol=1e-15)
+
+
+def test_pilot_database_passes_the_integrity_check(
+    learner_pilot: tuple[PilotData, Path],
+) -> None:
+    # teachlab verify: every submission recomputed, noise redrawn from its seed, event chain.
+    _, database = learner_pilot
+    engine = create_db_engine(f"sqlite:///{database}")
+    try:
+        report = verify_database(engine)
+    finally:
+        engine.dispose()
+    assert report.submissions == LEARNERS * default_design().phases_total
+    assert report.intact, [str(finding) for finding in report.findings]
 
 
 def test_learners_show_the_guidance_effect(learner_pilot: tuple[PilotData, Path]) -> None:
