@@ -18,12 +18,11 @@ from fastapi.testclient import TestClient
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
-from study_client import BASE_URL, Enrolled, enrol_in_group
+from study_client import BASE_URL, Enrolled, app_on, enrol_in_group
 
 import app.models  # noqa: F401 (registers the tables)
 from app.config import Settings
-from app.db import Base, create_db_engine, get_session, reading
-from app.main import create_app
+from app.db import Base, create_db_engine, reading
 
 POSTGRES_URL = os.environ.get("TEACHLAB_TEST_POSTGRES_URL")
 BACKENDS = ["sqlite", "postgresql"] if POSTGRES_URL else ["sqlite"]
@@ -70,18 +69,6 @@ def db(engine: Engine) -> sessionmaker[Session]:
 @pytest.fixture
 def settings(database_url: str) -> Settings:
     return Settings(database_url=database_url, admin_token="test-admin-token-0123456789abcdef")
-
-
-def app_on(settings: Settings, engine: Engine) -> FastAPI:
-    """A new app (as after a server restart) whose requests use ``engine``."""
-    application = create_app(settings)
-
-    def session_on_engine() -> Iterator[Session]:
-        with Session(engine, expire_on_commit=False) as request_session:
-            yield request_session
-
-    application.dependency_overrides[get_session] = session_on_engine
-    return application
 
 
 @pytest.fixture

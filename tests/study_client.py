@@ -7,11 +7,17 @@ server against the specification rather than against itself.
 from __future__ import annotations
 
 import math
+from collections.abc import Iterator
 from dataclasses import dataclass
 
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
+from app.config import Settings
+from app.db import get_session
+from app.main import create_app
 from app.models import Participant
 from app.services.participants import hash_token
 
@@ -20,6 +26,18 @@ V_MAX = 5.0
 # (pi/2, V) and (-pi/2, V): the box's maximum, |det Phibar| = 1 (SPEC section 2).
 BEST = [{"q": math.pi / 2, "qd": V_MAX}, {"q": -math.pi / 2, "qd": V_MAX}]
 ORDINARY = [{"q": 1.2, "qd": -0.5}, {"q": -0.3, "qd": 2.5}]
+
+
+def app_on(settings: Settings, engine: Engine) -> FastAPI:
+    """A new app (as after a server restart) whose requests use ``engine``."""
+    application = create_app(settings)
+
+    def session_on_engine() -> Iterator[Session]:
+        with Session(engine, expire_on_commit=False) as request_session:
+            yield request_session
+
+    application.dependency_overrides[get_session] = session_on_engine
+    return application
 
 
 def spec_score(points: list[dict[str, float]], v_max: float = V_MAX) -> float:
