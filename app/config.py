@@ -36,6 +36,15 @@ class Settings(BaseSettings):
         default=20210421, description="Seed of the permuted-block randomisation."
     )
     max_body_bytes: int = Field(default=64 * 1024, ge=1024)
+    score_checks_per_minute: int = Field(
+        default=120,
+        ge=1,
+        description="Score checks a participant may make a minute (per address and token); "
+        "a guided trial takes about ten.",
+    )
+    sign_in_attempts_per_minute: int = Field(
+        default=10, ge=1, description="Experimenter sign-in attempts a client address may make."
+    )
     log_level: str = "info"
 
 

@@ -21,6 +21,7 @@ from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
 from app.routes import admin, api, health, pages
+from app.security import install_security
 from app.services.admin_auth import install_log_redaction
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
 
@@ -145,6 +146,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
     app.add_exception_handler(ServiceError, _service_error)  # type: ignore[arg-type]
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
+    install_security(app, settings)
     app.include_router(api.router)
     app.include_router(pages.router)
     app.include_router(admin.router)

@@ -26,20 +26,19 @@ from app.analysis.report import analysis_json, report_tables
 from app.config import Settings
 from app.db import SessionDep, utcnow
 from app.design import StudyDesign
+from app.rate_limit import ClientRateLimit
+from app.security import site_origins
 from app.services import dashboard
 from app.services.admin_auth import (
     ADMIN_COOKIE,
     SESSION_MAX_AGE_SECONDS,
     AdminToken,
-    SlidingWindowLimiter,
     load_admin_token,
 )
 from app.services.export import MEDIA_TYPES, UnknownTable, iter_table, iter_zip
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
 
-#: Sign-in attempts a client may make per minute, successful or not.
-SIGN_IN_ATTEMPTS_PER_MINUTE = 10
 #: How often the dashboard polls its JSON, in seconds.
 DASHBOARD_REFRESH_SECONDS = 3
 
@@ -114,12 +113,7 @@ def require_admin_page(request: Request, token: TokenDep) -> AuthMethod:
 
 
 def _own_origins(request: Request) -> set[str]:
-    origins = {f"{request.url.scheme}://{request.url.netloc}"}
-    public_url = _settings(request).public_url
-    if public_url:
-        parts = urlsplit(public_url)
-        origins.add(f"{parts.scheme}://{parts.netloc}")
-    return origins
+    return site_origins(request.scope, _settings(request).public_url)
 
 
 def require_same_origin(request: Request) -> None:
@@ -136,25 +130,7 @@ def require_same_origin(request: Request) -> None:
         )
 
 
-def _sign_in_limiter(request: Request) -> SlidingWindowLimiter:
-    state = request.app.state
-    if not hasattr(state, "admin_sign_in_limiter"):
-        state.admin_sign_in_limiter = SlidingWindowLimiter(SIGN_IN_ATTEMPTS_PER_MINUTE, 60.0)
-    return state.admin_sign_in_limiter
-
-
-def limit_sign_in(request: Request) -> None:
-    """429 with Retry-After once a client has tried to sign in too often this minute."""
-    client = request.client.host if request.client else "unknown"
-    retry_after = _sign_in_limiter(request).hit(client)
-    if retry_after is not None:
-        seconds = max(1, round(retry_after))
-        raise HTTPException(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            detail=f"too many sign-in attempts: at most {SIGN_IN_ATTEMPTS_PER_MINUTE} a minute; "
-            f"try again in {seconds} s",
-            headers={"Retry-After": str(seconds)},
-        )
+limit_sign_in = ClientRateLimit("sign-in attempts", "sign_in_attempts_per_minute")
 
 
 def _safe_next(target: str | None) -> str:

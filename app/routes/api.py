@@ -13,6 +13,7 @@ from fastapi import APIRouter, Depends, Query, Request, Response, status
 from app.db import SessionDep, utcnow
 from app.design import StudyDesign
 from app.models import Participant
+from app.rate_limit import RATE_LIMITED, ClientRateLimit
 from app.schemas import (
     ClientEvent,
     DemonstrationOutcome,
@@ -66,6 +67,8 @@ def current_participant(request: Request, session: SessionDep) -> Participant:
 
 
 ParticipantDep = Annotated[Participant, Depends(current_participant)]
+
+limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
 
 
 def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
@@ -162,7 +165,8 @@ def post_event(
 
 @router.post(
     "/participants/me/score",
-    responses={409: {"description": "the current trial is not guided"}},
+    dependencies=[Depends(limit_score_checks)],
+    responses={409: {"description": "the current trial is not guided"}, **RATE_LIMITED},
 )
 def check_score(
     body: ScoreRequest, participant: ParticipantDep, session: SessionDep, design: DesignDep
