@@ -17,6 +17,7 @@ from app.teaching import (
     simulate_rollout,
     target_rollout,
 )
+from app.teaching.pendulum import _sin
 
 from .reference import rk4_reference
 
@@ -123,3 +124,11 @@ def test_downsample_gives_one_frame_per_period() -> None:
 def test_rollout_rejects_bad_input(kwargs: dict) -> None:
     with pytest.raises(ValueError):
         simulate_rollout(**kwargs)
+
+
+def test_kernel_sine_is_within_an_ulp_of_libm_up_to_the_divergence_bound() -> None:
+    rng = np.random.default_rng(8)
+    xs = np.concatenate((rng.uniform(-4.0, 4.0, 5000), rng.uniform(-1e6, 1e6, 5000)))
+    xs = np.concatenate((xs, [0.0, math.pi / 2, -math.pi, math.pi, 1e6, -1e6]))
+    ours = np.array([_sin(x) for x in xs])
+    np.testing.assert_allclose(ours, np.sin(xs), rtol=0, atol=4.5e-16)

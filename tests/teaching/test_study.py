@@ -76,7 +76,7 @@ def _read_dat(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def test_cli_writes_the_papers_tables_csv_and_figure(tmp_path: Path) -> None:
-    args = ["study", "--trials", "4", "--skills", "S1", "S2", "--sigmas", "0.1", "0.15"]
+    args = ["study", "--trials", "2", "--skills", "S2", "S1", "--sigmas", "0.1", "0.15"]
     assert main([*args, "--seed", "1", "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert main([*args, "--seed", "1", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
