@@ -464,12 +464,18 @@ def iter_rows(session: Session, table: str, design: StudyDesign) -> Iterator[Row
 
 
 def _csv_cell(value: Any) -> str:
+    # Most cells are floats and strings: test for them first (this runs once per cell).
+    kind = type(value)
+    if kind is float:
+        return repr(_finite(value))
+    if kind is str:
+        return value
     if value is None:
         return ""
-    if isinstance(value, bool):
+    if kind is bool:
         return "true" if value else "false"
-    if isinstance(value, float):
-        return repr(_finite(value))
+    if kind is int:
+        return str(value)
     if isinstance(value, datetime):
         return value.isoformat()
     if isinstance(value, dict | list):
