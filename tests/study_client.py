@@ -93,3 +93,31 @@ def submit(
     )
     assert response.status_code == 201, response.text
     return response.json()
+
+
+def enrol_directly(database_url: str, count: int, assignment_seed: int) -> list[int]:
+    """Enrol ``count`` participants through the service, on a connection of our own.
+
+    Run in several processes at once to show that no two arrivals share a slot.
+    """
+    from app.db import create_db_engine, utcnow
+    from app.design import default_design
+    from app.services.participants import create_participant
+
+    engine = create_db_engine(database_url)
+    ids = []
+    try:
+        for _ in range(count):
+            with Session(engine, expire_on_commit=False) as session:
+                participant, _ = create_participant(
+                    session,
+                    default_design(),
+                    assignment_seed=assignment_seed,
+                    external_id=None,
+                    recruiter_params={},
+                    now=utcnow(),
+                )
+                ids.append(participant.id)
+    finally:
+        engine.dispose()
+    return ids

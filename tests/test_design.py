@@ -1,0 +1,127 @@
+"""The study file: the default is the paper's protocol; errors name the key and the line."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+from fastapi.testclient import TestClient
+
+from app.config import Settings
+from app.db import Base
+from app.design import DesignError, default_design, load_design, parse_design
+from app.main import create_app
+
+PAPER_FILE = Path(__file__).resolve().parent.parent / "studies" / "paper.toml"
+
+
+def test_the_default_is_spec_section_4() -> None:
+    design = default_design()
+    assert [phase.skill for phase in design.phases] == ["S1", "S2", "S1", "S2", "S1", "S2"]
+    assert [phase.guided_groups for phase in design.phases] == [(), (), ("target",), (), (), ()]
+    assert design.groups == ("target", "control")
+    assert (design.sigma, design.points_per_trial, design.v_max) == (0.1, 2, 5.0)
+    assert (design.block_size, design.inactivity_timeout_minutes) == (4, 60)
+    assert design.completion_url is None
+    assert design.q_range == (-math.pi, math.pi) and design.qd_range == (-5.0, 5.0)
+
+
+def test_the_example_study_file_equals_the_default() -> None:
+    assert load_design(PAPER_FILE) == default_design()
+
+
+def _paper_text() -> str:
+    return PAPER_FILE.read_text(encoding="utf-8")
+
+
+def _line_of(text: str, needle: str) -> int:
+    return next(n for n, line in enumerate(text.splitlines(), start=1) if needle in line)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "line_needle"),
+    [
+        ("sigma = 0.1", "sigma = -0.1", "sigma", "sigma = -0.1"),
+        ("v_max = 5.0", "vmax = 5.0", "vmax", "vmax = 5.0"),
+        ("block_size = 4", "block_size = 3", "block_size", "block_size = 3"),
+        (
+            'guided_groups = ["target"]',
+            'guided_groups = ["tagret"]',
+            "phases[2].guided_groups",
+            "tagret",
+        ),
+        (
+            '[[phases]]\nskill = "S2"\n\n[[phases]]\nskill = "S1"\nguided',
+            '[[phases]]\nskill = "S7"\n\n[[phases]]\nskill = "S1"\nguided',
+            "phases[1].skill",
+            '"S7"',
+        ),
+        (
+            "points_per_trial = 2",
+            'points_per_trial = "two"',
+            "points_per_trial",
+            "points_per_trial",
+        ),
+    ],
+)
+def test_an_error_names_the_key_and_its_line(
+    old: str, new: str, key: str, line_needle: str
+) -> None:
+    text = _paper_text()
+    assert old in text
+    bad = text.replace(old, new, 1)
+    with pytest.raises(DesignError) as raised:
+        parse_design(bad, source="lab.toml")
+    message = str(raised.value)
+    assert f"lab.toml, line {_line_of(bad, line_needle)}: {key}" in message
+
+
+def test_a_toml_syntax_error_gives_its_line() -> None:
+    with pytest.raises(DesignError, match=r"line 2"):
+        parse_design("sigma = 0.1\nv_max = = 5\n")
+
+
+def test_an_unknown_skill_in_the_skills_list_is_refused() -> None:
+    text = _paper_text().replace('skills = ["S1", "S2"]', 'skills = ["S1", "S2", "S9"]')
+    with pytest.raises(DesignError, match=r"skills: .*S9"):
+        parse_design(text)
+
+
+def test_a_missing_file_is_a_design_error(tmp_path: Path) -> None:
+    with pytest.raises(DesignError, match="cannot read"):
+        load_design(tmp_path / "absent.toml")
+
+
+def test_the_app_follows_the_study_file(tmp_path: Path) -> None:
+    variant = tmp_path / "three.toml"
+    variant.write_text(
+        'skills = ["S1"]\npoints_per_trial = 3\nv_max = 4.0\nsigma = 0.05\n'
+        'completion_url = "https://example.org/done?cc={completion_code}"\n'
+        '[[phases]]\nskill = "S1"\nguided_groups = ["target", "control"]\n',
+        encoding="utf-8",
+    )
+    settings = Settings(database_url=f"sqlite:///{tmp_path / 'v.db'}", study_file=variant)
+    application = create_app(settings)
+    Base.metadata.create_all(application.state.engine)
+    three = [{"q": 1.0, "qd": 3.9}, {"q": -1.0, "qd": 3.0}, {"q": 2.0, "qd": -1.0}]
+    with TestClient(application) as client:
+        client.post("/api/participants", json={"consent": True})
+        state = client.get("/api/participants/me").json()
+        too_fast = client.post(
+            "/api/participants/me/demonstrations",
+            json={"phase": 1, "points": [*three[:2], {"q": 0, "qd": 4.5}]},
+        )
+        score = client.post("/api/participants/me/score", json={"points": three})
+        done = client.post(
+            "/api/participants/me/demonstrations", json={"phase": 1, "points": three}
+        ).json()
+        final = client.get("/api/participants/me").json()
+    application.state.engine.dispose()
+
+    assert (state["phases_total"], state["points_per_trial"], state["guided"]) == (1, 3, True)
+    assert state["domain"]["qd"] == [-4.0, 4.0]
+    assert too_fast.status_code == 422 and too_fast.json()["detail"].startswith("points[2].qd")
+    assert score.status_code == 200 and 0 <= score.json()["score"] <= 100
+    assert done["completed"] is True and done["next_phase"] is None
+    assert final["completion_url"] == f"https://example.org/done?cc={done['completion_code']}"
