@@ -23,7 +23,7 @@ from typing import ClassVar, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.teaching import FeatureMap, PendulumFeatures, optimal_demonstrations
+from app.teaching import optimal_demonstrations
 
 Points = NDArray[np.float64]
 """Via points as rows (q, qd), shape (N, 2)."""
@@ -304,8 +304,12 @@ class NoviceTeacher(Teacher):
         for _ in range(trial.n_points - 1):
             picks.append(picks[-1] + self._rng.uniform(*self.gap))
         frames = np.minimum(np.searchsorted(times, picks), len(times) - 1)
-        error = self._rng.normal(0.0, [self.angle_error, self.velocity_error], (len(frames), 2))
-        return trial.box.snap(states[frames] + error)
+        return self._set_sliders(states[frames], trial.box)
+
+    def _set_sliders(self, aim: Points, box: SliderBox) -> Points:
+        """The slider positions a person reaches when aiming at the states ``aim``."""
+        error = self._rng.normal(0.0, [self.angle_error, self.velocity_error], aim.shape)
+        return box.snap(aim + error)
 
 
 @dataclass(frozen=True)
@@ -318,26 +322,24 @@ class LearnerTeacher(NoviceTeacher):
     """A novice who learns from guidance.
 
     In a guided trial it climbs the score (:class:`HillClimb`, at most ``max_checks``
-    checks). In every later trial it starts from a fresh novice choice ``x_novice`` and keeps a
-    share ``r`` of what it learnt, the best points ``x_learnt`` of its last guided trial:
-    ``x = x_novice + r (x_learnt - x_novice)`` on the sliders, with ``r = retention`` for the
-    skill it was guided on and ``r = transfer`` for another skill. Before mixing, the learnt
-    points are ordered so that det Phibar has the sign of the fresh choice's (swapping two
-    points flips it), so that the mix does not pass through a zero of det Phibar.
+    checks) and remembers the best points as its lesson. In every later trial it recalls the
+    lesson with probability ``r`` and sets the sliders to the remembered points (with a
+    novice's setting error), and otherwise chooses as a novice; ``r = retention`` for the
+    skill it was guided on and ``r = transfer`` for another skill. So on average it keeps the
+    share ``r`` of what guidance added to |det Phibar|: E[det] = (1 - r) det_novice +
+    r det_lesson.
 
     Parameters
     ----------
     seed : int, SeedSequence or None
     retention, transfer : float
-        Shares in [0, 1]; 0 is a novice again, 1 repeats the learnt points.
+        Shares in [0, 1]; 0 is a novice again, 1 always repeats the lesson.
     max_checks : int
         Score checks per guided trial, >= 1.
     step : float
         Hill-climbing step as a share of a slider's range.
     satisfied : float
         Score at which the learner stops checking.
-    feature_map : FeatureMap or None
-        The features of the index, for the orientation; the pendulum's by default.
     """
 
     name = "learner"
@@ -351,7 +353,6 @@ class LearnerTeacher(NoviceTeacher):
         max_checks: int = 30,
         step: float = 0.15,
         satisfied: float = 95.0,
-        feature_map: FeatureMap | None = None,
     ) -> None:
         super().__init__(seed)
         for name, share in (("retention", retention), ("transfer", transfer)):
@@ -364,7 +365,6 @@ class LearnerTeacher(NoviceTeacher):
         self.max_checks = max_checks
         self.step = step
         self.satisfied = satisfied
-        self.feature_map = feature_map
         self._lesson: _Lesson | None = None
 
     def choose_points(self, trial: Trial) -> Points:
@@ -372,8 +372,9 @@ class LearnerTeacher(NoviceTeacher):
         if self._lesson is None:
             return fresh
         share = self.retention if trial.skill == self._lesson.skill else self.transfer
-        learnt = self._oriented_like(self._lesson.search.best_points, fresh, trial.box.v_max)
-        return trial.box.snap(fresh + share * (learnt - fresh))
+        if self._rng.random() < share:
+            return self._set_sliders(self._lesson.search.best_points, trial.box)
+        return fresh
 
     def refine(self, trial: Trial, points: Points) -> ScoreSearch:
         search = HillClimb(
@@ -386,16 +387,6 @@ class LearnerTeacher(NoviceTeacher):
         )
         self._lesson = _Lesson(trial.skill, search)
         return search
-
-    def _oriented_like(self, learnt: Points, fresh: Points, v_max: float) -> Points:
-        features = self.feature_map or PendulumFeatures()
-        if learnt.shape[0] != features.n_features:
-            return learnt  # sqrt(det(Phibar Phibar^T)) has no sign
-        sign_learnt = np.sign(np.linalg.det(features.normalised(learnt, v_max)))
-        sign_fresh = np.sign(np.linalg.det(features.normalised(fresh, v_max)))
-        if sign_learnt * sign_fresh < 0:
-            return learnt[[1, 0, *range(2, learnt.shape[0])]]
-        return learnt
 
 
 class OptimalTeacher(Teacher):

@@ -168,43 +168,40 @@ def test_learner_climbs_the_score_within_its_budget() -> None:
     assert np.mean(after) > np.mean(before) + 30
 
 
-def test_full_retention_repeats_the_learnt_points() -> None:
+def test_full_retention_repeats_the_lesson_with_slider_error() -> None:
     learner = LearnerTeacher(0, retention=1.0, transfer=1.0)
     best, _ = guided_climb(learner)
     for later in (trial(4, "S2"), trial(5, "S1")):
         repeat = learner.choose_points(later)
-        # The learner may list the two points the other way round (same |det|).
-        np.testing.assert_allclose(sorted(map(tuple, repeat)), sorted(map(tuple, best)))
-        assert abs_det_phibar(repeat) == pytest.approx(abs_det_phibar(best))
+        error = np.abs(repeat - best)
+        # Four standard deviations of a novice's slider error (plus the slider step).
+        assert np.all(error[:, 0] <= 4 * learner.angle_error + BOX.q_step)
+        assert np.all(error[:, 1] <= 4 * learner.velocity_error + BOX.qd_step)
 
 
-def test_no_retention_is_a_novice_again() -> None:
-    def later_det(retention: float) -> float:
-        dets = []
-        for seed in range(150):
-            learner = LearnerTeacher(seed, retention=retention, transfer=0.0)
-            guided_climb(learner)
-            dets.append(abs_det_phibar(learner.choose_points(trial(5, "S1"))))
-        return float(np.mean(dets))
+def mean_later_det(retention: float, transfer: float, phase: int, skill: str) -> float:
+    dets = []
+    for seed in range(150):
+        learner = LearnerTeacher(seed, retention=retention, transfer=transfer)
+        guided_climb(learner)
+        dets.append(abs_det_phibar(learner.choose_points(trial(phase, skill))))
+    return float(np.mean(dets))
 
+
+def test_retention_keeps_its_share_of_the_improvement() -> None:
     novice = np.mean(
         [abs_det_phibar(NoviceTeacher(s).choose_points(trial(5, "S1"))) for s in range(150)]
     )
-    assert later_det(0.0) == pytest.approx(novice, abs=0.05)
-    assert later_det(0.6) > novice + 0.15
+    forgot, half, kept = (mean_later_det(r, 0.0, 5, "S1") for r in (0.0, 0.5, 1.0))
+    assert forgot == pytest.approx(novice, abs=0.05)
+    assert kept > novice + 0.3
+    # E[det] = (1 - r) det_novice + r det_lesson: half the share, half the gain.
+    assert half == pytest.approx((forgot + kept) / 2, abs=0.08)
 
 
 def test_transfer_share_applies_to_the_other_skill() -> None:
-    def s2_det(transfer: float) -> float:
-        dets = []
-        for seed in range(100):
-            learner = LearnerTeacher(seed, retention=0.0, transfer=transfer)
-            guided_climb(learner)
-            dets.append(abs_det_phibar(learner.choose_points(trial(6, "S2"))))
-        return float(np.mean(dets))
-
-    assert s2_det(0.0) < 0.1
-    assert s2_det(0.8) > 0.4
+    assert mean_later_det(1.0, 0.0, 6, "S2") < 0.1
+    assert mean_later_det(0.0, 0.8, 6, "S2") > 0.4
 
 
 def test_factory_checks_names_and_shares() -> None:

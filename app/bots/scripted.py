@@ -1,0 +1,225 @@
+"""A participant that follows the study's whole script over HTTP, timing every request.
+
+What a browser does, in order: consent, a page view, and for each phase the state, the
+target's playback, the trial display and first slider move, the saved sliders, the score
+checks of a guided trial and the submission; then the completion state. Every request is
+timed under the name of its endpoint (:class:`RequestLog`) and checked against the
+statuses the API promises; anything else is recorded as an error.
+
+A participant can be told to ride out a server that goes away (``retry_seconds``): a
+request that fails in transport (refused, reset, cut off mid-response) is sent again,
+unchanged, until the server is back, as a browser's retry would. Whether its first copy
+reached the database is unknown to the client, which is what the server's idempotent
+submission is for; :class:`ParticipantRecord` keeps what the client was told, to check
+the database against.
+"""
+
+from __future__ import annotations
+
+import asyncio
+import time
+from collections import defaultdict
+from dataclasses import dataclass, field
+from typing import Any
+
+import httpx
+import numpy as np
+
+PLAYBACK_FPS = 60
+#: Score checks in a guided trial (issue 6's load).
+SCORE_CHECKS = 10
+RETRY_PAUSE_SECONDS = 0.2
+
+
+class ScriptError(RuntimeError):
+    """A request answered with a status the API does not promise for it."""
+
+
+@dataclass
+class RequestLog:
+    """Latencies [s] by endpoint, the unexpected answers, and the transport retries."""
+
+    seconds: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
+    errors: list[str] = field(default_factory=list)
+    retries: int = 0
+
+    @property
+    def requests(self) -> int:
+        return sum(len(values) for values in self.seconds.values())
+
+    def percentiles(self, endpoint: str) -> tuple[float, float, float]:
+        """p50, p95, p99 of ``endpoint`` in milliseconds."""
+        values = np.asarray(self.seconds[endpoint]) * 1000.0
+        p50, p95, p99 = np.percentile(values, [50, 95, 99])
+        return float(p50), float(p95), float(p99)
+
+
+@dataclass
+class ParticipantRecord:
+    """What the server told one participant, to compare with what it stored.
+
+    ``acknowledged`` maps a phase to the wall-clock time (``time.time()``) its 201 or 200
+    arrived; ``events`` counts the events the client sent, by kind (with retries, a copy
+    may have been stored before the response was lost, so the database holds at least
+    these).
+    """
+
+    external_id: str
+    token: str | None = None
+    acknowledged: dict[int, float] = field(default_factory=dict)
+    events: dict[str, int] = field(default_factory=lambda: defaultdict(int))
+    score_checks: int = 0
+    completed: bool = False
+
+
+class ScriptedParticipant:
+    """One participant's run through the study behind ``client``.
+
+    Parameters
+    ----------
+    client : httpx.AsyncClient
+        With the server's base URL; one per participant, like one browser each.
+    log : RequestLog
+        Shared by all participants of a run.
+    external_id : str
+        The recruiter id to consent with.
+    rng : numpy.random.Generator
+        Draws the via points and the pauses.
+    think_seconds : float, default 0
+        Mean pause before each action (exponentially distributed), as a person reads,
+        watches and moves sliders; 0 sends every request at once.
+    retry_seconds : float, default 0
+        How long to keep resending a request that failed in transport.
+    """
+
+    def __init__(
+        self,
+        client: httpx.AsyncClient,
+        log: RequestLog,
+        external_id: str,
+        rng: np.random.Generator,
+        *,
+        think_seconds: float = 0.0,
+        retry_seconds: float = 0.0,
+    ) -> None:
+        self.client = client
+        self.log = log
+        self.rng = rng
+        self.think_seconds = think_seconds
+        self.retry_seconds = retry_seconds
+        self.record = ParticipantRecord(external_id)
+
+    async def run(self) -> ParticipantRecord:
+        """Consent if not yet done, then take every remaining phase to completion."""
+        if self.record.token is None:
+            await self.enrol()
+        await self.event("page_view", None)
+        while True:
+            state = await self._call("me", "GET", "/api/participants/me", {200})
+            body = state.json()
+            if body["completed"]:
+                self.record.completed = True
+                return self.record
+            await self._trial(body)
+
+    async def enrol(self) -> None:
+        response = await self._call(
+            "enrol",
+            "POST",
+            "/api/participants",
+            {201},
+            json={"external_id": self.record.external_id, "consent": True},
+        )
+        self.record.token = response.json()["token"]
+        self.record.events["consent"] += 1
+
+    async def event(self, kind: str, phase: int | None) -> None:
+        await self._call(
+            "event",
+            "POST",
+            "/api/participants/me/events",
+            {204},
+            json={"kind": kind, "phase": phase, "detail": None},
+        )
+        self.record.events[kind] += 1
+
+    async def _trial(self, state: dict[str, Any]) -> None:
+        phase = state["phase"]
+        await self._call(
+            "trajectory",
+            "GET",
+            f"/api/skills/{state['skill']}/trajectory",
+            {200},
+            params={"fps": PLAYBACK_FPS},
+        )
+        await self.event("trial_shown", phase)
+        await self._think()
+        await self.event("slider_move", phase)
+        points = self._points(state)
+        await self._call(
+            "draft", "PUT", "/api/participants/me/draft", {204}, json=self._body(phase, points)
+        )
+        if state["guided"]:
+            for _ in range(SCORE_CHECKS):
+                await self._think()
+                await self._call(
+                    "score",
+                    "POST",
+                    "/api/participants/me/score",
+                    {200},
+                    json={"points": self._points_json(self._points(state))},
+                )
+                self.record.score_checks += 1
+                self.record.events["score_check"] += 1
+        await self._think()
+        await self._call(
+            "submit",
+            "POST",
+            "/api/participants/me/demonstrations",
+            {200, 201},
+            json=self._body(phase, points),
+        )
+        self.record.acknowledged[phase] = time.time()
+        self.record.events["submission"] += 1
+        if phase == state["phases_total"]:
+            self.record.events["completed"] += 1
+
+    def _points(self, state: dict[str, Any]) -> list[tuple[float, float]]:
+        (q_low, q_high), (qd_low, qd_high) = state["domain"]["q"], state["domain"]["qd"]
+        q = self.rng.uniform(q_low, q_high, state["points_per_trial"])
+        qd = self.rng.uniform(qd_low, qd_high, state["points_per_trial"])
+        return [(round(float(a), 4), round(float(b), 2)) for a, b in zip(q, qd, strict=True)]
+
+    @staticmethod
+    def _points_json(points: list[tuple[float, float]]) -> list[dict[str, float]]:
+        return [{"q": q, "qd": qd} for q, qd in points]
+
+    def _body(self, phase: int, points: list[tuple[float, float]]) -> dict[str, Any]:
+        return {"phase": phase, "points": self._points_json(points)}
+
+    async def _think(self) -> None:
+        if self.think_seconds > 0:
+            await asyncio.sleep(float(self.rng.exponential(self.think_seconds)))
+
+    async def _call(
+        self, endpoint: str, method: str, path: str, expected: set[int], **kwargs: Any
+    ) -> httpx.Response:
+        headers = {"Authorization": f"Bearer {self.record.token}"} if self.record.token else {}
+        deadline = time.monotonic() + self.retry_seconds
+        while True:
+            started = time.perf_counter()
+            try:
+                response = await self.client.request(method, path, headers=headers, **kwargs)
+            except httpx.TransportError as exc:
+                if time.monotonic() >= deadline:
+                    self.log.errors.append(f"{method} {path}: {type(exc).__name__}: {exc}")
+                    raise
+                self.log.retries += 1
+                await asyncio.sleep(RETRY_PAUSE_SECONDS)
+                continue
+            self.log.seconds[endpoint].append(time.perf_counter() - started)
+            if response.status_code not in expected:
+                message = f"{method} {path}: {response.status_code} {response.text[:200]}"
+                self.log.errors.append(message)
+                raise ScriptError(message)
+            return response
