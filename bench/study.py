@@ -1,0 +1,163 @@
+"""Benchmark of the rollout kernels and the whole simulation study (issue 2).
+
+Prints, each pair measured in the same run:
+1. one 3 s rollout of the core against a plain-Python RK4 loop of the same maths (goal >= 10x);
+2. a batch of 5,400 rollouts (E_RMSE against the target) against a straightforward
+   vectorised-numpy RK4 of the same maths (goal >= 1.5x);
+3. the whole default study (54,000 learnt rollouts): wall seconds and peak memory
+   (goal < 45 s and < 1 GB on the 2-core machine);
+4. the sanity numbers of the closing note: mean E_l2 and median E_RMSE at w = pi/36 and
+   pi/2 for S1 with sigma = 0.1, and whether each curve falls as w rises.
+
+Run: .venv/bin/python bench/study.py [--trials 500]
+"""
+
+from __future__ import annotations
+
+import argparse
+import math
+import resource
+import time
+from collections.abc import Callable
+from typing import TypeVar
+
+import numpy as np
+from scipy.stats import spearmanr
+
+from app.teaching import DIVERGENCE_BOUND, S1, batch_rmse, simulate_rollout, target_rollout
+from app.teaching.study import StudyConfig, StudyResult, run_study
+
+DT = 1e-4
+STEPS = 30000
+
+T = TypeVar("T")
+
+
+def python_rk4_final_state(k: float, d: float, q: float, v: float) -> tuple[float, float]:
+    """The core's maths as a plain-Python loop: RK4 of qdd = -(k sin q + d qd), held
+    when it leaves the divergence bound."""
+    for _ in range(STEPS):
+        k1q, k1v = v, -(k * math.sin(q) + d * v)
+        q2, v2 = q + 0.5 * DT * k1q, v + 0.5 * DT * k1v
+        k2q, k2v = v2, -(k * math.sin(q2) + d * v2)
+        q3, v3 = q + 0.5 * DT * k2q, v + 0.5 * DT * k2v
+        k3q, k3v = v3, -(k * math.sin(q3) + d * v3)
+        q4, v4 = q + DT * k3q, v + DT * k3v
+        k4q, k4v = v4, -(k * math.sin(q4) + d * v4)
+        qn = q + DT / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        vn = v + DT / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        if abs(qn) > DIVERGENCE_BOUND or abs(vn) > DIVERGENCE_BOUND:
+            break
+        q, v = qn, vn
+    return q, v
+
+
+def numpy_batch_rmse(thetas: np.ndarray, target_states: np.ndarray) -> np.ndarray:
+    """The same batch E_RMSE as a straightforward vectorised-numpy RK4 over all rollouts."""
+    k, d = thetas[:, 0], thetas[:, 1]
+    q = np.full(k.size, target_states[0, 0])
+    v = np.full(k.size, target_states[0, 1])
+    acc = np.zeros(k.size)
+
+    def accel(q_: np.ndarray, v_: np.ndarray) -> np.ndarray:
+        return -(k * np.sin(q_) + d * v_)
+
+    for i in range(1, STEPS + 1):
+        k1q, k1v = v, accel(q, v)
+        k2q = v + 0.5 * DT * k1v
+        k2v = accel(q + 0.5 * DT * k1q, k2q)
+        k3q = v + 0.5 * DT * k2v
+        k3v = accel(q + 0.5 * DT * k2q, k3q)
+        k4q = v + DT * k3v
+        k4v = accel(q + DT * k3q, k4q)
+        qn = q + DT / 6 * (k1q + 2 * k2q + 2 * k3q + k4q)
+        vn = v + DT / 6 * (k1v + 2 * k2v + 2 * k3v + k4v)
+        inside = (np.abs(qn) <= DIVERGENCE_BOUND) & (np.abs(vn) <= DIVERGENCE_BOUND)
+        q = np.where(inside, qn, q)
+        v = np.where(inside, vn, v)
+        acc += np.hypot(q - target_states[i, 0], v - target_states[i, 1])
+    return acc / STEPS
+
+
+def best_of(repeats: int, run: Callable[[], T]) -> tuple[float, T]:
+    """The fastest of ``repeats`` runs in wall seconds, and the last run's value."""
+    times = []
+    for _ in range(repeats):
+        start = time.perf_counter()
+        value = run()
+        times.append(time.perf_counter() - start)
+    return min(times), value
+
+
+def bench_single_rollout() -> None:
+    theta = (9.5, 0.3)
+    simulate_rollout(theta)  # compile or load the cached kernel
+    core_s, rollout = best_of(5, lambda: simulate_rollout(theta))
+    python_s, final = best_of(1, lambda: python_rk4_final_state(*theta, math.pi / 2, 0.0))
+    agreement = np.max(np.abs(rollout.states[-1] - final) / np.abs(final))
+    print(
+        f"one 3 s rollout: core {core_s * 1e3:.2f} ms, plain Python {python_s:.2f} s, "
+        f"ratio {python_s / core_s:.0f}x (goal >= 10x); final state rel. diff {agreement:.1e}"
+    )
+
+
+def bench_batch() -> None:
+    target = target_rollout(S1)
+    rng = np.random.default_rng(0)
+    thetas = np.column_stack((9.81 + rng.normal(0, 0.5, 5400), rng.normal(0, 0.5, 5400)))
+    batch_rmse(thetas[:2], target)
+    core_s, (core_rmse, _) = best_of(3, lambda: batch_rmse(thetas, target))
+    numpy_s, numpy_rmse = best_of(1, lambda: numpy_batch_rmse(thetas, target.states))
+    agreement = np.max(np.abs(core_rmse - numpy_rmse) / numpy_rmse)
+    print(
+        f"5,400 rollouts: core {core_s:.2f} s, vectorised numpy {numpy_s:.2f} s, "
+        f"ratio {numpy_s / core_s:.1f}x (goal >= 1.5x); E_RMSE rel. diff {agreement:.1e}"
+    )
+
+
+def report_sanity(result: StudyResult) -> None:
+    by_key = {(c.skill, c.sigma, c.k): c for c in result.cells}
+    for k in (1, 18):
+        cell = by_key[("S1", 0.1, k)]
+        print(
+            f"S1, sigma = 0.1, w = {k}pi/36: mean E_l2 = {np.mean(cell.e_l2):.4f}, "
+            f"median E_RMSE = {np.median(cell.e_rmse):.4f}"
+        )
+    for skill in result.config.skills:
+        for sigma in result.config.sigmas:
+            cells = [by_key[(skill.name, sigma, k)] for k in range(1, 19)]
+            w = [c.w for c in cells]
+            rmse = [float(np.mean(c.e_rmse)) for c in cells]
+            l2 = [float(np.mean(c.e_l2)) for c in cells]
+            rho_rmse = spearmanr(w, rmse).statistic
+            rho_l2 = spearmanr(w, l2).statistic
+            falls = rmse[-1] < rmse[0] and l2[-1] < l2[0] and rho_rmse < 0 and rho_l2 < 0
+            diverged = sum(int(c.diverged.sum()) for c in cells)
+            print(
+                f"{skill.name}, sigma = {sigma}: mean E_RMSE {rmse[0]:.3g} -> {rmse[-1]:.3g}, "
+                f"mean E_l2 {l2[0]:.3g} -> {l2[-1]:.3g} from pi/36 to pi/2; Spearman rho "
+                f"{rho_rmse:.2f} / {rho_l2:.2f}; falls as w rises: {'yes' if falls else 'no'}; "
+                f"diverged {diverged}"
+            )
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--trials", type=int, default=500)
+    args = parser.parse_args()
+    bench_single_rollout()
+    bench_batch()
+    config = StudyConfig(trials=args.trials)
+    start = time.perf_counter()
+    result = run_study(config)
+    wall = time.perf_counter() - start
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    print(
+        f"whole study ({config.n_rollouts:,} learnt rollouts): {wall:.1f} s wall "
+        f"(goal < 45 s), peak memory of the process {peak_mb:.0f} MB (goal < 1 GB)"
+    )
+    report_sanity(result)
+
+
+if __name__ == "__main__":
+    main()
