@@ -6,8 +6,6 @@
 // details in a tooltip on hover or keyboard focus.
 
 const SVG_NS = "http://www.w3.org/2000/svg";
-const WIDTH = 640;
-const HEIGHT = 300;
 const MARGIN = { top: 22, right: 16, bottom: 46, left: 64 };
 
 function el(name, attrs = {}, parent = null) {
@@ -37,10 +35,10 @@ function formatTick(value) {
   return String(Number(value.toPrecision(3)));
 }
 
-function makeScale(spec, marks) {
+function makeScale(spec, marks, height) {
   const values = marks.flatMap((m) => [m.low, m.high, m.center]).filter(Number.isFinite);
   const top = MARGIN.top;
-  const bottom = HEIGHT - MARGIN.bottom;
+  const bottom = height - MARGIN.bottom;
   if (spec.scale === "log") {
     const positive = values.filter((v) => v > 0);
     const lo = 10 ** Math.floor(Math.log10(Math.min(...positive)));
@@ -91,11 +89,14 @@ function showTip(tip, text, x, y) {
  *   values: { target: [{ center, low, high, detail } | null, ...], ... },
  *   mode: "bar" | "point", scale: "linear" | "log", yLabel: "...",
  *   annotations: ["**", "", ...]   (optional, one per category, drawn above it)
+ *   width, height: the drawing's size in px before scaling to the page (default 640 x 300)
  * }
  */
 export function drawIntervalChart(svg, spec) {
+  const width = spec.width || 640;
+  const height = spec.height || 300;
   svg.replaceChildren();
-  svg.setAttribute("viewBox", `0 0 ${WIDTH} ${HEIGHT}`);
+  svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
   svg.setAttribute("class", "chart");
   const marks = [];
   spec.series.forEach((series, s) => {
@@ -104,13 +105,13 @@ export function drawIntervalChart(svg, spec) {
     });
   });
   if (marks.length === 0) {
-    const text = el("text", { x: WIDTH / 2, y: HEIGHT / 2, "text-anchor": "middle", class: "empty" }, svg);
+    const text = el("text", { x: width / 2, y: height / 2, "text-anchor": "middle", class: "empty" }, svg);
     text.textContent = spec.emptyText || "No submissions yet";
     return;
   }
-  const { y, ticks, base } = makeScale(spec, marks);
+  const { y, ticks, base } = makeScale(spec, marks, height);
   const plotLeft = MARGIN.left;
-  const plotRight = WIDTH - MARGIN.right;
+  const plotRight = width - MARGIN.right;
   const band = (plotRight - plotLeft) / spec.categories.length;
   const slot = (band * 0.7) / spec.series.length;
   const xOf = (c, s) => plotLeft + band * c + band * 0.15 + slot * (s + 0.5);
@@ -120,13 +121,13 @@ export function drawIntervalChart(svg, spec) {
     const label = el("text", { x: plotLeft - 8, y: y(tick) + 4, "text-anchor": "end" }, svg);
     label.textContent = formatTick(tick);
   }
-  el("line", { x1: plotLeft, x2: plotLeft, y1: MARGIN.top, y2: HEIGHT - MARGIN.bottom, class: "axis" }, svg);
-  const yLabel = el("text", { x: 14, y: (MARGIN.top + HEIGHT - MARGIN.bottom) / 2, "text-anchor": "middle",
-    transform: `rotate(-90 14 ${(MARGIN.top + HEIGHT - MARGIN.bottom) / 2})` }, svg);
+  el("line", { x1: plotLeft, x2: plotLeft, y1: MARGIN.top, y2: height - MARGIN.bottom, class: "axis" }, svg);
+  const yLabel = el("text", { x: 14, y: (MARGIN.top + height - MARGIN.bottom) / 2, "text-anchor": "middle",
+    transform: `rotate(-90 14 ${(MARGIN.top + height - MARGIN.bottom) / 2})` }, svg);
   yLabel.textContent = spec.yLabel || "";
 
   spec.categories.forEach((category, c) => {
-    const label = el("text", { x: plotLeft + band * (c + 0.5), y: HEIGHT - MARGIN.bottom + 20, "text-anchor": "middle" }, svg);
+    const label = el("text", { x: plotLeft + band * (c + 0.5), y: height - MARGIN.bottom + 20, "text-anchor": "middle" }, svg);
     label.textContent = category;
     const note = spec.annotations && spec.annotations[c];
     if (note) {

@@ -6,6 +6,7 @@ const root = document.getElementById("dashboard");
 const refreshMs = Number(root.dataset.refreshSeconds || 3) * 1000;
 const live = document.getElementById("live-status");
 const STATUS_LABEL = { completed: "completed", active: "active", dropped_out: "dropped out" };
+const AXIS_LABEL = { abs_det_phibar: "|det Φ̄|", e_rmse: "E_RMSE" };
 
 function cell(text, className = "") {
   const td = document.createElement("td");
@@ -116,7 +117,9 @@ function showResults(results) {
       values,
       mode: "point",
       scale: "linear",
-      yLabel: label,
+      yLabel: AXIS_LABEL[measure] || label,
+      width: 460,
+      height: 290,
       domain: measure === "abs_det_phibar" ? [0, 1] : undefined,
     });
   }
