@@ -5,16 +5,16 @@ Every ``/admin...`` page and ``/api/admin/...`` endpoint needs the admin token, 
 it the API answers 401 and a page redirects to the sign-in form. A participant's token is
 a different secret and opens nothing here.
 
-Requests that change state with the cookie (signing in and out) must come from this
-site's own pages: besides SameSite=Strict, their ``Origin`` (or ``Referer``) must be this
-server's, so another site cannot post a form here on the experimenter's behalf.
+Requests that change state with the cookie (signing out) must come from this site's own
+pages: besides SameSite=Strict, ``app.security.CrossSiteGuard`` refuses them when their
+``Origin`` is another site's, so no other page can post a form here as the experimenter.
 """
 
 from __future__ import annotations
 
 from pathlib import Path
 from typing import Annotated, Any, Literal
-from urllib.parse import quote, urlsplit
+from urllib.parse import quote
 
 from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, status
 from fastapi.responses import RedirectResponse, Response, StreamingResponse
@@ -27,7 +27,6 @@ from app.config import Settings
 from app.db import SessionDep, utcnow
 from app.design import StudyDesign
 from app.rate_limit import ClientRateLimit
-from app.security import site_origins
 from app.services import dashboard
 from app.services.admin_auth import (
     ADMIN_COOKIE,
@@ -112,24 +111,6 @@ def require_admin_page(request: Request, token: TokenDep) -> AuthMethod:
     return method
 
 
-def _own_origins(request: Request) -> set[str]:
-    return site_origins(request.scope, _settings(request).public_url)
-
-
-def require_same_origin(request: Request) -> None:
-    """403 unless the request's Origin (or, lacking it, its Referer) is this site's."""
-    origin = request.headers.get("origin")
-    if origin is None and (referer := request.headers.get("referer")):
-        parts = urlsplit(referer)
-        origin = f"{parts.scheme}://{parts.netloc}"
-    if origin not in _own_origins(request):
-        raise HTTPException(
-            status.HTTP_403_FORBIDDEN,
-            detail="cross-site request refused: the Origin header must be this server's "
-            f"({', '.join(sorted(_own_origins(request)))}), got {origin or 'none'}",
-        )
-
-
 limit_sign_in = ClientRateLimit("sign-in attempts", "sign_in_attempts_per_minute")
 
 
@@ -187,7 +168,7 @@ def login_page(
     return _login_form(request, next or "/admin", "That token is not right.", 401)
 
 
-@pages.post("/login", dependencies=[Depends(require_same_origin), Depends(limit_sign_in)])
+@pages.post("/login", dependencies=[Depends(limit_sign_in)])
 def login(
     request: Request,
     token: TokenDep,
@@ -200,7 +181,7 @@ def login(
     return _login_form(request, next, "That token is not right.", 401)
 
 
-@pages.post("/logout", dependencies=[Depends(require_same_origin)])
+@pages.post("/logout")
 def logout() -> Response:
     """Sign out: the browser forgets its session cookie."""
     response = RedirectResponse("/admin/login", status_code=status.HTTP_303_SEE_OTHER)

@@ -176,14 +176,15 @@ def test_sign_in_never_redirects_to_another_site(
 
 
 @pytest.mark.parametrize("path", ["/admin/login", "/admin/logout"])
-def test_cross_site_form_posts_are_refused(
+def test_cookie_carrying_posts_from_another_site_are_refused(
     browser_client: TestClient, admin_token: str, path: str
 ) -> None:
-    for headers in ({"Origin": "https://evil.example"}, {"Referer": "https://evil.example/x"}, {}):
+    _sign_in(browser_client, admin_token)
+    for headers in ({"Origin": "https://evil.example"}, {"Sec-Fetch-Site": "cross-site"}):
         response = browser_client.post(path, data={"token": admin_token}, headers=headers)
         assert response.status_code == 403, (path, headers)
         assert "cross-site" in response.json()["detail"]
-        assert ADMIN_COOKIE not in response.headers.get("set-cookie", "")
+        assert "set-cookie" not in response.headers
 
 
 def test_another_site_cannot_sign_the_experimenter_out(
