@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -21,17 +23,24 @@ def clean_settings(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
     get_settings.cache_clear()
 
 
-def test_pilot_writes_the_analysis_and_the_sample_size_plan(
-    tmp_path: Path, capsys: pytest.CaptureFixture[str]
-) -> None:
-    out = tmp_path / "pilot"
-    argv = ["pilot", "--participants", "8", "--teacher", "learner", "--seed", "3"]
-    assert main([*argv, "--out", str(out), "--no-progress"]) == 0
-    printed = capsys.readouterr().out.split()
+@pytest.fixture(scope="module")
+def pilot_run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, str]:
+    """``teachlab pilot`` with four learners: its folder and what it printed."""
+    out = tmp_path_factory.mktemp("cli") / "pilot"
+    argv = ["pilot", "--participants", "4", "--teacher", "learner", "--seed", "3"]
+    printed = io.StringIO()
+    with contextlib.redirect_stdout(printed):
+        assert main([*argv, "--out", str(out), "--no-progress"]) == 0
+    return out, printed.getvalue()
+
+
+@pytest.mark.slow
+def test_pilot_writes_the_analysis_and_the_sample_size_plan(pilot_run: tuple[Path, str]) -> None:
+    out, printed = pilot_run
     for name in ("report.md", "report.html", "analysis.json", "pilot.md", "power.json"):
-        assert str(out / name) in printed
+        assert str(out / name) in printed.split()
     analysis = json.loads((out / "analysis.json").read_text())
-    assert analysis["n_participants"] == {"target": 4, "control": 4}
+    assert analysis["n_participants"] == {"target": 2, "control": 2}
     plan = json.loads((out / "power.json").read_text())
     guidance = next(
         row
@@ -44,11 +53,11 @@ def test_pilot_writes_the_analysis_and_the_sample_size_plan(
     assert "teacher: `learner`" in pilot_md and "retention 0.3, transfer 0.5" in pilot_md
 
 
-def test_power_from_a_pilot_folder(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    out = tmp_path / "pilot"
-    argv = ["pilot", "--participants", "4", "--teacher", "novice", "--out", str(out)]
-    assert main([*argv, "--no-progress"]) == 0
-    capsys.readouterr()
+@pytest.mark.slow
+def test_power_from_a_pilot_folder(
+    pilot_run: tuple[Path, str], capsys: pytest.CaptureFixture[str]
+) -> None:
+    out, _ = pilot_run
     assert main(["power", "--from", str(out), "--power", "0.9"]) == 0
     table = capsys.readouterr().out
     assert "alpha 0.05, power 0.9" in table

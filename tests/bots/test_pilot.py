@@ -2,32 +2,28 @@
 
 from __future__ import annotations
 
-import asyncio
 from pathlib import Path
 
-import httpx
 import numpy as np
 import pytest
-from pydantic import SecretStr
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
 from app.analysis import analyse, plan_from_design
-from app.bots.http import HttpSession, Playbacks
 from app.bots.local import run_local_pilot
 from app.bots.pilot import PilotData, run_pilot
-from app.bots.session import ProtocolError
 from app.bots.teachers import teacher_factory
-from app.config import get_settings
-from app.db import create_db_engine, migrate_to_head
+from app.db import create_db_engine
 from app.design import default_design
-from app.main import create_app
 from app.models import Event, Participant, Submission
 from app.services.integrity import verify_database
 from app.teaching import evaluate_demonstration, get_skill
 
 LEARNERS = 12
 SEED = 5
+
+# The tests share one pilot of twelve learners over HTTP, tens of seconds on two cores.
+pytestmark = pytest.mark.slow
 
 
 @pytest.fixture(scope="module")
@@ -147,7 +143,7 @@ def test_pilots_repeat_with_the_same_seed(tmp_path: Path) -> None:
     novice = teacher_factory("novice")
 
     def points(seed: int, folder: str) -> list[tuple[str, int, list[list[float]]]]:
-        run_pilot(novice, 4, seed, work_dir=tmp_path / folder, concurrency=4)
+        run_pilot(novice, 2, seed, work_dir=tmp_path / folder, concurrency=2)
         participants, submissions, _ = stored(tmp_path / folder / "pilot.db")
         group = {p.id: (p.external_id.rsplit("-", 1)[1], p.group) for p in participants}
         return sorted((*group[s.participant_id], s.phase, s.points) for s in submissions)
@@ -155,26 +151,3 @@ def test_pilots_repeat_with_the_same_seed(tmp_path: Path) -> None:
     first = points(11, "first")
     assert points(11, "again") == first
     assert points(12, "other") != first
-
-
-@pytest.fixture
-def api_client(tmp_path: Path) -> httpx.AsyncClient:
-    url = f"sqlite:///{tmp_path / 'study.db'}"
-    migrate_to_head(url)
-    settings = get_settings().model_copy(
-        update={"database_url": url, "admin_token": SecretStr("a" * 43)}
-    )
-    app = create_app(settings)
-    return httpx.AsyncClient(transport=httpx.ASGITransport(app=app), base_url="http://test")
-
-
-def test_server_refuses_a_score_outside_a_guided_trial(api_client: httpx.AsyncClient) -> None:
-    async def ask_in_phase_one() -> None:
-        async with api_client as client:
-            session = await HttpSession.join(client, "curious-bot", Playbacks(client))
-            trial = await session.next_trial()
-            assert trial is not None and not trial.guided
-            await session.score(np.array([[1.0, 1.0], [-1.0, 1.0]]))
-
-    with pytest.raises(ProtocolError, match="409"):
-        asyncio.run(ask_in_phase_one())

@@ -188,6 +188,7 @@ def mean_later_det(retention: float, transfer: float, phase: int, skill: str) ->
     return float(np.mean(dets))
 
 
+@pytest.mark.slow
 def test_retention_keeps_its_share_of_the_improvement() -> None:
     novice = np.mean(
         [abs_det_phibar(NoviceTeacher(s).choose_points(trial(5, "S1"))) for s in range(150)]
@@ -199,6 +200,7 @@ def test_retention_keeps_its_share_of_the_improvement() -> None:
     assert half == pytest.approx((forgot + kept) / 2, abs=0.08)
 
 
+@pytest.mark.slow
 def test_transfer_share_applies_to_the_other_skill() -> None:
     assert mean_later_det(1.0, 0.0, 6, "S2") < 0.1
     assert mean_later_det(0.0, 0.8, 6, "S2") > 0.4
