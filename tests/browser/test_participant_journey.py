@@ -16,6 +16,7 @@ import math
 import time
 from collections.abc import Callable
 from pathlib import Path
+from urllib.parse import urlsplit
 
 import httpx
 import pytest
@@ -33,17 +34,26 @@ MAX_ENROLMENTS = 5
 LAPTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
 SAVE_TIMEOUT_SECONDS = 5.0
+PAGES = {"/", "/instructions", "/study", "/done"}
+# The policy issue 6 will serve: only the site's own files, nothing inline.
+CONTENT_SECURITY_POLICY = (
+    "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self'; "
+    "connect-src 'self'; object-src 'none'; base-uri 'none'; frame-ancestors 'none'"
+)
 
-# Per phase: (angle of point 1 by keyboard [deg], where to click velocity 1 (fraction of
-# the slider), where to click angle 2, velocity steps of point 2 by keyboard).
+# Per phase: (angle of point 1, set by keyboard [deg]; where to click velocity 1 and angle 2
+# (fraction of the slider's width); velocity of point 2, set by keyboard [rad/s]).
 MOVES = {
-    1: (90, 0.85, 0.25, 20),
-    2: (-60, 0.30, 0.70, -15),
-    3: (45, 0.90, 0.20, 40),
-    4: (120, 0.40, 0.60, -30),
-    5: (-90, 0.75, 0.35, 10),
-    6: (30, 0.15, 0.80, -45),
+    1: (90, 0.85, 0.25, 2.0),
+    2: (-60, 0.30, 0.70, -1.5),
+    3: (45, 0.90, 0.20, 4.0),
+    4: (120, 0.40, 0.60, -3.0),
+    5: (-90, 0.75, 0.35, 1.0),
+    6: (30, 0.15, 0.80, -4.5),
 }
+# Keyboard steps of a range input: an arrow moves one step, Page Up/Down a tenth of the range.
+ANGLE_STEP, ANGLE_PAGE = 1.0, 36.0
+VELOCITY_STEP, VELOCITY_PAGE = 0.1, 1.0
 
 
 def is_guided(group: str, phase: int) -> bool:
@@ -70,6 +80,16 @@ def press(page: Page, selector: str, key: str, times: int) -> None:
         page.keyboard.press(key)
 
 
+def key_to(page: Page, selector: str, target: float, step: float, page_step: float) -> None:
+    """Move a slider to ``target`` with Page Up/Down, then the arrow keys, as a person would."""
+    distance = target - float(page.input_value(selector))
+    pages, rest = divmod(abs(distance), page_step)
+    direction = "Up" if distance > 0 else "Down"
+    press(page, selector, f"Page{direction}", int(pages))
+    press(page, selector, f"Arrow{direction}", round(rest / step))
+    assert float(page.input_value(selector)) == pytest.approx(target)
+
+
 def click_slider(page: Page, selector: str, fraction: float) -> None:
     box = page.locator(selector).bounding_box()
     assert box is not None
@@ -81,7 +101,7 @@ def shoot(page: Page, folder: Path, name: str) -> None:
 
 
 def wait_for_saved_draft(
-    server: LiveServer, participant_id: int, points: list[tuple[float, float]]
+    page: Page, server: LiveServer, participant_id: int, points: list[tuple[float, float]]
 ) -> None:
     """Wait until the server holds the sliders' values (they are saved shortly after a move)."""
     deadline = time.monotonic() + SAVE_TIMEOUT_SECONDS
@@ -91,8 +111,36 @@ def wait_for_saved_draft(
         saved = [tuple(point) for point in json.loads(rows[0]["points"])] if rows else None
         if saved == points:
             return
-        time.sleep(0.05)
+        # Waiting in the page lets Playwright serve the routes meanwhile (time.sleep would not).
+        page.wait_for_timeout(50)
     pytest.fail(f"the sliders {points} were not saved; the server holds {saved}")
+
+
+def enforce_content_security_policy(page: Page) -> list[str]:
+    """Serve every page of the visitor's browser with CONTENT_SECURITY_POLICY.
+
+    The list returned fills with the browser's reports of anything the policy blocked
+    (an inline script, handler or style attribute).
+    """
+    violations: list[str] = []
+    page.on(
+        "console",
+        lambda message: (
+            violations.append(message.text) if "Content Security Policy" in message.text else None
+        ),
+    )
+
+    def add_policy(route: Route) -> None:
+        response = route.fetch(max_redirects=0)
+        if 300 <= response.status < 400:
+            route.continue_()  # the browser follows the redirect itself
+            return
+        headers = {**response.headers, "content-security-policy": CONTENT_SECURITY_POLICY}
+        route.fulfill(response=response, headers=headers)
+
+    # Only the pages: routing every script and API call through here would slow them down.
+    page.context.route(lambda url: urlsplit(url).path in PAGES, add_policy)
+    return violations
 
 
 # --- consent and instructions ---------------------------------------------------------------
@@ -130,13 +178,17 @@ def enrol_into(
     server: LiveServer,
     viewport: ViewportSize,
     folder: Path,
-) -> tuple[Page, int]:
-    """A new participant of ``group``: new visitors consent until one is assigned to it."""
+) -> tuple[Page, int, list[str]]:
+    """A new participant of ``group``: new visitors consent until one is assigned to it.
+
+    Also the list of what the content security policy blocked in their browser.
+    """
     for attempt in range(MAX_ENROLMENTS):
         page = visitors(viewport)
+        blocked = enforce_content_security_policy(page)
         participant_id, assigned = consent(page, server, f"browser-{group}-{attempt}", folder)
         if assigned == group:
-            return page, participant_id
+            return page, participant_id, blocked
         page.context.close()
     pytest.fail(f"no participant was assigned to {group!r} in {MAX_ENROLMENTS} enrolments")
 
@@ -151,7 +203,7 @@ def follow_instructions(page: Page, server: LiveServer, folder: Path) -> None:
     expect(step.get_by_role("heading", name="What is a via point?")).to_be_visible()
     next_button = step.get_by_role("button", name="Next")
     expect(next_button).to_be_disabled()
-    press(page, "#q-1", "ArrowRight", 90)
+    key_to(page, "#q-1", 90, ANGLE_STEP, ANGLE_PAGE)
     expect(page.locator("#task-angle")).to_have_class("task is-done")
     expect(next_button).to_be_disabled()
     click_slider(page, "#qd-1", 0.1)
@@ -171,19 +223,13 @@ def follow_instructions(page: Page, server: LiveServer, folder: Path) -> None:
 
 def set_sliders(page: Page, phase: int) -> list[tuple[float, float]]:
     """Move every slider of the phase, by keyboard and by mouse; the points they show."""
-    angle_1, velocity_click_1, angle_click_2, velocity_steps_2 = MOVES[phase]
-    start = float(page.input_value("#q-1"))
-    press(page, "#q-1", "ArrowRight" if angle_1 > start else "ArrowLeft", abs(int(angle_1 - start)))
-    assert float(page.input_value("#q-1")) == angle_1
+    angle_1, velocity_click_1, angle_click_2, velocity_2 = MOVES[phase]
+    key_to(page, "#q-1", angle_1, ANGLE_STEP, ANGLE_PAGE)
     expect(page.locator("#q-1-readout")).to_have_text(f"{angle_1}°")
     click_slider(page, "#qd-1", velocity_click_1)
     click_slider(page, "#q-2", angle_click_2)
-    before = float(page.input_value("#qd-2"))
-    press(page, "#qd-2", "ArrowUp" if velocity_steps_2 > 0 else "ArrowDown", abs(velocity_steps_2))
-    assert float(page.input_value("#qd-2")) == pytest.approx(before + velocity_steps_2 / 10)
-    expect(page.locator("#qd-2-readout")).to_have_text(
-        f"{float(page.input_value('#qd-2')):.1f} rad/s"
-    )
+    key_to(page, "#qd-2", velocity_2, VELOCITY_STEP, VELOCITY_PAGE)
+    expect(page.locator("#qd-2-readout")).to_have_text(f"{velocity_2:.1f} rad/s")
     return slider_points(page)
 
 
@@ -216,14 +262,14 @@ def check_the_score(page: Page, folder: Path, name: str) -> None:
         assert shown == pytest.approx(expected, abs=0.05)
         shoot(page, folder, name)
         # Moving a slider marks the shown score as out of date until it is checked again.
-        press(page, "#q-2", "ArrowLeft", 25)
+        press(page, "#q-2", "PageDown", 1)
         expect(page.locator("#score-note")).to_be_visible()
 
 
 def check_reload_and_second_tab(
     page: Page, server: LiveServer, participant_id: int, phase: int, points: list
 ) -> None:
-    wait_for_saved_draft(server, participant_id, points)
+    wait_for_saved_draft(page, server, participant_id, points)
     page.reload()
     expect(page.locator("#phase-label")).to_have_text(f"Phase {phase} of {PHASES}")
     assert slider_points(page) == points
@@ -297,7 +343,7 @@ def test_a_participant_takes_part_from_consent_to_completion(
 ) -> None:
     folder = artifacts_dir / f"participant-{group}"
     folder.mkdir(exist_ok=True)
-    page, participant_id = enrol_into(group, visitors, live_server, viewport, folder)
+    page, participant_id, blocked = enrol_into(group, visitors, live_server, viewport, folder)
     follow_instructions(page, live_server, folder)
 
     submitted: dict[int, list[tuple[float, float]]] = {}
@@ -339,6 +385,7 @@ def test_a_participant_takes_part_from_consent_to_completion(
     page.wait_for_url(live_server.url("/done"))
     page.goto(live_server.url("/study"))
     page.wait_for_url(live_server.url("/done"))
+    assert blocked == [], "the pages need inline script or style"
 
 
 def test_pages_without_a_participant_lead_to_the_consent_page(
