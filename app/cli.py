@@ -10,12 +10,16 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Sequence
+from collections.abc import Callable, Iterator, Sequence
+from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
 
 if TYPE_CHECKING:
+    from sqlalchemy import Engine
+
     from app.config import Settings
+    from app.design import StudyDesign
 
 
 class CommandError(Exception):
@@ -256,28 +260,47 @@ def _add_verify(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_verify)
 
 
-def _run_verify(args: argparse.Namespace) -> int:
+@contextmanager
+def _study_database(args: argparse.Namespace) -> Iterator[Engine]:
+    """An engine on the existing study database of ``--db`` (or TEACHLAB_DATABASE_URL).
+
+    A SQLite file must exist (opening one would create an empty database); a database the
+    driver cannot read is one line naming it, without its password.
+    """
     from sqlalchemy.engine import make_url
     from sqlalchemy.exc import SQLAlchemyError
 
     from app.db import create_db_engine
-    from app.services.integrity import IntegrityError, sqlite_database_path, verify_database
+    from app.services.integrity import IntegrityError, sqlite_database_path
 
     url = _database_url(args)
     shown = make_url(url).render_as_string(hide_password=True)
     try:
         if make_url(url).get_backend_name() == "sqlite":
-            sqlite_database_path(url)  # never create an empty database by opening one
+            sqlite_database_path(url)
         engine = create_db_engine(url)
-        try:
-            report = verify_database(engine)
-        finally:
-            engine.dispose()
     except IntegrityError as exc:
         raise CommandError(str(exc)) from None
+    try:
+        yield engine
     except SQLAlchemyError as exc:
         reason = getattr(exc, "orig", None) or exc
         raise CommandError(f"cannot read the study database {shown}: {reason}") from None
+    finally:
+        engine.dispose()
+
+
+def _run_verify(args: argparse.Namespace) -> int:
+    from sqlalchemy.engine import make_url
+
+    from app.services.integrity import IntegrityError, verify_database
+
+    shown = make_url(_database_url(args)).render_as_string(hide_password=True)
+    with _study_database(args) as engine:
+        try:
+            report = verify_database(engine)
+        except IntegrityError as exc:
+            raise CommandError(str(exc)) from None
     for finding in report.findings:
         print(finding)
     verdict = "intact" if report.intact else f"{len(report.findings)} problem(s)"
@@ -286,6 +309,106 @@ def _run_verify(args: argparse.Namespace) -> int:
         f"checked (chain head {report.chain_head}): {verdict}"
     )
     return 0 if report.intact else 1
+
+
+# --- export and analyse ---------------------------------------------------------------------
+
+
+def _add_study_file_option(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "--study",
+        type=Path,
+        metavar="FILE",
+        help="the study design (default: TEACHLAB_STUDY_FILE, else the paper's study)",
+    )
+
+
+def _study_design(args: argparse.Namespace) -> StudyDesign:
+    from app.config import get_settings
+    from app.design import DesignError, design_from_settings
+
+    try:
+        return design_from_settings(args.study or get_settings().study_file)
+    except DesignError as exc:
+        raise CommandError(str(exc)) from None
+
+
+def _add_export(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "export",
+        help="write the study's data: CSV and JSON per table, codebook.md, export.zip",
+        description="Write participants, submissions, events and summary as CSV and JSON, "
+        "codebook.md (every column, unit and the study's configuration) and export.zip "
+        "with all of them: the files the dashboard serves, from one snapshot of the "
+        "database, streamed so that a large study fits in memory.",
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the files")
+    _add_database_option(p)
+    _add_study_file_option(p)
+    p.set_defaults(run=_run_export)
+
+
+def _run_export(args: argparse.Namespace) -> int:
+    from app.services.export import write_export
+
+    design = _study_design(args)
+    with _study_database(args) as engine:
+        try:
+            written = write_export(engine, design, args.out)
+        except OSError as exc:
+            raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
+        except ValueError as exc:
+            raise CommandError(str(exc)) from None
+    for path in written:
+        print(path)
+    return 0
+
+
+def _add_analyse(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "analyse",
+        help="the paper's analysis of a study: report (Markdown, HTML), figure, JSON",
+        description="SPEC section 5 on the live database or on an exported submissions.csv: "
+        "per group and phase mean and sd, the comparisons (change later - earlier) with "
+        "the 3-sd outlier rule, Student's and Welch's t-tests, Cohen's d, 95% CIs, the "
+        "baseline check, and the paper's figure.",
+    )
+    source = p.add_mutually_exclusive_group()
+    source.add_argument("--db", metavar="URL", help="database URL (default: TEACHLAB_DATABASE_URL)")
+    source.add_argument(
+        "--csv", type=Path, metavar="FILE", help="an exported submissions.csv instead of a database"
+    )
+    p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the report")
+    _add_study_file_option(p)
+    p.set_defaults(run=_run_analyse)
+
+
+def _run_analyse(args: argparse.Namespace) -> int:
+    from app.analysis import SubmissionsFileError, analyse, plan_from_design, read_submissions_csv
+    from app.analysis.report import write_report
+    from app.services.dashboard import submission_records
+    from app.services.export import read_snapshot
+
+    design = _study_design(args)
+    if args.csv is not None:
+        try:
+            records = read_submissions_csv(args.csv)
+        except SubmissionsFileError as exc:
+            raise CommandError(str(exc)) from None
+    else:
+        with _study_database(args) as engine, read_snapshot(engine) as session:
+            records = submission_records(session)
+    try:
+        analysis = analyse(records, plan_from_design(design), design.groups)
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    try:
+        written = write_report(analysis, args.out)
+    except OSError as exc:
+        raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
+    for path in written:
+        print(path)
+    return 0
 
 
 # --- pilot and power ------------------------------------------------------------------------
@@ -518,6 +641,8 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_serve,
     _add_backup,
     _add_verify,
+    _add_export,
+    _add_analyse,
     _add_pilot,
     _add_power,
 ]

@@ -332,3 +332,30 @@ def test_floats_survive_the_csv_round_trip_exactly() -> None:
     values = [math.pi, 1e-300, -0.1, 2.0 / 3.0]
     text = "".join(encode_csv(["x"], ({"x": v} for v in values)))
     assert [float(line) for line in text.splitlines()[1:]] == values
+
+
+def test_cli_export_and_analyse_of_the_database(
+    study: list[Enrolled], engine: Engine, database_url: str, tmp_path: Path, capsys
+) -> None:
+    from app.cli import main
+
+    assert main(["export", "--db", database_url, "--out", str(tmp_path / "data")]) == 0
+    printed = {Path(line).name for line in capsys.readouterr().out.split()}
+    assert {"submissions.csv", "codebook.md", "export.zip"} <= printed
+    exported = tmp_path / "data" / "submissions.csv"
+    assert exported.read_text() == "".join(iter_csv(engine, "submissions", DESIGN))
+    assert main(["analyse", "--db", database_url, "--out", str(tmp_path / "db")]) == 0
+    assert main(["analyse", "--csv", str(exported), "--out", str(tmp_path / "csv")]) == 0
+    from_db = json.loads((tmp_path / "db" / "analysis.json").read_text())
+    assert from_db == json.loads((tmp_path / "csv" / "analysis.json").read_text())
+    assert from_db["n_participants"] == {"target": 2, "control": 2}
+
+
+def test_cli_export_of_a_missing_database_is_one_line(tmp_path: Path, capsys) -> None:
+    from app.cli import main
+
+    missing = tmp_path / "none.db"
+    assert main(["export", "--db", f"sqlite:///{missing}", "--out", str(tmp_path / "o")]) == 1
+    err = capsys.readouterr().err
+    assert err == f"teachlab export: error: there is no database at {missing}\n"
+    assert not missing.exists()

@@ -110,6 +110,11 @@ def significance_stars(p: float | None) -> str:
     return next((mark for level, mark in STAR_LEVELS if p < level), "")
 
 
+def _constant(x: np.ndarray) -> bool:
+    """All values equal up to rounding: a spread below 1e-12 of their magnitude."""
+    return float(np.ptp(x)) <= 1e-12 * max(1.0, float(np.abs(x).max()))
+
+
 def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampleTest | None:
     """Compare two independent samples, ``first - second`` (formulas in :class:`TwoSampleTest`).
 
@@ -122,8 +127,9 @@ def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampl
     difference = float(a.mean() - b.mean())
     df = a.size + b.size - 2
     pooled_sd = math.sqrt(((a.size - 1) * a.var(ddof=1) + (b.size - 1) * b.var(ddof=1)) / df)
-    if pooled_sd == 0:
-        # Two constant samples: no t is defined, and scipy would only warn and return NaN.
+    if _constant(a) and _constant(b):
+        # No t is defined; scipy would warn of cancellation and return NaN or a t made of
+        # rounding errors (equal values computed along different paths differ in the last bit).
         return TwoSampleTest(
             difference, None, float(df), None, None, None, None, None, None, None, ""
         )

@@ -171,3 +171,11 @@ def test_summary_uses_the_sample_sd() -> None:
 )
 def test_stars_mark_p_below_0_05_and_0_01(p: float | None, stars: str) -> None:
     assert significance_stars(p) == stars
+
+
+def test_groups_constant_up_to_rounding_give_no_t() -> None:
+    # 0.1 + 0.2 and 0.3 differ in the last bit only: no real spread, so no test statistic.
+    result = two_sample_test([0.1 + 0.2, 0.3, 0.3], [0.7, 0.7])
+    assert result is not None
+    assert result.t is None and result.p is None
+    assert result.mean_difference == pytest.approx(-0.4)
