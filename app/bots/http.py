@@ -3,8 +3,9 @@
 The bot consents (``POST /api/participants``), reads its trial (``GET /api/participants/me``
 and the skill's playback), reports the trial display and its first slider move as the page
 does (so the submission's timings are recorded), asks for the score in a guided trial and
-submits its points. A 409 from the server is a :class:`~app.bots.session.ProtocolError`;
-any other failure is a :class:`PilotError` naming the request and the server's message.
+submits its points, waiting out a 429 as a person would. A 409 from the server is a
+:class:`~app.bots.session.ProtocolError`; any other failure is a :class:`PilotError` naming
+the request and the server's message.
 """
 
 from __future__ import annotations
@@ -20,6 +21,9 @@ from app.bots.teachers import Points, SliderBox, Trial
 
 PLAYBACK_FPS = 60
 """Frames per second of the playback the bot asks for, as the participant page does."""
+
+RATE_LIMIT_RETRIES = 5
+"""How often a bot waits out a 429 (Retry-After) before it gives up."""
 
 
 class PilotError(RuntimeError):
@@ -45,6 +49,17 @@ def checked(response: httpx.Response, *expected: int) -> httpx.Response:
     raise PilotError(message)
 
 
+async def send(client: httpx.AsyncClient, method: str, path: str, **kwargs: Any) -> httpx.Response:
+    """``client.request(...)``, waiting out a 429 for its Retry-After as a browser would."""
+    response = await client.request(method, path, **kwargs)
+    for _ in range(RATE_LIMIT_RETRIES):
+        if response.status_code != httpx.codes.TOO_MANY_REQUESTS:
+            break
+        await asyncio.sleep(float(response.headers.get("Retry-After", "1")))
+        response = await client.request(method, path, **kwargs)
+    return response
+
+
 class Playbacks:
     """The target behaviour of each skill, fetched once per pilot and shared by its bots."""
 
@@ -60,7 +75,9 @@ class Playbacks:
 
     async def _fetch(self, skill: str) -> tuple[np.ndarray, np.ndarray]:
         response = checked(
-            await self._client.get(f"/api/skills/{skill}/trajectory", params={"fps": self._fps}),
+            await send(
+                self._client, "GET", f"/api/skills/{skill}/trajectory", params={"fps": self._fps}
+            ),
             200,
         )
         body = response.json()
@@ -90,15 +107,18 @@ class HttpSession:
     ) -> HttpSession:
         """Consent as participant ``external_id`` and start the session."""
         response = checked(
-            await client.post(
-                "/api/participants", json={"external_id": external_id, "consent": True}
+            await send(
+                client,
+                "POST",
+                "/api/participants",
+                json={"external_id": external_id, "consent": True},
             ),
             201,
         )
         return cls(client, response.json()["token"], playbacks)
 
     async def next_trial(self) -> Trial | None:
-        me = checked(await self._client.get("/api/participants/me", headers=self._auth), 200)
+        me = checked(await self._send("GET", "/api/participants/me"), 200)
         state = me.json()
         if state["completed"]:
             return None
@@ -117,27 +137,30 @@ class HttpSession:
         return trial
 
     async def score(self, points: Points) -> float:
-        response = await self._client.post(
-            "/api/participants/me/score", json={"points": _as_json(points)}, headers=self._auth
+        response = await self._send(
+            "POST", "/api/participants/me/score", json={"points": _as_json(points)}
         )
         return float(checked(response, 200).json()["score"])
 
     async def submit(self, trial: Trial, points: Points) -> None:
         await self._event("slider_move", trial.phase)
-        response = await self._client.post(
+        response = await self._send(
+            "POST",
             "/api/participants/me/demonstrations",
             json={"phase": trial.phase, "points": _as_json(points)},
-            headers=self._auth,
         )
         checked(response, 201)
 
     async def _event(self, kind: str, phase: int) -> None:
-        response = await self._client.post(
+        response = await self._send(
+            "POST",
             "/api/participants/me/events",
             json={"kind": kind, "phase": phase, "detail": None},
-            headers=self._auth,
         )
         checked(response, 204)
+
+    async def _send(self, method: str, path: str, **kwargs: Any) -> httpx.Response:
+        return await send(self._client, method, path, headers=self._auth, **kwargs)
 
 
 def _as_json(points: Points) -> list[dict[str, Any]]:

@@ -24,7 +24,7 @@ import numpy as np
 from pydantic import SecretStr
 
 from app.analysis import SubmissionRecord, parse_submissions_csv
-from app.bots.http import HttpSession, Playbacks, checked
+from app.bots.http import HttpSession, Playbacks, checked, send
 from app.bots.session import bot_seeds, take_part
 from app.bots.teachers import TeacherFactory
 
@@ -95,7 +95,7 @@ async def exported_records(
     """The stored submissions of the participants ``external_ids``, via the admin export."""
     auth = {"Authorization": f"Bearer {admin_token}"}
     participants = checked(
-        await client.get("/api/admin/export/participants.csv", headers=auth), 200
+        await send(client, "GET", "/api/admin/export/participants.csv", headers=auth), 200
     )
     wanted = set(external_ids)
     ids = {
