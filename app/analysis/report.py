@@ -119,7 +119,15 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
         "Comparisons",
         f"Change later - earlier per participant, {pair}; two-tailed t-tests; "
         "* p < 0.05, ** p < 0.01 (Student).",
-        ("comparison", "measure", *groups, *test_headers, "removed", "missing a phase"),
+        (
+            "comparison",
+            "measure",
+            *groups,
+            *test_headers,
+            "removed",
+            "missing a phase",
+            "diverged (kept)",
+        ),
         tuple(
             (
                 c.label,
@@ -128,6 +136,7 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
                 *_test_cells(c),
                 _removed(c.samples),
                 ", ".join(f"{s.group} {s.n_missing}" for s in c.samples),
+                ", ".join(f"{s.group} {s.n_diverged}" for s in c.samples),
             )
             for c in analysis.comparisons
         ),
