@@ -101,7 +101,7 @@ def _rk4_step(q: float, v: float, k: float, d: float, dt: float) -> tuple[float,
     )
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def _rollout_kernel(
     k: float, d: float, q0: float, v0: float, dt: float, states: NDArray[np.float64]
 ) -> bool:

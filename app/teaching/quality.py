@@ -31,20 +31,19 @@ def _normalised_features(
     return phibar
 
 
-def _log_abs_det(phibar: NDArray[np.float64]) -> float:
-    """log sqrt(det((s/N) Phibar Phibar^T)) for feature rows ``phibar`` (N, s), N >= s.
+def _log_abs_det(phibar: NDArray[np.float64]) -> NDArray[np.float64]:
+    """log sqrt(det((s/N) Phibar Phibar^T)) for feature rows ``phibar`` (..., N, s), N >= s.
 
     sqrt(det(Phibar Phibar^T)) is the product of Phibar's singular values, so summing
     their logs is a log-determinant like slogdet that neither overflows nor underflows
     for many features and, unlike the Gram matrix, does not square the rounding error of
-    nearly dependent states. -inf for a singular set.
+    nearly dependent states. -inf for a singular set; leading axes are a stack of sets.
     """
-    n_points, n_features = phibar.shape
+    n_points, n_features = phibar.shape[-2:]
     singular_values = np.linalg.svd(phibar, compute_uv=False)
     with np.errstate(divide="ignore"):
-        return float(np.sum(np.log(singular_values))) + 0.5 * n_features * math.log(
-            n_features / n_points
-        )
+        log_volume = np.sum(np.log(singular_values), axis=-1)
+    return log_volume + 0.5 * n_features * math.log(n_features / n_points)
 
 
 def abs_det_phibar(
@@ -76,7 +75,7 @@ def abs_det_phibar(
     phibar = _normalised_features(points, v_max, feature_map)
     if phibar.shape[0] < phibar.shape[1]:
         return 0.0
-    return min(1.0, math.exp(_log_abs_det(phibar)))
+    return min(1.0, math.exp(float(_log_abs_det(phibar))))
 
 
 def teaching_score(
@@ -154,11 +153,12 @@ def optimal_demonstrations(
 ) -> OptimalDemonstrations:
     """The N points of the box q in q_range, qd in [-V, V] that maximise the index.
 
-    Closed form for the pendulum features when q_range holds both -pi/2 and pi/2 and N is
-    even: the corners (+-pi/2, +-V) have ||phibar|| = 1, and taking (pi/2, V) and
-    (-pi/2, V) N/2 times each gives (2/N) Phibar Phibar^T = I, the Hadamard bound, so the
-    index is 100. Otherwise a numeric search (differential evolution, then L-BFGS-B
-    polishing) maximises log det((s/N) Phibar Phibar^T) over the box.
+    Closed form for the pendulum features (exactly :class:`PendulumFeatures`) when
+    q_range holds both -pi/2 and pi/2 and N is even: the corners (+-pi/2, +-V) have
+    ||phibar|| = 1, and taking (pi/2, V) and (-pi/2, V) N/2 times each gives
+    (2/N) Phibar Phibar^T = I, the Hadamard bound, so the index is 100. Otherwise a
+    numeric search (differential evolution, then L-BFGS-B polishing) maximises
+    log det((s/N) Phibar Phibar^T) over the box.
 
     Parameters
     ----------
@@ -183,7 +183,7 @@ def optimal_demonstrations(
             f"n_points must be at least the number of features {fmap.n_features}, got {n_points}"
         )
     if (
-        isinstance(fmap, PendulumFeatures)
+        type(fmap) is PendulumFeatures
         and n_points % 2 == 0
         and q_low <= -math.pi / 2
         and q_high >= math.pi / 2
@@ -201,13 +201,23 @@ def _search_optimum(
     fmap: FeatureMap,
     rng: np.random.Generator | int | None,
 ) -> NDArray[np.float64]:
-    def negative_log_det(flat: NDArray[np.float64]) -> float:
-        log_abs_det = _log_abs_det(fmap.normalised(flat.reshape(n_points, 2), v_max))
+    def negative_log_det(flat: NDArray[np.float64]) -> NDArray[np.float64] | float:
+        # Called with one candidate (2N,) or, vectorised, a population (2N, S).
+        population = np.reshape(flat, (2 * n_points, -1)).T
+        phibar = fmap.normalised(population.reshape(-1, 2), v_max)
+        log_abs_det = _log_abs_det(phibar.reshape(population.shape[0], n_points, -1))
         # A finite penalty for singular sets keeps the search's arithmetic finite.
-        return -log_abs_det if math.isfinite(log_abs_det) else 1e3
+        value = np.where(np.isfinite(log_abs_det), -log_abs_det, 1e3)
+        return value if np.ndim(flat) == 2 else float(value[0])
 
     bounds = [q_range, (-v_max, v_max)] * n_points
     result = differential_evolution(
-        negative_log_det, bounds, rng=0 if rng is None else rng, tol=1e-10, polish=True
+        negative_log_det,
+        bounds,
+        rng=0 if rng is None else rng,
+        tol=1e-3,
+        polish=True,
+        vectorized=True,
+        updating="deferred",
     )
     return np.asarray(result.x, dtype=float).reshape(n_points, 2)

@@ -6,6 +6,8 @@ import math
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 
 from app.teaching import (
     DIVERGENCE_BOUND,
@@ -132,3 +134,13 @@ def test_kernel_sine_is_within_an_ulp_of_libm_up_to_the_divergence_bound() -> No
     xs = np.concatenate((xs, [0.0, math.pi / 2, -math.pi, math.pi, 1e6, -1e6]))
     ours = np.array([_sin(x) for x in xs])
     np.testing.assert_allclose(ours, np.sin(xs), rtol=0, atol=4.5e-16)
+
+
+@settings(max_examples=60, deadline=None)
+@given(st.floats(-1e12, 1e12), st.floats(-1e12, 1e12))
+def test_no_controller_yields_nan_or_inf(k: float, d: float) -> None:
+    rollout = simulate_rollout((k, d), S1.x0, 0.05)
+    assert np.all(np.abs(rollout.states) <= DIVERGENCE_BOUND)
+    target = simulate_rollout(S1.theta_star, S1.x0, 0.05)
+    e_rmse, diverged = batch_rmse([(k, d)], target)
+    assert math.isfinite(e_rmse[0]) and diverged[0] == rollout.diverged

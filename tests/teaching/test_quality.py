@@ -92,10 +92,14 @@ def test_optimum_on_the_default_box_is_the_closed_form() -> None:
 
 
 def test_numeric_search_matches_the_closed_form_on_the_default_box() -> None:
-    class Relabelled(PendulumFeatures):
-        """The same features under another name, so the numeric search runs."""
+    class SameFeatures:
+        """The pendulum's features behind another class, so the numeric search runs."""
 
-    searched = optimal_demonstrations(2, V, feature_map=Relabelled(), rng=1)
+        n_features = 2
+        transform = PendulumFeatures().transform
+        normalised = PendulumFeatures().normalised
+
+    searched = optimal_demonstrations(2, V, feature_map=SameFeatures(), rng=1)
     assert searched.score == pytest.approx(100.0, abs=1e-6)
     np.testing.assert_allclose(np.abs(np.sin(searched.points[:, 0])), 1.0, atol=1e-4)
     np.testing.assert_allclose(np.abs(searched.points[:, 1]), V, atol=1e-4)
@@ -157,3 +161,29 @@ def test_expected_risk_of_eq_trisk_mse_matches_monte_carlo(Phi: np.ndarray) -> N
 def test_expected_risk_rejects_bad_shapes() -> None:
     with pytest.raises(ValueError):
         expected_teaching_risk(np.eye(2), 0.1, 1e-6, (1.0, 2.0, 3.0))
+
+
+class TrigFeatures:
+    """Another LiP feature map, phi(x) = (sin q, cos q, qd), through the same protocol."""
+
+    n_features = 3
+
+    def transform(self, X) -> np.ndarray:
+        X = np.asarray(X, dtype=float)
+        return np.column_stack((np.sin(X[:, 0]), np.cos(X[:, 0]), X[:, 1]))
+
+    def normalised(self, X, v_max: float) -> np.ndarray:
+        return self.transform(X) * np.array([1.0, 1.0, 1.0 / v_max]) / math.sqrt(2)
+
+
+def test_another_feature_map_plugs_into_the_index_and_the_search() -> None:
+    fmap = TrigFeatures()
+    best = optimal_demonstrations(3, V, feature_map=fmap, rng=3)
+    assert best.points.shape == (3, 2)
+    assert np.all(np.abs(best.points[:, 1]) <= V)
+    rng = np.random.default_rng(4)
+    for _ in range(300):
+        points = np.column_stack((rng.uniform(-math.pi, math.pi, 3), rng.uniform(-V, V, 3)))
+        assert 0.0 <= teaching_score(points, V, fmap) <= best.score + 1e-9
+    # |det| of three columns of norm <= 1 is at most 1; four points may repeat an axis.
+    assert 0.0 < best.score <= 100.0

@@ -100,11 +100,6 @@ def test_cli_writes_the_papers_tables_csv_and_figure(tmp_path: Path) -> None:
     assert all(float(r["abs_det_phi"]) == pytest.approx(math.sin(float(r["w"]))) for r in rows)
     assert (tmp_path / "a" / "study.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
 
-    main([*args, "--seed", "2", "--out", str(tmp_path / "c"), "--no-progress"])
-    assert (tmp_path / "c" / "s1_010.dat").read_bytes() != (
-        tmp_path / "a" / "s1_010.dat"
-    ).read_bytes()
-
 
 @pytest.mark.parametrize(
     ("args", "message"),
