@@ -60,12 +60,18 @@ function drawPractice() {
   drawViaPoints(practiceCanvas, controls.points(), controls.colours(), vMax);
 }
 
+// The tick is drawn by the style sheet; screen readers hear the same news.
+function showTask(task, done) {
+  task.classList.toggle("is-done", done);
+  task.querySelector("[data-task-state]").textContent = done ? "Done." : "";
+}
+
 function checkTasks() {
   const [point] = controls.points();
   const angleDone = Math.round((point.q * 180) / Math.PI) === TARGET_ANGLE;
   const velocityDone = point.qd <= TARGET_VELOCITY;
-  angleTask.classList.toggle("is-done", angleDone);
-  velocityTask.classList.toggle("is-done", velocityDone);
+  showTask(angleTask, angleDone);
+  showTask(velocityTask, velocityDone);
   practiceNext.disabled = !(angleDone && velocityDone);
 }
 
