@@ -7,6 +7,7 @@ import io
 import json
 import math
 import zipfile
+from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 from typing import Any
@@ -18,15 +19,14 @@ from sqlalchemy.orm import Session, sessionmaker
 from study_client import BEST, ORDINARY, Enrolled, enrol, submit
 
 from app.analysis import analyse, parse_submissions_csv, plan_from_design
-from app.design import default_design
+from app.design import StudyDesign, default_design
 from app.models import Event, Participant, Submission
 from app.services.dashboard import submission_records
 from app.services.export import (
     TABLES,
     UnknownTable,
     codebook_markdown,
-    iter_csv,
-    iter_json,
+    iter_table,
     iter_zip,
     table_columns,
     write_export,
@@ -69,6 +69,14 @@ def study(client: TestClient, db: sessionmaker[Session]) -> list[Enrolled]:
                 assert scored.status_code == 200, scored.text
             submit(client, who, phase, points)
     return people
+
+
+def _csv(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
+    return iter_table(engine, table, "csv", design)
+
+
+def _json(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
+    return iter_table(engine, table, "json", design)
 
 
 def _csv_rows(text: str) -> tuple[list[str], list[dict[str, str]]]:
@@ -204,8 +212,8 @@ def test_csv_and_json_give_back_what_is_stored(
     with db() as session:
         stored = _stored(session, table)
     assert stored, "the study fixture stores rows in every table"
-    header, csv_rows = _csv_rows("".join(iter_csv(engine, table, DESIGN)))
-    json_rows = json.loads("".join(iter_json(engine, table, DESIGN)))
+    header, csv_rows = _csv_rows("".join(_csv(engine, table, DESIGN)))
+    json_rows = json.loads("".join(_json(engine, table, DESIGN)))
     assert header == [column.name for column in table_columns(table, DESIGN)]
     assert [list(row) for row in json_rows] == [header] * len(json_rows)
     for rows in (csv_rows, json_rows):
@@ -217,7 +225,7 @@ def test_csv_and_json_give_back_what_is_stored(
 
 
 def test_submissions_start_with_the_contract_columns(study: list[Enrolled], engine: Engine) -> None:
-    header, rows = _csv_rows("".join(iter_csv(engine, "submissions", DESIGN)))
+    header, rows = _csv_rows("".join(_csv(engine, "submissions", DESIGN)))
     assert header[: len(SUBMISSION_CONTRACT)] == SUBMISSION_CONTRACT
     assert len(rows) == 3 * DESIGN.phases_total + 2
     # Timings come from the first trial_shown / slider_move events the test sent.
@@ -226,7 +234,7 @@ def test_submissions_start_with_the_contract_columns(study: list[Enrolled], engi
 
 
 def test_participants_export_holds_no_token_hash(study: list[Enrolled], engine: Engine) -> None:
-    text = "".join(iter_csv(engine, "participants", DESIGN))
+    text = "".join(_csv(engine, "participants", DESIGN))
     header, rows = _csv_rows(text)
     assert "token_hash" not in header
     assert {row["status"] for row in rows} == {"completed", "active"}
@@ -236,7 +244,7 @@ def test_participants_export_holds_no_token_hash(study: list[Enrolled], engine: 
 def test_summary_has_one_row_per_participant_with_blanks_for_missing_phases(
     study: list[Enrolled], engine: Engine
 ) -> None:
-    _, rows = _csv_rows("".join(iter_csv(engine, "summary", DESIGN)))
+    _, rows = _csv_rows("".join(_csv(engine, "summary", DESIGN)))
     assert len(rows) == 4
     unfinished = next(row for row in rows if row["phases_submitted"] == "2")
     assert unfinished["p2_e_rmse"] != "" and unfinished["p3_e_rmse"] == ""
@@ -266,7 +274,7 @@ def test_zip_bundles_every_table_and_the_codebook(study: list[Enrolled], engine:
         [f"{t}.{f}" for t in TABLES for f in ("csv", "json")] + ["codebook.md"]
     )
     for table in TABLES:
-        assert bundle.read(f"{table}.csv").decode() == "".join(iter_csv(engine, table, DESIGN))
+        assert bundle.read(f"{table}.csv").decode() == "".join(_csv(engine, table, DESIGN))
     assert "Rows in this export: 20." in bundle.read("codebook.md").decode()
 
 
@@ -282,7 +290,7 @@ def test_zip_reads_one_snapshot_and_lets_participants_write_meanwhile(
     json_rows = json.loads(bundle.read("participants.json"))
     assert len(csv_rows) == len(json_rows) == 4
     assert "LATE" not in {row["external_id"] for row in json_rows}
-    _, now = _csv_rows("".join(iter_csv(engine, "participants", DESIGN)))
+    _, now = _csv_rows("".join(_csv(engine, "participants", DESIGN)))
     assert "LATE" in {row["external_id"] for row in now}
 
 
@@ -296,13 +304,13 @@ def test_write_export_writes_the_served_files(
     }
     for table in TABLES:
         on_disk = (tmp_path / "out" / f"{table}.csv").read_text(encoding="utf-8")
-        assert on_disk == "".join(iter_csv(engine, table, DESIGN))
+        assert on_disk == "".join(_csv(engine, table, DESIGN))
 
 
 def test_exported_csv_analyses_like_the_database(
     study: list[Enrolled], engine: Engine, db: sessionmaker[Session]
 ) -> None:
-    text = "".join(iter_csv(engine, "submissions", DESIGN))
+    text = "".join(_csv(engine, "submissions", DESIGN))
     from_csv = parse_submissions_csv(io.StringIO(text), "submissions.csv")
     with db() as session:
         from_db = submission_records(session)
@@ -312,17 +320,15 @@ def test_exported_csv_analyses_like_the_database(
 
 
 def test_empty_study_exports_headers_and_an_empty_array(engine: Engine) -> None:
-    header, rows = _csv_rows("".join(iter_csv(engine, "submissions", DESIGN)))
+    header, rows = _csv_rows("".join(_csv(engine, "submissions", DESIGN)))
     assert header[: len(SUBMISSION_CONTRACT)] == SUBMISSION_CONTRACT and rows == []
-    assert json.loads("".join(iter_json(engine, "events", DESIGN))) == []
+    assert json.loads("".join(_json(engine, "events", DESIGN))) == []
 
 
 def test_unknown_table_or_format_is_refused_before_streaming(engine: Engine) -> None:
     with pytest.raises(UnknownTable, match="unknown table 'tokens'; the tables are participants"):
-        iter_csv(engine, "tokens", DESIGN)
+        _csv(engine, "tokens", DESIGN)
     with pytest.raises(ValueError, match="unknown format 'xml'"):
-        from app.services.export import iter_table
-
         iter_table(engine, "events", "xml", DESIGN)
 
 
@@ -343,7 +349,7 @@ def test_cli_export_and_analyse_of_the_database(
     printed = {Path(line).name for line in capsys.readouterr().out.split()}
     assert {"submissions.csv", "codebook.md", "export.zip"} <= printed
     exported = tmp_path / "data" / "submissions.csv"
-    assert exported.read_text() == "".join(iter_csv(engine, "submissions", DESIGN))
+    assert exported.read_text() == "".join(_csv(engine, "submissions", DESIGN))
     assert main(["analyse", "--db", database_url, "--out", str(tmp_path / "db")]) == 0
     assert main(["analyse", "--csv", str(exported), "--out", str(tmp_path / "csv")]) == 0
     from_db = json.loads((tmp_path / "db" / "analysis.json").read_text())

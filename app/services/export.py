@@ -8,7 +8,7 @@ its cursor lazily) and written out in batches, so memory does not grow with the 
 
 An export reads one consistent snapshot (:func:`read_snapshot`) without taking the write
 lock, so participants keep submitting while a large study is exported. The routes wrap
-:func:`iter_csv`, :func:`iter_json` and :func:`iter_zip` in a ``StreamingResponse``;
+:func:`iter_table` and :func:`iter_zip` in a ``StreamingResponse``;
 ``teachlab export`` writes the same bytes to files with :func:`write_export`.
 """
 
@@ -455,11 +455,6 @@ def table_columns(table: str, design: StudyDesign) -> tuple[Column, ...]:
     return _table(table).columns(design)
 
 
-def iter_rows(session: Session, table: str, design: StudyDesign) -> Iterator[Row]:
-    """The rows of ``table`` as dicts of Python values (datetimes aware UTC, JSON as dicts)."""
-    return _table(table).rows(session, design)
-
-
 # --- encodings ----------------------------------------------------------------------------
 
 
@@ -561,16 +556,6 @@ def iter_table(engine: Engine, table: str, file_format: str, design: StudyDesign
             yield from encoder(names, spec.rows(session, design))
 
     return chunks()
-
-
-def iter_csv(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
-    """:func:`iter_table` as CSV."""
-    return iter_table(engine, table, "csv", design)
-
-
-def iter_json(engine: Engine, table: str, design: StudyDesign) -> Iterator[str]:
-    """:func:`iter_table` as JSON."""
-    return iter_table(engine, table, "json", design)
 
 
 class _ZipSink:
