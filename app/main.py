@@ -127,7 +127,7 @@ async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
     if isinstance(exc, InvalidInput):
         errors = [{"field": exc.field, "message": exc.reason}]
         return JSONResponse(status_code=422, content={"detail": exc.message, "errors": errors})
-    status = next(code for kind, code in _STATUS_OF.items() if isinstance(exc, kind))
+    status = next((code for kind, code in _STATUS_OF.items() if isinstance(exc, kind)), 400)
     headers = {"WWW-Authenticate": "Bearer"} if status == 401 else None
     return JSONResponse(status_code=status, content={"detail": exc.message}, headers=headers)
 
