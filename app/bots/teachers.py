@@ -33,14 +33,15 @@ Points = NDArray[np.float64]
 class SliderBox:
     """The sliders of a trial: the box q in ``q_range``, qd in ``qd_range`` and the step sizes.
 
-    A range input takes the values ``min + k * step``; :meth:`snap` puts points there.
-    The default steps are the participant page's: whole degrees and 0.01 rad/s.
+    As on the participant page (``app.routes.pages.SliderRange``) a slider takes the whole
+    multiples of its step that lie inside the box: whole degrees for the angle and 0.1 rad/s
+    for the velocity by default. :meth:`snap` puts points there.
     """
 
     q_range: tuple[float, float] = (-math.pi, math.pi)
     qd_range: tuple[float, float] = (-5.0, 5.0)
     q_step: float = math.pi / 180
-    qd_step: float = 0.01
+    qd_step: float = 0.1
 
     def __post_init__(self) -> None:
         for name, (low, high) in (("q_range", self.q_range), ("qd_range", self.qd_range)):
@@ -48,6 +49,8 @@ class SliderBox:
                 raise ValueError(f"{name} must be finite with min < max, got {(low, high)}")
         if not (self.q_step > 0 and self.qd_step > 0):
             raise ValueError("slider steps must be > 0")
+        if np.any(self._first_step > self._last_step):
+            raise ValueError("the box is narrower than one slider step")
 
     @property
     def low(self) -> NDArray[np.float64]:
@@ -66,12 +69,24 @@ class SliderBox:
         """The velocity bound V of the index's normalisation (the box is symmetric in qd)."""
         return max(abs(self.qd_range[0]), abs(self.qd_range[1]))
 
+    @property
+    def _steps(self) -> NDArray[np.float64]:
+        return np.array([self.q_step, self.qd_step])
+
+    @property
+    def _first_step(self) -> NDArray[np.float64]:
+        # A hair of tolerance so that a bound on the grid (pi = 180 degrees) counts as on it.
+        return np.ceil(self.low / self._steps - 1e-9)
+
+    @property
+    def _last_step(self) -> NDArray[np.float64]:
+        return np.floor(self.high / self._steps + 1e-9)
+
     def snap(self, points: ArrayLike) -> Points:
-        """Round each coordinate to the nearest slider position and keep it inside the box."""
+        """The nearest slider positions: whole multiples of the steps, inside the box."""
         arr = np.asarray(points, dtype=float).reshape(-1, 2)
-        step = np.array([self.q_step, self.qd_step])
-        snapped = self.low + np.round((arr - self.low) / step) * step
-        return np.clip(snapped, self.low, self.high)
+        steps = np.clip(np.round(arr / self._steps), self._first_step, self._last_step)
+        return np.clip(steps * self._steps, self.low, self.high)
 
     def uniform(self, rng: np.random.Generator, n_points: int) -> Points:
         """``n_points`` slider positions drawn uniformly from the box."""

@@ -29,11 +29,9 @@ def trial(phase: int, skill: str, guided: bool = False, box: SliderBox = BOX) ->
 
 
 def on_grid(points: np.ndarray, box: SliderBox) -> bool:
-    steps = (points - box.low) / np.array([box.q_step, box.qd_step])
+    steps = points / np.array([box.q_step, box.qd_step])
     inside = np.all((points >= box.low) & (points <= box.high))
-    # The upper end of the box may be clipped to (not exactly on) the last slider position.
-    at_top = np.isclose(points, box.high)
-    return bool(inside and np.all(np.isclose(steps, np.round(steps)) | at_top))
+    return bool(inside and np.allclose(steps, np.round(steps), rtol=0, atol=1e-9))
 
 
 def guided_climb(teacher: Teacher, skill: str = "S1") -> tuple[np.ndarray, int]:
@@ -58,9 +56,25 @@ def test_points_are_slider_positions_inside_the_box(name: str, skill: str) -> No
 
 
 def test_snap_keeps_points_inside_the_box() -> None:
-    snapped = BOX.snap([[4.0, -9.0], [math.pi, 5.0]])
+    snapped = BOX.snap([[4.0, -9.0], [math.pi, 5.0], [0.01, 1.26]])
     assert np.all(snapped >= BOX.low) and np.all(snapped <= BOX.high)
-    assert snapped[0].tolist() == pytest.approx([math.pi, -5.0])
+    assert snapped.tolist() == [
+        pytest.approx([math.pi, -5.0]),
+        pytest.approx([math.pi, 5.0]),
+        pytest.approx([math.radians(1), 1.3]),
+    ]
+
+
+def test_snap_rounds_inwards_when_the_box_is_off_the_grid() -> None:
+    box = SliderBox(qd_range=(-4.95, 4.95))
+    assert box.snap([[0.0, 4.95]])[0, 1] == pytest.approx(4.9)
+
+
+def test_slider_steps_are_the_participant_pages() -> None:
+    from app.routes.pages import VELOCITY_STEP
+
+    assert BOX.qd_step == VELOCITY_STEP
+    assert BOX.q_step == pytest.approx(math.radians(1))
 
 
 @pytest.mark.parametrize("name", sorted(TEACHERS))
