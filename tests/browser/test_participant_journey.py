@@ -290,15 +290,21 @@ def lose_first_answer(route: Route) -> None:
 def submit(page: Page, folder: Path, name: str, *, cancel_first: bool, lose_answer: bool) -> None:
     submit_button = page.get_by_role("button", name="Submit my via points")
     dialog = page.locator("#confirm-dialog")
+    summary = [
+        f"Via point {i}: {page.input_value(f'#q-{i}')}°, "
+        f"{float(page.input_value(f'#qd-{i}')):.1f} rad/s"
+        for i in (1, 2)
+    ]
     if cancel_first:
         submit_button.click()
         expect(dialog).to_be_visible()
+        shoot(page, folder, f"{name}-confirm")
         page.keyboard.press("Escape")
         expect(dialog).to_be_hidden()
     submit_button.click()
     expect(dialog).to_be_visible()
-    expect(dialog.locator("li")).to_have_count(2)
-    shoot(page, folder, f"{name}-confirm")
+    for item, text in zip(dialog.locator("li").all(), summary, strict=True):
+        expect(item).to_contain_text(text)
     if lose_answer:
         page.route("**/api/participants/me/demonstrations", lose_first_answer, times=1)
     dialog.get_by_role("button", name="Submit").click()
