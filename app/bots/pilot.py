@@ -103,7 +103,9 @@ async def exported_records(
         for row in csv.DictReader(io.StringIO(participants.text))
         if row.get("external_id") in wanted
     }
-    submissions = checked(await client.get("/api/admin/export/submissions.csv", headers=auth), 200)
+    submissions = checked(
+        await send(client, "GET", "/api/admin/export/submissions.csv", headers=auth), 200
+    )
     records = parse_submissions_csv(io.StringIO(submissions.text), "submissions.csv")
     return [record for record in records if record.participant_id in ids]
 
