@@ -11,7 +11,15 @@ import pytest
 
 from app.cli import main
 from app.teaching import S1, S2, PendulumFeatures, expected_teaching_risk
-from app.teaching.study import StudyConfig, demonstration_states, run_cell, run_study
+from app.teaching.study import (
+    CellResult,
+    StudyConfig,
+    StudyResult,
+    demonstration_states,
+    run_cell,
+    run_study,
+    write_study_outputs,
+)
 
 
 @pytest.mark.parametrize("k", [1, 7, 18])
@@ -76,12 +84,12 @@ def _read_dat(path: Path) -> tuple[list[str], np.ndarray]:
 
 
 def test_cli_writes_the_papers_tables_csv_and_figure(tmp_path: Path) -> None:
-    args = ["study", "--trials", "2", "--skills", "S2", "S1", "--sigmas", "0.1", "0.15"]
+    args = ["study", "--trials", "2", "--skills", "S2", "S1", "--sigmas", "0.1"]
     assert main([*args, "--seed", "1", "--out", str(tmp_path / "a"), "--no-progress"]) == 0
     assert main([*args, "--seed", "1", "--out", str(tmp_path / "b"), "--no-progress"]) == 0
     names = sorted(p.name for p in (tmp_path / "a").iterdir())
     assert names == sorted(
-        [f"{s}_{n}{m}.dat" for s in ("s1", "s2") for n in ("010", "015") for m in ("", "_l2")]
+        [f"{skill}_010{metric}.dat" for skill in ("s1", "s2") for metric in ("", "_l2")]
         + ["study.csv", "study.png"]
     )
     for name in names:
@@ -124,3 +132,31 @@ def test_cli_rejects_malformed_numbers(capsys: pytest.CaptureFixture[str]) -> No
         main(["study", "--trials", "0"])
     assert exc.value.code == 2
     assert "expected a number >= 1" in capsys.readouterr().err
+
+
+def test_tables_hold_mean_and_a_tenth_of_the_sample_sd(tmp_path: Path) -> None:
+    def cell(sigma: float, k: int, e_rmse: list[float]) -> CellResult:
+        w = k * math.pi / 36
+        values = np.array(e_rmse)
+        return CellResult("S1", sigma, k, w, math.sin(w), values, 2 * values, values > 5)
+
+    config = StudyConfig(skills=(S1,), sigmas=(0.05, 0.15, 0.125), trials=2)
+    cells = tuple(cell(sigma, k, [1.0, 3.0]) for sigma in config.sigmas for k in (1, 2))
+    written = write_study_outputs(StudyResult(config, cells), tmp_path)
+    assert [p.name for p in written[:6]] == [
+        "s1_005.dat",
+        "s1_005_l2.dat",
+        "s1_015.dat",
+        "s1_015_l2.dat",
+        "s1_0125.dat",
+        "s1_0125_l2.dat",
+    ]
+    # mean 2, sample sd sqrt(2); E_l2 is twice that.
+    _, table = _read_dat(tmp_path / "s1_015.dat")
+    np.testing.assert_allclose(
+        table[0], [math.pi / 36, 2, 2 + 0.1 * math.sqrt(2), 2 - 0.1 * math.sqrt(2)]
+    )
+    _, table = _read_dat(tmp_path / "s1_015_l2.dat")
+    np.testing.assert_allclose(
+        table[1], [math.pi / 18, 4, 4 + 0.2 * math.sqrt(2), 4 - 0.2 * math.sqrt(2)]
+    )
