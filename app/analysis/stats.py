@@ -9,6 +9,7 @@ is ``None``, never NaN. Distributions come from :mod:`scipy.stats`.
 from __future__ import annotations
 
 import math
+import warnings
 from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
@@ -133,8 +134,12 @@ def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampl
         return TwoSampleTest(
             difference, None, float(df), None, None, None, None, None, None, None, ""
         )
-    student = stats.ttest_ind(a, b, equal_var=True)
-    welch = stats.ttest_ind(a, b, equal_var=False)
+    with warnings.catch_warnings():
+        # scipy warns of cancellation whenever one sample is constant (e.g. two participants
+        # who chose the same points); its variance is then exactly 0 and the test is sound.
+        warnings.filterwarnings("ignore", "Precision loss occurred", RuntimeWarning)
+        student = stats.ttest_ind(a, b, equal_var=True)
+        welch = stats.ttest_ind(a, b, equal_var=False)
     interval = student.confidence_interval(confidence_level=0.95)
     return TwoSampleTest(
         mean_difference=difference,

@@ -179,3 +179,13 @@ def test_groups_constant_up_to_rounding_give_no_t() -> None:
     assert result is not None
     assert result.t is None and result.p is None
     assert result.mean_difference == pytest.approx(-0.4)
+
+
+def test_one_constant_group_is_tested_with_the_other_groups_variance() -> None:
+    # Two participants with the same points give equal values: the pooled variance is
+    # then ((n1 - 1) * 0 + (n2 - 1) s2^2) / (n1 + n2 - 2), and scipy's t uses it.
+    a, b = [0.5, 0.5, 0.5], [0.1, 0.3, 0.2, 0.4]
+    result = two_sample_test(a, b)
+    pooled = 3 * np.var(b, ddof=1) / 5
+    assert result is not None
+    assert result.t == pytest.approx((0.5 - 0.25) / math.sqrt(pooled * (1 / 3 + 1 / 4)))
