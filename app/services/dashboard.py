@@ -8,6 +8,7 @@ that frees their place in the group balance.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any, Literal
@@ -17,7 +18,6 @@ from sqlalchemy.orm import Session
 
 from app.analysis import MEASURES, StudyAnalysis, SubmissionRecord, analyse
 from app.analysis.plan import plan_from_design
-from app.analysis.stats import phase_summaries
 from app.db import utcnow
 from app.design import StudyDesign
 from app.models import Event, Participant, Submission
@@ -201,27 +201,80 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
     ]
 
 
+def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
+    """Per (phase, group): n, diverged count, and per measure the mean and sum of squares.
+
+    Two passes in the database, as a careful sd is computed: first the cell means, then
+    ``sum((x - mean)^2)`` against them, so no row is loaded into Python and a poll costs
+    about the same for a study of 100 or of 10,000.
+    """
+    columns = {measure: getattr(Submission, measure) for measure in MEASURES}
+    cells = (
+        select(
+            Submission.phase,
+            Participant.group,
+            func.count().label("n"),
+            func.sum(case((Submission.diverged, 1), else_=0)).label("n_diverged"),
+            *(func.avg(column).label(f"mean_{m}") for m, column in columns.items()),
+        )
+        .join(Submission.participant)
+        .group_by(Submission.phase, Participant.group)
+        .subquery()
+    )
+    spread = (
+        select(
+            cells,
+            *(
+                func.sum((column - cells.c[f"mean_{m}"]) * (column - cells.c[f"mean_{m}"])).label(
+                    f"ss_{m}"
+                )
+                for m, column in columns.items()
+            ),
+        )
+        .select_from(Submission)
+        .join(Participant, Submission.participant_id == Participant.id)
+        .join(cells, (cells.c.phase == Submission.phase) & (cells.c.group == Participant.group))
+        .group_by(*cells.c)
+    )
+    return {(row.phase, row.group): row._asdict() for row in session.execute(spread)}
+
+
+def _measure_cell(group: str, stats: dict[str, Any] | None, measure: str) -> MeasureCell:
+    """n, mean and the sample sd ``sqrt(sum((x - mean)^2) / (n - 1))``, None where undefined."""
+    if stats is None:
+        return MeasureCell(group, 0, None, None, 0)
+    n = int(stats["n"])
+    sd = math.sqrt(max(stats[f"ss_{measure}"], 0.0) / (n - 1)) if n > 1 else None
+    return MeasureCell(group, n, float(stats[f"mean_{measure}"]), sd, int(stats["n_diverged"]))
+
+
 def results(session: Session, design: StudyDesign) -> Results:
-    """|det Phibar| and E_RMSE by group and phase, as the analysis summarises them."""
-    records = submission_records(session)
-    summaries = phase_summaries(records, plan_from_design(design), design.groups)
-    phases = []
-    for number, phase in enumerate(design.phases, start=1):
-        measures = {
-            measure: tuple(
-                MeasureCell(s.group, s.summary.n, s.summary.mean, s.summary.sd, s.n_diverged)
-                for s in summaries
-                if s.phase == number and s.measure == measure
-            )
-            for measure in MEASURES
-        }
-        phases.append(PhaseResults(number, phase.skill, measures))
+    """|det Phibar| and E_RMSE by group and phase so far: n, mean, sd (ddof = 1), diverged.
+
+    The numbers are those of the analysis's per-phase summary (before any outlier rule),
+    computed in the database because the dashboard asks for them every few seconds.
+    """
+    cells = _cell_statistics(session)
+    phases = tuple(
+        PhaseResults(
+            number,
+            phase.skill,
+            {
+                measure: tuple(
+                    _measure_cell(group, cells.get((number, group)), measure)
+                    for group in design.groups
+                )
+                for measure in MEASURES
+            },
+        )
+        for number, phase in enumerate(design.phases, start=1)
+    )
     return Results(
         groups=tuple(design.groups),
         measures=dict(MEASURES),
-        n_submissions=len(records),
-        n_diverged=sum(r.diverged for r in records),
-        phases=tuple(phases),
+        n_submissions=sum(int(c["n"]) for c in cells.values()),
+        n_diverged=sum(int(c["n_diverged"]) for c in cells.values()),
+        phases=phases,
     )
 
 

@@ -120,7 +120,7 @@ function showResults(results) {
       yLabel: AXIS_LABEL[measure] || label,
       width: 460,
       height: 290,
-      domain: measure === "abs_det_phibar" ? [0, 1] : undefined,
+      domain: [0, measure === "abs_det_phibar" ? 1 : 0],
     });
   }
   document.getElementById("results-note").textContent =

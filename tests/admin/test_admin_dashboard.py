@@ -3,16 +3,19 @@
 from __future__ import annotations
 
 import math
+import statistics
 from datetime import timedelta
 
 import pytest
 from admin_helpers import WORST, check_score
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import BEST, Enrolled, enrol, enrol_in_group, spec_score, submit
 
 from app.db import utcnow
+from app.models import Submission
 from app.services import dashboard
 
 PHASES = 6
@@ -155,3 +158,25 @@ def test_an_unknown_participant_is_404(client: TestClient, bearer: dict[str, str
     assert response.status_code == 404
     assert "999" in response.json()["detail"]
     assert client.get("/admin/participants/999", headers=bearer).status_code == 404
+
+
+def test_results_are_the_sample_mean_and_sd_of_what_was_stored(
+    client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
+) -> None:
+    people = [enrol(client, db, f"PID-{i}") for i in range(7)]
+    for i, person in enumerate(people):
+        submit(client, person, 1, [{"q": 0.2 + 0.2 * i, "qd": 4.0 - i}, {"q": -1.1, "qd": 0.5 * i}])
+    stored: dict[str, dict[str, list[float]]] = {}
+    with db() as session:
+        for row in session.scalars(select(Submission).join(Submission.participant)):
+            values = stored.setdefault(row.participant.group, {"abs_det_phibar": [], "e_rmse": []})
+            values["abs_det_phibar"].append(row.abs_det_phibar)
+            values["e_rmse"].append(row.e_rmse)
+    results = client.get("/api/admin/results", headers=bearer).json()
+    p1 = next(p for p in results["phases"] if p["phase"] == 1)
+    for measure in ("abs_det_phibar", "e_rmse"):
+        for cell in p1["measures"][measure]:
+            values = stored[cell["group"]][measure]
+            assert cell["n"] == len(values)
+            assert cell["mean"] == pytest.approx(statistics.mean(values), rel=1e-12)
+            assert cell["sd"] == pytest.approx(statistics.stdev(values), rel=1e-9)
