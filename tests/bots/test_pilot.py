@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -9,7 +10,7 @@ import pytest
 from sqlalchemy import create_engine, select
 from sqlalchemy.orm import Session
 
-from app.analysis import analyse, plan_from_design
+from app.analysis import SubmissionRecord, analyse, plan_from_design
 from app.bots.local import run_local_pilot
 from app.bots.pilot import PilotData, run_pilot
 from app.bots.teachers import teacher_factory
@@ -129,14 +130,14 @@ def test_http_pilot_stores_what_the_fast_path_computes(
         teacher_factory("learner", retention=0.3, transfer=0.5), LEARNERS, SEED, default_design()
     )
 
-    def key(records: list) -> list[tuple[str, int, float]]:
-        order = list(dict.fromkeys(r.participant_id for r in records))
+    def key(records: list[SubmissionRecord], arrival: Callable[[str], int]) -> list[tuple]:
         return sorted(
-            (order.index(r.participant_id), r.group, r.phase, round(r.abs_det_phibar, 12))
+            (arrival(r.participant_id), r.group, r.phase, round(r.abs_det_phibar, 12))
             for r in records
         )
 
-    assert key(data.records) == key(local)
+    # Bots consent one after another: database ids 1..N and local ids bot-1..bot-N.
+    assert key(data.records, int) == key(local, lambda pid: int(pid.removeprefix("bot-")))
 
 
 def test_pilots_repeat_with_the_same_seed(tmp_path: Path) -> None:
