@@ -128,14 +128,19 @@ function showResults(results) {
     "No outliers removed here; the analysis page applies the 3-sd rule and the tests.";
 }
 
+// Results change only when a submission arrives, so they are fetched again only then.
+let submissionsShown = null;
+
 async function refresh() {
   try {
-    const [progress, results] = await Promise.all([
-      getJSON(root.dataset.progressUrl),
-      getJSON(root.dataset.resultsUrl),
-    ]);
+    const progress = await getJSON(root.dataset.progressUrl);
     showProgress(progress);
-    showResults(results);
+    const submitted = progress.phases.reduce(
+      (sum, phase) => sum + Object.values(phase.submitted).reduce((a, b) => a + b, 0), 0);
+    if (submitted !== submissionsShown) {
+      showResults(await getJSON(root.dataset.resultsUrl));
+      submissionsShown = submitted;
+    }
     live.classList.remove("stale");
     live.textContent = `Live · updated ${new Date().toLocaleTimeString()}`;
   } catch (error) {
