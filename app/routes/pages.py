@@ -8,7 +8,7 @@ neither its page nor its data mention the score.
 
 Every page needs the participant's cookie except the consent page; without one a page
 sends the visitor to the consent page, and with one the consent page sends them on to
-where they are in the study.
+where they are in the study (the instructions until they first move a slider of phase 1).
 """
 
 from __future__ import annotations
@@ -26,6 +26,7 @@ from app.db import SessionDep
 from app.design import StudyDesign
 from app.models import Participant
 from app.routes.api import DesignDep, current_participant, my_state
+from app.schemas import ParticipantState
 from app.services.errors import NotAuthenticated
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
@@ -100,9 +101,13 @@ def _redirect(request: Request, page: str) -> RedirectResponse:
     return RedirectResponse(request.url_for(page), status_code=303, headers=NO_STORE)
 
 
-def _page_of(participant: Participant) -> str:
-    """The page that shows where the participant is in the study."""
-    return "study_page" if participant.completed_at is None else "done_page"
+def _where_is(state: ParticipantState) -> str:
+    """The page of where the participant is: a newcomer has not started phase 1 yet."""
+    if state.completed:
+        return "done_page"
+    if state.phase == 1 and state.draft is None:
+        return "instructions_page"
+    return "study_page"
 
 
 def _render(request: Request, template: str, **context: object) -> HTMLResponse:
@@ -110,10 +115,12 @@ def _render(request: Request, template: str, **context: object) -> HTMLResponse:
 
 
 @router.get("/", name="consent_page")
-def consent_page(request: Request, participant: MaybeParticipantDep, design: DesignDep) -> Response:
+def consent_page(
+    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
+) -> Response:
     """The study link: what the study is and records, and the consent checkbox."""
     if participant is not None:
-        return _redirect(request, _page_of(participant))
+        return _redirect(request, _where_is(my_state(participant, session, design)))
     params = dict(request.query_params)
     id_param = next((name for name in RECRUITER_ID_PARAMS if params.get(name)), None)
     external_id = params.pop(id_param) if id_param else None

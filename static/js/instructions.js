@@ -1,8 +1,8 @@
 // The walk-through: the robot moving, then a via point set by the participant (the step is
 // done when the sliders show what it asks), then the task of each phase.
 
-import { apiRequest, logPageActivity, trajectoryUrl, untilAnswered } from "./api.js";
-import { TrajectoryPlayer } from "./pendulum.js";
+import { logPageActivity } from "./api.js";
+import { playMovement } from "./pendulum.js";
 import { ViaPointControls, drawViaPoints } from "./viapoints.js";
 
 const TARGET_ANGLE = 90;
@@ -35,18 +35,10 @@ steps.forEach((step, index) => {
 
 // --- step 1: the robot moving ---------------------------------------------------------------
 
-const replayButton = root.querySelector("[data-replay]");
-replayButton.disabled = true;
-untilAnswered(() => apiRequest("GET", trajectoryUrl(root.dataset.skill)), "Loading the movement").then(
-  (trajectory) => {
-    const player = new TrajectoryPlayer(document.getElementById("intro-canvas"), trajectory, {
-      vMax,
-    });
-    replayButton.addEventListener("click", () => player.play());
-    replayButton.disabled = false;
-    player.play();
-  },
-);
+playMovement(document.getElementById("intro-canvas"), root.querySelector("[data-replay]"), {
+  skill: root.dataset.skill,
+  vMax,
+}).catch(() => {}); // already shown to the participant by playMovement
 
 // --- step 2: a via point --------------------------------------------------------------------
 

@@ -3,6 +3,8 @@
 // to the right (anticlockwise), so the bob sits at pivot + L (sin q, cos q) in canvas
 // coordinates (y grows downwards) and moves along L (cos q, -sin q) qd.
 
+import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+
 const ROD_COLOUR = "#334155";
 const GUIDE_COLOUR = "#cbd5e1";
 
@@ -190,4 +192,22 @@ export class TrajectoryPlayer {
     drawVelocityArrow(geometry, q[this.frame], qd[this.frame], this.vMax);
     this.onFrame(times[this.frame]);
   }
+}
+
+// Loads the skill's movement from the server and plays it on `canvas`; `replayButton`
+// starts it again. Resolves once the movement is on screen.
+export function playMovement(canvas, replayButton, { skill, vMax, onFrame = () => {} }) {
+  replayButton.disabled = true;
+  return untilAnswered(() => apiRequest("GET", trajectoryUrl(skill)), "Loading the movement").then(
+    (trajectory) => {
+      const player = new TrajectoryPlayer(canvas, trajectory, { vMax, onFrame });
+      replayButton.addEventListener("click", () => player.play());
+      replayButton.disabled = false;
+      player.play();
+    },
+    (error) => {
+      showStatus(error.message);
+      throw error;
+    },
+  );
 }

@@ -9,10 +9,9 @@ import {
   logEvent,
   logPageActivity,
   showStatus,
-  trajectoryUrl,
   untilAnswered,
 } from "./api.js";
-import { TrajectoryPlayer } from "./pendulum.js";
+import { playMovement } from "./pendulum.js";
 import { ViaPointControls, describePoint, drawViaPoints } from "./viapoints.js";
 
 // Long enough to send one request per slider gesture, short enough that a reload a moment
@@ -50,23 +49,17 @@ window.addEventListener("resize", drawPoints);
 
 // --- the movement to teach ------------------------------------------------------------------
 
-const replayButton = document.getElementById("replay");
 const clock = document.getElementById("target-clock");
-replayButton.disabled = true;
 
-untilAnswered(() => apiRequest("GET", trajectoryUrl(trial.dataset.skill)), "Loading the movement").then(
-  (trajectory) => {
-    const player = new TrajectoryPlayer(document.getElementById("target-canvas"), trajectory, {
-      vMax,
-      onFrame: (time) => {
-        clock.textContent = `t = ${time.toFixed(2)} s`;
-      },
-    });
-    replayButton.addEventListener("click", () => player.play());
-    replayButton.disabled = false;
-    player.play();
-    logEvent("trial_shown", phase);
+playMovement(document.getElementById("target-canvas"), document.getElementById("replay"), {
+  skill: trial.dataset.skill,
+  vMax,
+  onFrame: (time) => {
+    clock.textContent = `t = ${time.toFixed(2)} s`;
   },
+}).then(
+  () => logEvent("trial_shown", phase),
+  () => {}, // already shown to the participant by playMovement
 );
 
 // --- keeping the sliders on the server ------------------------------------------------------

@@ -65,9 +65,15 @@ def test_pages_that_need_a_participant_send_a_newcomer_to_the_consent_page(
 def test_a_participant_is_always_sent_to_where_they_are(
     client: TestClient, participant: Enrolled
 ) -> None:
-    assert redirect_target(get(client, "/", participant)) == "/study"
+    assert redirect_target(get(client, "/", participant)) == "/instructions"
     assert redirect_target(get(client, "/done", participant)) == "/study"
     assert get(client, "/instructions", participant).status_code == 200
+    client.put(
+        "/api/participants/me/draft",
+        json={"phase": 1, "points": ORDINARY},
+        headers=participant.headers,
+    ).raise_for_status()
+    assert redirect_target(get(client, "/", participant)) == "/study"
     for phase in range(1, PHASES + 1):
         submit(client, participant, phase, ORDINARY)
     for path in ("/", "/instructions", "/study"):
