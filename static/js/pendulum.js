@@ -41,7 +41,7 @@ function bobPosition(geometry, q) {
 
 // The empty scene: the circle the bob can travel on, the rest position and the pivot.
 export function drawScene(geometry) {
-  const { context: ctx, width, height, pivotX, pivotY, length } = geometry;
+  const { context: ctx, width, height, pivotX, pivotY, length, bobRadius } = geometry;
   ctx.clearRect(0, 0, width, height);
   ctx.fillStyle = "#ffffff";
   ctx.fillRect(0, 0, width, height);
@@ -55,7 +55,7 @@ export function drawScene(geometry) {
   ctx.stroke();
   ctx.beginPath();
   ctx.moveTo(pivotX, pivotY);
-  ctx.lineTo(pivotX, pivotY + length + 14);
+  ctx.lineTo(pivotX, pivotY + length + bobRadius);
   ctx.stroke();
   ctx.restore();
 
@@ -63,12 +63,14 @@ export function drawScene(geometry) {
   ctx.font = "12px system-ui, sans-serif";
   ctx.textAlign = "center";
   ctx.textBaseline = "middle";
-  ctx.fillText("0°", pivotX, pivotY + length + 26);
-  ctx.fillText("180°", pivotX, pivotY - length - 16);
+  // Outside the bob's reach, so that a pose never hides a label.
+  const labelRadius = length + bobRadius + 8;
+  ctx.fillText("0°", pivotX, pivotY + labelRadius + 4);
+  ctx.fillText("180°", pivotX, pivotY - labelRadius - 4);
   ctx.textAlign = "left";
-  ctx.fillText("90°", pivotX + length + 10, pivotY);
+  ctx.fillText("90°", pivotX + labelRadius, pivotY);
   ctx.textAlign = "right";
-  ctx.fillText("−90°", pivotX - length - 10, pivotY);
+  ctx.fillText("−90°", pivotX - labelRadius, pivotY);
 }
 
 // The rod and the bob at angle q; `label` is written on the bob.
