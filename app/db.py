@@ -13,6 +13,7 @@ the services serialise those writes with an advisory lock (:func:`lock_for_updat
 from __future__ import annotations
 
 import sqlite3
+import threading
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -20,10 +21,12 @@ from typing import Annotated, Any
 
 from fastapi import Depends, Request
 from sqlalchemy import DateTime, Dialect, Engine, MetaData, create_engine, event, func, select
+from sqlalchemy.engine import make_url
 from sqlalchemy.orm import DeclarativeBase, Session
 from sqlalchemy.types import TypeDecorator
 
 SQLITE_BUSY_TIMEOUT_SECONDS = 30.0
+SQLITE_POOL_SIZE = 40
 
 NAMING_CONVENTION = {
     "ix": "ix_%(column_0_label)s",
@@ -82,13 +85,31 @@ def _configure_sqlite(engine: Engine) -> None:
         cursor.execute("PRAGMA synchronous=NORMAL")
         cursor.close()
 
+    # One writing transaction at a time within this process. Threads that want the write
+    # lock queue here and the next one wakes the moment it is free; without this they
+    # would all poll SQLite's busy handler, whose sleeps grow to 100 ms a try, and under
+    # many simultaneous requests a few would starve for seconds. Other processes still
+    # wait on the busy timeout. The lock is let go when the connection returns to the
+    # pool, after its COMMIT or ROLLBACK has run.
+    writer = threading.Lock()
+
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
         mode = connection.get_execution_options().get(_SQLITE_BEGIN_OPTION, "IMMEDIATE")
+        if mode == "IMMEDIATE" and not connection.info.get(_HOLDS_WRITER):
+            if not writer.acquire(timeout=SQLITE_BUSY_TIMEOUT_SECONDS):
+                raise sqlite3.OperationalError("database is locked")
+            connection.info[_HOLDS_WRITER] = True
         connection.exec_driver_sql(f"BEGIN {mode}")
+
+    @event.listens_for(engine, "checkin")
+    def _on_checkin(_dbapi_connection: Any, record: Any) -> None:
+        if record.info.pop(_HOLDS_WRITER, False):
+            writer.release()
 
 
 _SQLITE_BEGIN_OPTION = "teachlab_sqlite_begin"
+_HOLDS_WRITER = "teachlab_holds_writer"
 
 
 def reading(engine: Engine) -> Engine:
@@ -103,9 +124,14 @@ def reading(engine: Engine) -> Engine:
 def create_db_engine(url: str) -> Engine:
     """An engine for ``url``; SQLite files get WAL, foreign keys, busy timeout, BEGIN IMMEDIATE."""
     if url.startswith("sqlite"):
+        in_memory = make_url(url).database in (None, "", ":memory:")
+        # A file gets a connection per request thread (the server's threadpool has 40),
+        # so requests queue on the write lock and never time out waiting for a connection.
+        pool = {} if in_memory else {"pool_size": SQLITE_POOL_SIZE, "max_overflow": 0}
         engine = create_engine(
             url,
             connect_args={"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_SECONDS},
+            **pool,
         )
         _configure_sqlite(engine)
         return engine

@@ -1,0 +1,240 @@
+"""Load: many participants at once against a real ``teachlab serve``, then the database.
+
+Starts ``teachlab serve`` on loopback in a subprocess (a fresh SQLite file, or a fresh
+database on a PostgreSQL server with ``--postgres``), runs ``--participants`` scripted
+participants at the same time (``app.bots.scripted``: consent, a page view, all six
+phases with playback, trial display, slider move, saved sliders, 10 score checks in a
+guided trial, the submission), and prints requests per second and p50/p95/p99 latency per
+endpoint. Then it stops the server and checks what was stored: every participant
+completed with one submission per phase and no duplicate, the groups balanced
+(|target - control| <= 2), every event the clients sent present, and ``teachlab
+verify``'s integrity check passing. It prints whether each goal is met; it asserts
+nothing about time.
+
+    .venv/bin/python bench/load.py                       # SQLite, 1 worker
+    .venv/bin/python bench/load.py --postgres URL --workers 2
+    .venv/bin/python bench/load.py --think 0             # every request at once
+
+``--think`` is the mean pause [s] before each action of a participant (exponential): a
+person watching a playback and moving sliders; 0 is a pure stress test.
+"""
+
+from __future__ import annotations
+
+import argparse
+import asyncio
+import os
+import secrets
+import sys
+import tempfile
+import time
+import uuid
+from collections import Counter
+from collections.abc import Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import httpx
+import numpy as np
+from sqlalchemy import create_engine, func, select, text
+from sqlalchemy.engine import make_url
+from sqlalchemy.orm import Session
+
+from app.bots.live_server import LiveServer
+from app.bots.scripted import ParticipantRecord, RequestLog, ScriptedParticipant
+from app.db import create_db_engine
+from app.models import Event, Participant, Submission
+from app.services.integrity import verify_database
+
+PHASES = 6
+REQUEST_TIMEOUT_SECONDS = 120.0
+ENDPOINTS = ("enrol", "me", "trajectory", "event", "draft", "score", "submit")
+GOAL_P99_SCORE_MS = 50.0
+GOAL_P99_SUBMIT_MS = 200.0
+
+
+@contextmanager
+def fresh_database(postgres_url: str | None, folder: Path) -> Iterator[str]:
+    """A new empty database: a SQLite file in ``folder``, or one on the PostgreSQL server."""
+    if postgres_url is None:
+        yield f"sqlite:///{folder / 'load.db'}"
+        return
+    name = f"teachlab_load_{uuid.uuid4().hex[:12]}"
+    server = create_engine(postgres_url, isolation_level="AUTOCOMMIT")
+    with server.connect() as connection:
+        connection.execute(text(f'CREATE DATABASE "{name}"'))
+    try:
+        yield make_url(postgres_url).set(database=name).render_as_string(hide_password=False)
+    finally:
+        with server.connect() as connection:
+            connection.execute(text(f'DROP DATABASE IF EXISTS "{name}" WITH (FORCE)'))
+        server.dispose()
+
+
+async def run_participants(
+    base_url: str, n: int, seed: int, think: float, run_id: str
+) -> tuple[RequestLog, list[ParticipantRecord], list[BaseException], float]:
+    """All ``n`` at once, each with its own connection; (log, records, failures, seconds)."""
+    log = RequestLog()
+    rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+    clients = [
+        httpx.AsyncClient(base_url=base_url, timeout=REQUEST_TIMEOUT_SECONDS) for _ in range(n)
+    ]
+    participants = [
+        ScriptedParticipant(client, log, f"{run_id}-{k}", rng, think_seconds=think)
+        for k, (client, rng) in enumerate(zip(clients, rngs, strict=True))
+    ]
+    started = time.perf_counter()
+    try:
+        outcomes = await asyncio.gather(*(p.run() for p in participants), return_exceptions=True)
+    finally:
+        await asyncio.gather(*(client.aclose() for client in clients))
+    seconds = time.perf_counter() - started
+    failures = [outcome for outcome in outcomes if isinstance(outcome, BaseException)]
+    return log, [p.record for p in participants], failures, seconds
+
+
+def print_latencies(log: RequestLog, seconds: float) -> None:
+    print(f"\n{log.requests} requests in {seconds:.1f} s: {log.requests / seconds:.0f} requests/s")
+    print(f"{'endpoint':<12}{'requests':>10}{'p50 ms':>10}{'p95 ms':>10}{'p99 ms':>10}")
+    for endpoint in ENDPOINTS:
+        if log.seconds[endpoint]:
+            p50, p95, p99 = log.percentiles(endpoint)
+            count = len(log.seconds[endpoint])
+            print(f"{endpoint:<12}{count:>10}{p50:>10.1f}{p95:>10.1f}{p99:>10.1f}")
+
+
+def check_database(database_url: str, records: list[ParticipantRecord]) -> dict[str, bool]:
+    """What the server stored against what the clients were told; one flag per check."""
+    engine = create_db_engine(database_url)
+    try:
+        with Session(engine) as session:
+            people = session.execute(
+                select(
+                    Participant.id,
+                    Participant.external_id,
+                    Participant.group,
+                    Participant.completed_at,
+                )
+            ).all()
+            by_external = {row.external_id: row for row in people}
+            per_phase = Counter(
+                session.execute(select(Submission.participant_id, Submission.phase)).all()
+            )
+            events = Counter(
+                session.execute(
+                    select(Event.participant_id, Event.kind, func.count()).group_by(
+                        Event.participant_id, Event.kind
+                    )
+                ).all()
+            )
+        started = time.perf_counter()
+        report = verify_database(engine)
+        verify_seconds = time.perf_counter() - started
+    finally:
+        engine.dispose()
+    stored_events = {(pid, kind): count for (pid, kind, count) in events}
+    groups = Counter(row.group for row in people)
+    missing_events = [
+        (
+            record.external_id,
+            kind,
+            sent,
+            stored_events.get((by_external[record.external_id].id, kind), 0),
+        )
+        for record in records
+        if record.external_id in by_external
+        for kind, sent in record.events.items()
+        if stored_events.get((by_external[record.external_id].id, kind), 0) != sent
+    ]
+    complete = [
+        row
+        for row in people
+        if row.completed_at is not None
+        and all(per_phase[(row.id, phase)] == 1 for phase in range(1, PHASES + 1))
+    ]
+    print(f"\nparticipants stored {len(people)}, completed with 6 submissions {len(complete)}")
+    print(
+        f"submissions stored {sum(per_phase.values())} (expected {len(records) * PHASES}), "
+        f"duplicates {sum(1 for c in per_phase.values() if c > 1)}"
+    )
+    print(f"groups {dict(groups)}")
+    print(
+        f"event counts differing from what the clients sent: {len(missing_events)}"
+        + (f" (first: {missing_events[0]})" if missing_events else "")
+    )
+    print(
+        f"teachlab verify: {report.submissions} submissions recomputed, {report.events} "
+        f"events checked in {verify_seconds:.1f} s: "
+        + ("intact" if report.intact else f"{len(report.findings)} problems")
+    )
+    return {
+        "every participant completed, 6 submissions each": len(complete)
+        == len(records)
+        == len(people),
+        "no lost or duplicate submission": sum(per_phase.values()) == len(records) * PHASES
+        and max(per_phase.values(), default=1) == 1,
+        "groups balanced (|target - control| <= 2)": abs(groups["target"] - groups["control"]) <= 2,
+        "every event present": not missing_events,
+        "integrity check passes": report.intact,
+    }
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--participants", type=int, default=200)
+    parser.add_argument("--think", type=float, default=1.0, help="mean pause per action [s]")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument(
+        "--postgres",
+        metavar="URL",
+        default=None,
+        help="a PostgreSQL server to create the database on (e.g. TEACHLAB_TEST_POSTGRES_URL)",
+    )
+    parser.add_argument("--workers", type=int, default=1, help="teachlab serve --workers")
+    args = parser.parse_args(argv)
+
+    backend = "PostgreSQL" if args.postgres else "SQLite"
+    print(
+        f"{args.participants} participants at once, think {args.think} s, {backend}, "
+        f"{args.workers} worker(s), {os.cpu_count()} cores"
+    )
+    with (
+        tempfile.TemporaryDirectory(prefix="teachlab-load-") as folder,
+        fresh_database(args.postgres, Path(folder)) as database_url,
+    ):
+        server = LiveServer(
+            database_url,
+            Path(folder),
+            workers=args.workers,
+            env={
+                "TEACHLAB_ADMIN_TOKEN": secrets.token_urlsafe(32),
+                "TEACHLAB_ASSIGNMENT_SEED": str(args.seed),
+            },
+        )
+        with server:
+            log, records, failures, seconds = asyncio.run(
+                run_participants(
+                    server.base_url, args.participants, args.seed, args.think, f"load-{args.seed}"
+                )
+            )
+        print_latencies(log, seconds)
+        print(f"errors: {len(log.errors)}" + (f" (first: {log.errors[0]})" if log.errors else ""))
+        if log.errors:
+            print(f"the server's log ends:\n{server.log_tail()}")
+        goals = {"no error at all": not log.errors and not failures}
+        goals |= check_database(database_url, records)
+        if not args.postgres and args.workers == 1:
+            for endpoint, goal_ms in (("score", GOAL_P99_SCORE_MS), ("submit", GOAL_P99_SUBMIT_MS)):
+                answered = bool(log.seconds[endpoint])
+                goals[f"p99 {endpoint} < {goal_ms:g} ms"] = (
+                    answered and log.percentiles(endpoint)[2] < goal_ms
+                )
+    print("\ngoals:")
+    for goal, met in goals.items():
+        print(f"  [{'met' if met else 'NOT MET'}] {goal}")
+    return 0 if all(goals.values()) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
