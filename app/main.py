@@ -21,6 +21,7 @@ from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
 from app.routes import admin, api, health, pages
+from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
 from app.services.admin_auth import install_log_redaction
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
@@ -132,6 +133,53 @@ async def _service_error(_request: Request, exc: ServiceError) -> JSONResponse:
     return JSONResponse(status_code=status, content={"detail": exc.message}, headers=headers)
 
 
+# Answers the middleware and FastAPI give for any request with a body, documented on
+# every such operation: (status, description).
+_BODY_ANSWERS = (
+    ("400", "The body is not JSON text (it cannot even be decoded)."),
+    ("413", "The body is larger than TEACHLAB_MAX_BODY_BYTES."),
+)
+_CROSS_SITE_ANSWER = (
+    "403",
+    "A state change with the study's cookie from another site's page (Origin or "
+    "Sec-Fetch-Site), refused.",
+)
+_STATE_CHANGING = {"post", "put", "patch", "delete"}
+_REF = "#/components/schemas/{model}"
+
+
+def _document_common_answers(app: FastAPI) -> None:
+    """Make the OpenAPI schema say what the app really answers: the 422 body it sends
+    (:class:`ValidationProblem`, in place of FastAPI's default list under ``detail``), and
+    the 400, 403 and 413 of the middleware and FastAPI on the operations they concern."""
+    generate = app.openapi
+
+    def openapi() -> dict[str, Any]:
+        if app.openapi_schema is None:
+            schema = generate()
+            schemas = schema.setdefault("components", {}).setdefault("schemas", {})
+            problem = ValidationProblem.model_json_schema(ref_template=_REF)
+            schemas.update(problem.pop("$defs", {}))
+            schemas["HTTPValidationError"] = problem
+            schemas.pop("ValidationError", None)
+            schemas["ErrorMessage"] = ErrorMessage.model_json_schema(ref_template=_REF)
+            for item in schema["paths"].values():
+                for method, operation in item.items():
+                    answers = list(_BODY_ANSWERS) if "requestBody" in operation else []
+                    if method in _STATE_CHANGING:
+                        answers.append(_CROSS_SITE_ANSWER)
+                    for status, description in answers:
+                        operation["responses"].setdefault(status, _error_answer(description))
+        return app.openapi_schema  # type: ignore[return-value]
+
+    app.openapi = openapi  # type: ignore[method-assign]
+
+
+def _error_answer(description: str) -> dict[str, Any]:
+    content = {"application/json": {"schema": {"$ref": "#/components/schemas/ErrorMessage"}}}
+    return {"description": description, "content": content}
+
+
 def create_app(settings: Settings | None = None) -> FastAPI:
     """The teachlab app for ``settings`` (the environment's when omitted)."""
     settings = settings or get_settings()
@@ -147,6 +195,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_exception_handler(ServiceError, _service_error)  # type: ignore[arg-type]
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     install_security(app, settings)
+    _document_common_answers(app)
     app.include_router(api.router)
     app.include_router(pages.router)
     app.include_router(admin.router)

@@ -16,6 +16,7 @@ from typing import Any
 from fastapi import HTTPException, Request, status
 
 from app.config import Settings
+from app.schemas import ErrorMessage
 from app.services.admin_auth import SlidingWindowLimiter
 
 WINDOW_SECONDS = 60.0
@@ -23,6 +24,7 @@ WINDOW_SECONDS = 60.0
 #: The ``responses=`` entry of a limited route, for its OpenAPI description.
 RATE_LIMITED: dict[int | str, dict[str, Any]] = {
     429: {
+        "model": ErrorMessage,
         "description": "Too many requests from this client this minute; the Retry-After "
         "header says how many seconds to wait.",
     }

@@ -132,3 +132,21 @@ class Trajectory(BaseModel):
     times: list[float] = Field(description="seconds from the start")
     q: list[float] = Field(description="angle [rad] at each time")
     qd: list[float] = Field(description="angular velocity [rad/s] at each time")
+
+
+class ErrorMessage(BaseModel):
+    """The body of every other refusal (401, 403, 404, 409, 413, 429...)."""
+
+    detail: str = Field(description="What was refused and why.")
+
+
+class FieldProblem(BaseModel):
+    field: str = Field(description="The field at fault, as in points[0].qd.")
+    message: str = Field(description="What is wrong with it.")
+
+
+class ValidationProblem(BaseModel):
+    """The body of every 422 answer (invalid input), from validation or from a service."""
+
+    detail: str = Field(description="Every problem in one line, each naming its field.")
+    errors: list[FieldProblem]

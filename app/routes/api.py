@@ -6,7 +6,7 @@ simulation never blocks the event loop.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
 
@@ -20,6 +20,7 @@ from app.schemas import (
     DemonstrationRequest,
     Domain,
     DraftRequest,
+    ErrorMessage,
     ParticipantCreate,
     ParticipantCreated,
     ParticipantState,
@@ -70,6 +71,13 @@ ParticipantDep = Annotated[Participant, Depends(current_participant)]
 
 limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
 
+NEEDS_TOKEN: dict[int | str, dict[str, Any]] = {
+    401: {
+        "model": ErrorMessage,
+        "description": "no participant token, or a wrong one (Bearer header or cookie)",
+    }
+}
+
 
 def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
     return [(point.q, point.qd) for point in points]
@@ -110,7 +118,7 @@ def enrol(
     )
 
 
-@router.get("/participants/me")
+@router.get("/participants/me", responses=NEEDS_TOKEN)
 def my_state(
     participant: ParticipantDep, session: SessionDep, design: DesignDep
 ) -> ParticipantState:
@@ -132,7 +140,11 @@ def my_state(
     )
 
 
-@router.put("/participants/me/draft", status_code=status.HTTP_204_NO_CONTENT)
+@router.put(
+    "/participants/me/draft",
+    status_code=status.HTTP_204_NO_CONTENT,
+    responses={**NEEDS_TOKEN, 409: {"description": "not the current phase"}},
+)
 def put_draft(
     body: DraftRequest, participant: ParticipantDep, session: SessionDep, design: DesignDep
 ) -> None:
@@ -147,7 +159,9 @@ def put_draft(
     )
 
 
-@router.post("/participants/me/events", status_code=status.HTTP_204_NO_CONTENT)
+@router.post(
+    "/participants/me/events", status_code=status.HTTP_204_NO_CONTENT, responses=NEEDS_TOKEN
+)
 def post_event(
     body: ClientEvent, participant: ParticipantDep, session: SessionDep, design: DesignDep
 ) -> None:
@@ -166,7 +180,11 @@ def post_event(
 @router.post(
     "/participants/me/score",
     dependencies=[Depends(limit_score_checks)],
-    responses={409: {"description": "the current trial is not guided"}, **RATE_LIMITED},
+    responses={
+        **NEEDS_TOKEN,
+        409: {"description": "the current trial is not guided"},
+        **RATE_LIMITED,
+    },
 )
 def check_score(
     body: ScoreRequest, participant: ParticipantDep, session: SessionDep, design: DesignDep
@@ -180,6 +198,7 @@ def check_score(
     "/participants/me/demonstrations",
     status_code=status.HTTP_201_CREATED,
     responses={
+        **NEEDS_TOKEN,
         200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted phase"},
         409: {"description": "not the current phase, or the study is completed"},
     },
