@@ -135,16 +135,24 @@ def _signed_in(request: Request, token: AdminToken, target: str) -> RedirectResp
     return response
 
 
+#: The experimenter's pages and data hold participants' records: no cache may keep them.
+NO_STORE = {"Cache-Control": "no-store"}
+
+
+def _page(request: Request, name: str, context: dict[str, Any], status_code: int = 200) -> Response:
+    return TEMPLATES.TemplateResponse(
+        request, f"admin/{name}", context, status_code=status_code, headers=NO_STORE
+    )
+
+
+def _no_store(response: Response) -> None:
+    response.headers.update(NO_STORE)
+
+
 def _login_form(
     request: Request, target: str, error: str | None = None, status_code: int = 200
 ) -> Response:
-    return TEMPLATES.TemplateResponse(
-        request,
-        "admin/login.html",
-        {"next": _safe_next(target), "error": error},
-        status_code=status_code,
-        headers={"Cache-Control": "no-store"},
-    )
+    return _page(request, "login.html", {"next": _safe_next(target), "error": error}, status_code)
 
 
 pages = APIRouter(prefix="/admin", include_in_schema=False)
@@ -202,9 +210,9 @@ def study_links(request: Request) -> dict[str, str]:
 @pages.get("", dependencies=[Depends(require_admin_page)])
 def dashboard_page(request: Request, design: DesignDep) -> Response:
     """The live dashboard (its numbers come from the JSON endpoints, polled)."""
-    return TEMPLATES.TemplateResponse(
+    return _page(
         request,
-        "admin/dashboard.html",
+        "dashboard.html",
         {
             "design": design,
             "links": study_links(request),
@@ -221,15 +229,13 @@ def participant_page(
     detail = dashboard.participant_detail(session, design, participant_id)
     if detail is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
-    return TEMPLATES.TemplateResponse(
-        request, "admin/participant.html", {"design": design, "detail": detail}
-    )
+    return _page(request, "participant.html", {"design": design, "detail": detail})
 
 
 api = APIRouter(
     prefix="/api/admin",
     tags=["admin"],
-    dependencies=[Depends(require_admin_api)],
+    dependencies=[Depends(require_admin_api), Depends(_no_store)],
     responses=_UNAUTHORISED,
 )
 
@@ -288,7 +294,7 @@ def analysis_figure(study: AnalysisDep) -> Response:
     return Response(
         comparison_figure_png(study),
         media_type="image/png",
-        headers={"Cache-Control": "no-store"},
+        headers=NO_STORE,
     )
 
 
@@ -339,9 +345,9 @@ def export_zip(request: Request, design: DesignDep) -> StreamingResponse:
 def analysis_page(request: Request, session: SessionDep, design: DesignDep) -> Response:
     """The report of the live data: its tables, an interactive chart and the paper's figure."""
     study = dashboard.live_analysis(session, design)
-    return TEMPLATES.TemplateResponse(
+    return _page(
         request,
-        "admin/analysis.html",
+        "analysis.html",
         {
             "design": design,
             "tables": report_tables(study) if study is not None else (),

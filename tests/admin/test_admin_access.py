@@ -209,3 +209,20 @@ def test_sign_in_is_rate_limited_per_client_with_429(
     # Even the right token waits: a guesser must not learn that a guess was right.
     right = browser_client.post("/admin/login", data={"token": admin_token}, headers=SAME_SITE)
     assert right.status_code == 429
+
+
+def test_no_cache_keeps_the_experimenters_pages_or_data(
+    browser_client: TestClient, bearer: dict[str, str]
+) -> None:
+    for path in (
+        "/admin",
+        "/admin/analysis",
+        "/api/admin/progress",
+        "/api/admin/results",
+        "/api/admin/export/participants.csv",
+        "/api/admin/export.zip",
+    ):
+        response = browser_client.get(path, headers=bearer)
+        assert response.headers.get("cache-control") == "no-store", path
+    form = browser_client.get("/admin/login")
+    assert form.headers.get("cache-control") == "no-store"
