@@ -208,8 +208,10 @@ def power_table_markdown(rows: list[ContrastPower], alpha: float, power: float) 
         sizes = " + ".join(str(n) for n in row.n_per_group)
         effect = "–" if row.effect is None else f"{row.effect:.3f}"
         here = "–" if row.pilot_power is None else f"{row.pilot_power:.3f}"
-        if row.needed is None:
-            needed, achieved = "no effect to plan for", "–"
+        if row.effect is None:
+            needed, achieved = "no test in this data", "–"
+        elif row.needed is None:
+            needed, achieved = "effect too small to plan for", "–"
         else:
             needed, achieved = str(row.needed.n_per_group), f"{row.needed.achieved_power:.3f}"
         lines.append(

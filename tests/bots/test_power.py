@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from app.bots.power import sample_size, t_test_power
+from app.bots.power import contrast_powers, power_table_markdown, sample_size, t_test_power
 
 
 @pytest.mark.parametrize(
@@ -63,3 +63,33 @@ def test_impossible_requests_name_the_bad_value(kwargs: dict[str, float], messag
 def test_power_needs_two_per_group() -> None:
     with pytest.raises(ValueError, match="at least 2"):
         t_test_power(0.5, 1, 10)
+
+
+def analysis_document(effects: list[float | None]) -> dict:
+    return {
+        "comparisons": [
+            {
+                "label": f"c{i}",
+                "measure": "abs_det_phibar",
+                "samples": [{"summary": {"n": 16}}, {"summary": {"n": 16}}],
+                "test": None if d is None else {"cohens_d": d},
+            }
+            for i, d in enumerate(effects)
+        ]
+    }
+
+
+def test_contrast_powers_plan_each_comparison() -> None:
+    rows = contrast_powers(analysis_document([0.5, None, 1e-6]))
+    assert rows[0].needed is not None and rows[0].needed.n_per_group == 64
+    assert rows[0].pilot_power == pytest.approx(t_test_power(0.5, 16, 16))
+    assert rows[1].effect is None and rows[1].needed is None
+    assert rows[2].needed is None
+    table = power_table_markdown(rows, 0.05, 0.8)
+    assert "| c0 | abs_det_phibar | 16 + 16 | 0.500 |" in table
+    assert "no test in this data" in table and "effect too small to plan for" in table
+
+
+def test_contrast_powers_refuse_other_documents() -> None:
+    with pytest.raises(ValueError, match="not an analysis document"):
+        contrast_powers({"comparisons": [{"label": "x"}]})
