@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import argparse
 import math
+import os
 import resource
 import time
 from collections.abc import Callable
@@ -148,13 +149,21 @@ def main() -> None:
     bench_single_rollout()
     bench_batch()
     config = StudyConfig(trials=args.trials)
-    start = time.perf_counter()
+    load_before = os.getloadavg()[0]
+    start, cpu_start = time.perf_counter(), time.process_time()
     result = run_study(config)
-    wall = time.perf_counter() - start
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
     peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
     print(
         f"whole study ({config.n_rollouts:,} learnt rollouts): {wall:.1f} s wall "
         f"(goal < 45 s), peak memory of the process {peak_mb:.0f} MB (goal < 1 GB)"
+    )
+    # Other jobs on the shared machine stretch wall time; the CPU seconds spread over the
+    # cores are what the study costs on an idle machine.
+    cores = os.cpu_count() or 1
+    print(
+        f"  CPU {cpu:.1f} s over {cores} cores (= {cpu / cores:.1f} s wall if idle); "
+        f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after"
     )
     report_sanity(result)
 
