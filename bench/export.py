@@ -2,10 +2,11 @@
 
 Fills a fresh SQLite database per size with the study's rows (every participant finished
 all six phases: six submissions and twenty events each, inserted directly as model rows),
-then streams every export the admin routes serve (each table as CSV and JSON, and the zip)
-and prints, per size and export, the wall time, the bytes produced and the peak of the
-Python heap while it ran (tracemalloc). Streaming means the peak stays about the same
-when the study is ten times larger; the last lines print that ratio.
+then streams every export the admin routes serve (each table as CSV and JSON, and the zip),
+each in a fresh process, and prints per size and export the wall time, the bytes produced
+and how much the process's resident memory grew at most while it ran. Streaming means that
+growth stays about the same when the study is ten times larger; the last lines set the two
+sizes side by side.
 
     .venv/bin/python bench/export.py [--sizes 1000 10000] [--seed 0]
 """
@@ -13,14 +14,14 @@ when the study is ten times larger; the last lines print that ratio.
 from __future__ import annotations
 
 import argparse
+import gc
 import hashlib
 import math
 import tempfile
 import time
-import tracemalloc
-from collections.abc import Callable, Iterable, Iterator
+from collections.abc import Iterable, Iterator
 from datetime import UTC, datetime, timedelta
-from functools import partial
+from multiprocessing import Queue, get_context
 from pathlib import Path
 from typing import Any
 
@@ -143,29 +144,59 @@ def build_study(path: Path, n: int, design: StudyDesign, seed: int) -> Engine:
     return engine
 
 
-def _exports(engine: Engine, design: StudyDesign) -> dict[str, Callable[[], Iterable[Any]]]:
-    """What the admin routes serve: every table as CSV and JSON, and the zip."""
-    exports: dict[str, Callable[[], Iterable[Any]]] = {
-        f"{table}.{fmt}": partial(iter_table, engine, table, fmt, design)
-        for table in TABLES
-        for fmt in ("csv", "json")
-    }
-    exports["export.zip"] = partial(iter_zip, engine, design)
-    return exports
+#: What the admin routes serve: every table as CSV and JSON, and the zip.
+EXPORTS: tuple[str, ...] = (
+    *(f"{table}.{fmt}" for table in TABLES for fmt in ("csv", "json")),
+    "export.zip",
+)
 
 
-def measure(chunks: Callable[[], Iterable[str | bytes]]) -> tuple[float, int, int]:
-    """(wall seconds, bytes produced, peak traced heap bytes) of consuming the chunks."""
-    tracemalloc.start()
-    tracemalloc.reset_peak()
+def _export_chunks(engine: Engine, design: StudyDesign, name: str) -> Iterable[str | bytes]:
+    if name == "export.zip":
+        return iter_zip(engine, design)
+    table, fmt = name.rsplit(".", 1)
+    return iter_table(engine, table, fmt, design)
+
+
+def _rss_bytes() -> int:
+    """The process's resident memory now (Linux: VmRSS in /proc/self/status)."""
+    with open("/proc/self/status", encoding="ascii") as status:
+        for line in status:
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) * 1024
+    raise RuntimeError("no VmRSS in /proc/self/status")
+
+
+def _measure_in_child(database: str, name: str, results: Queue) -> None:
+    """Run one export in a fresh process: (seconds, bytes out, peak RSS growth in bytes).
+
+    The growth is the largest resident memory seen after any chunk minus the resident
+    memory just before the export (interpreter, imports, engine), sampled at every chunk.
+    """
+    design = default_design()
+    engine = create_db_engine(f"sqlite:///{database}")
+    gc.collect()
+    baseline = _rss_bytes()
+    peak = baseline
     started = time.perf_counter()
     size = 0
-    for chunk in chunks():
+    for chunk in _export_chunks(engine, design, name):
         size += len(chunk.encode() if isinstance(chunk, str) else chunk)
+        peak = max(peak, _rss_bytes())
     seconds = time.perf_counter() - started
-    _, peak = tracemalloc.get_traced_memory()
-    tracemalloc.stop()
-    return seconds, size, peak
+    results.put((seconds, size, peak - baseline))
+    engine.dispose()
+
+
+def measure(database: Path, name: str) -> tuple[float, int, int]:
+    """:func:`_measure_in_child` in a spawned process, so no export inherits another's peak."""
+    context = get_context("spawn")
+    results = context.Queue()
+    child = context.Process(target=_measure_in_child, args=(str(database), name, results))
+    child.start()
+    outcome = results.get()
+    child.join()
+    return outcome
 
 
 def main() -> None:
@@ -179,20 +210,22 @@ def main() -> None:
     with tempfile.TemporaryDirectory() as folder:
         for n in args.sizes:
             started = time.perf_counter()
-            engine = build_study(Path(folder) / f"study-{n}.db", n, design, args.seed)
+            database = Path(folder) / f"study-{n}.db"
+            build_study(database, n, design, args.seed).dispose()
             print(f"{n:>12} {'(build database)':<18} {time.perf_counter() - started:8.2f}")
-            exports = _exports(engine, design)
             peaks[n] = {}
-            for name, chunks in exports.items():
-                seconds, size, peak = measure(chunks)
+            for name in EXPORTS:
+                seconds, size, peak = measure(database, name)
                 peaks[n][name] = peak
-                print(f"{n:>12} {name:<18} {seconds:8.2f} {size / 1e6:8.2f} {peak / 1e6:8.2f}")
-            engine.dispose()
+                print(
+                    f"{n:>12} {name:<18} {seconds:8.2f} {size / 1e6:8.2f} {peak / 1e6:8.2f}",
+                    flush=True,
+                )
     if len(args.sizes) >= 2:
         small, large = min(args.sizes), max(args.sizes)
-        print(f"\npeak heap ratio, {large} / {small} participants (1.0 = independent of size):")
+        print(f"\npeak memory growth, {large} vs {small} participants (MB):")
         for name in peaks[small]:
-            print(f"  {name:<18} {peaks[large][name] / peaks[small][name]:.2f}")
+            print(f"  {name:<18} {peaks[small][name] / 1e6:8.2f} {peaks[large][name] / 1e6:8.2f}")
 
 
 if __name__ == "__main__":
