@@ -25,8 +25,8 @@ from app.analysis.figures import comparison_figure_png
 from app.analysis.report import analysis_json, report_tables
 from app.config import Settings
 from app.db import SessionDep, utcnow
-from app.design import StudyDesign
 from app.rate_limit import ClientRateLimit
+from app.routes.api import DesignDep
 from app.services import dashboard
 from app.services.admin_auth import (
     ADMIN_COOKIE,
@@ -57,15 +57,10 @@ def _settings(request: Request) -> Settings:
     return request.app.state.settings
 
 
-def _design(request: Request) -> StudyDesign:
-    return request.app.state.design
-
-
 def _admin_token(request: Request) -> AdminToken:
     return load_admin_token(_settings(request))
 
 
-DesignDep = Annotated[StudyDesign, Depends(_design)]
 TokenDep = Annotated[AdminToken, Depends(_admin_token)]
 
 
