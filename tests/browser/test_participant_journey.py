@@ -281,6 +281,24 @@ def check_reload_and_second_tab(
     second_tab.close()
 
 
+def switch_away_and_back(page: Page) -> None:
+    """The page is hidden (another tab, a minimised window), then shown again.
+
+    Headless Chromium never hides a page, so the browser's visibility is set by hand.
+    """
+    page.evaluate(
+        """() => {
+          for (const state of ["hidden", "visible"]) {
+            Object.defineProperty(document, "visibilityState", {
+              configurable: true,
+              get: () => state,
+            });
+            document.dispatchEvent(new Event("visibilitychange"));
+          }
+        }"""
+    )
+
+
 def lose_first_answer(route: Route) -> None:
     """The request reaches the server, but its answer never reaches the page."""
     route.fetch()
@@ -326,6 +344,7 @@ def teach_phase(
     points = set_sliders(page, phase)
     if phase == 2:
         check_reload_and_second_tab(page, server, participant_id, phase, points)
+        switch_away_and_back(page)
     if is_guided(group, phase):
         check_the_score(page, folder, f"{name}-score")
         points = slider_points(page)
@@ -384,6 +403,7 @@ def test_a_participant_takes_part_from_consent_to_completion(
     }
     for phase in range(1, PHASES + 1):
         assert {("page_view", phase), ("trial_shown", phase), ("slider_move", phase)} <= kinds
+    assert {("blur", 2), ("focus", 2)} <= kinds
     assert (("score_check", 3) in kinds) == (group == "target")
 
     # Coming back with the cookie leads to where the participant is: the end.
