@@ -34,8 +34,9 @@ TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "tem
 # Query parameters that carry the recruiter's participant id, in order of preference
 # (Prolific's, then a generic one); every other parameter is kept as recruiter context.
 RECRUITER_ID_PARAMS = ("PROLIFIC_PID", "participant")
-# The velocity slider's resolution [rad/s]; angles move in whole degrees.
-VELOCITY_STEP = 0.1
+# The velocity slider's resolution [rad/s] (one decimal); angles move in whole degrees.
+VELOCITY_DECIMALS = 1
+VELOCITY_STEP = 10**-VELOCITY_DECIMALS
 # A page shows one participant's state at one moment: never serve it from a cache.
 NO_STORE = {"Cache-Control": "no-store"}
 
@@ -72,8 +73,8 @@ class SliderRange:
         return cls(
             q_min=math.ceil(math.degrees(q_low)),
             q_max=math.floor(math.degrees(q_high)),
-            qd_min=round(math.ceil(qd_low / VELOCITY_STEP) * VELOCITY_STEP, 1),
-            qd_max=round(math.floor(qd_high / VELOCITY_STEP) * VELOCITY_STEP, 1),
+            qd_min=round(math.ceil(qd_low / VELOCITY_STEP) * VELOCITY_STEP, VELOCITY_DECIMALS),
+            qd_max=round(math.floor(qd_high / VELOCITY_STEP) * VELOCITY_STEP, VELOCITY_DECIMALS),
         )
 
 
@@ -89,7 +90,7 @@ class SliderPosition:
     def of(cls, index: int, q: float, qd: float, sliders: SliderRange) -> SliderPosition:
         # The draft was set on these sliders, so rounding to their steps gives it back.
         q_degrees = round(math.degrees(q))
-        velocity = round(round(qd / VELOCITY_STEP) * VELOCITY_STEP, 1)
+        velocity = round(qd, VELOCITY_DECIMALS)
         return cls(
             index=index,
             q_degrees=min(max(q_degrees, sliders.q_min), sliders.q_max),
