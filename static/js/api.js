@@ -25,12 +25,8 @@ export class ApiError extends Error {
 }
 
 function detailMessage(body, response) {
-  // FastAPI answers {"detail": "text"} or, for validation errors, {"detail": [{loc, msg}]}.
-  const detail = body && body.detail;
-  if (typeof detail === "string") return detail;
-  if (Array.isArray(detail) && detail.length > 0) {
-    return detail.map((item) => `${(item.loc || []).slice(1).join(".")}: ${item.msg}`).join("; ");
-  }
+  // Every error of the study's API is {"detail": "what is wrong"}; a proxy's may not be.
+  if (body && typeof body.detail === "string") return body.detail;
   return `The server answered ${response.status} ${response.statusText}.`;
 }
 
