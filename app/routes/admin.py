@@ -216,6 +216,19 @@ def dashboard_page(request: Request, design: DesignDep) -> Response:
     )
 
 
+@pages.get("/find", dependencies=[Depends(require_admin_page)])
+def find_participant(
+    session: SessionDep, q: Annotated[str, Query(min_length=1, max_length=128)]
+) -> Response:
+    """Open a participant's page by their recruiter id (e.g. PROLIFIC_PID) or number."""
+    participant_id = dashboard.find_participant(session, q)
+    if participant_id is None:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant with id or number {q!r}")
+    return RedirectResponse(
+        f"/admin/participants/{participant_id}", status_code=status.HTTP_303_SEE_OTHER
+    )
+
+
 @pages.get("/participants/{participant_id}", dependencies=[Depends(require_admin_page)])
 def participant_page(
     request: Request, participant_id: int, session: SessionDep, design: DesignDep

@@ -286,6 +286,17 @@ def live_analysis(session: Session, design: StudyDesign) -> StudyAnalysis | None
     return analyse(records, plan_from_design(design), design.groups)
 
 
+def find_participant(session: Session, query: str) -> int | None:
+    """The id of the participant ``query`` names: their recruiter id, or ``12`` / ``#12``."""
+    text = query.strip()
+    found = session.scalar(select(Participant.id).where(Participant.external_id == text))
+    if found is None and text.removeprefix("#").isdigit():
+        found = session.scalar(
+            select(Participant.id).where(Participant.id == int(text.removeprefix("#")))
+        )
+    return found
+
+
 def participant_detail(
     session: Session, design: StudyDesign, participant_id: int, now: datetime | None = None
 ) -> dict[str, Any] | None:

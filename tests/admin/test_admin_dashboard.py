@@ -180,3 +180,17 @@ def test_results_are_the_sample_mean_and_sd_of_what_was_stored(
             assert cell["n"] == len(values)
             assert cell["mean"] == pytest.approx(statistics.mean(values), rel=1e-12)
             assert cell["sd"] == pytest.approx(statistics.stdev(values), rel=1e-9)
+
+
+def test_a_participant_is_found_by_recruiter_id_or_number(
+    browser_client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
+) -> None:
+    person = enrol(browser_client, db, "5f3a-prolific")
+    page = f"/admin/participants/{person.participant_id}"
+    for query in ("5f3a-prolific", str(person.participant_id), f"#{person.participant_id}"):
+        found = browser_client.get("/admin/find", params={"q": query}, headers=bearer)
+        assert found.status_code == 303, query
+        assert found.headers["location"] == page
+    missing = browser_client.get("/admin/find", params={"q": "nobody"}, headers=bearer)
+    assert missing.status_code == 404
+    assert "nobody" in missing.json()["detail"]
