@@ -38,11 +38,10 @@ def points_with_raw_features(columns: np.ndarray) -> np.ndarray:
 def test_abs_det_of_phi2d_is_abs_sin_w(k: int) -> None:
     w = k * math.pi / 36
     points = points_with_raw_features(phi2d(w))
-    # With V = sqrt(2) the normalised features (sin q, qd / V) / sqrt(2) are phi / sqrt(2)
-    # in the first row and phi / 2 in the second; rescaling rows scales det by a constant.
     assert abs(np.linalg.det(PendulumFeatures().transform(points).T)) == pytest.approx(
         abs(math.sin(w)), rel=1e-12
     )
+    # With V = 1 the normalised features are phi / sqrt(2), so |det Phibar| = |sin w| / 2.
     assert abs_det_phibar(points, v_max=1.0) == pytest.approx(abs(math.sin(w)) / 2, rel=1e-12)
 
 
