@@ -128,3 +128,17 @@ def test_a_study_with_a_completion_link_sends_the_finished_participant_there(
             outcome = submit(client, enrolled, phase, ORDINARY)
         location = redirect_target(get(client, "/done", enrolled))
         assert location == f"https://recruiter.example/done?cc={outcome['completion_code']}"
+
+
+def test_the_trial_page_follows_the_study_file(
+    settings: Settings, engine: Engine, db: sessionmaker[Session], tmp_path: Path
+) -> None:
+    study_file = tmp_path / "study.toml"
+    study_file.write_text("points_per_trial = 3\nv_max = 4.0\n")
+    application = app_on(settings.model_copy(update={"study_file": study_file}), engine)
+    with TestClient(application, base_url=BASE_URL) as client:
+        page = get(client, "/study", enrol(client, db)).text
+    assert page.count("<fieldset") == 3
+    assert "Via point 3" in page
+    velocity_sliders = re.findall(r'data-coordinate="qd"\s+min="([^"]+)" max="([^"]+)"', page)
+    assert velocity_sliders == [("-4.0", "4.0")] * 3
