@@ -137,6 +137,12 @@ def test_the_experimenter_watches_the_study_live_and_downloads_it(
     expect(page.locator("table").first).to_contain_text("P3")
     page.screenshot(path=shots / "participant.png", full_page=True)
 
+    # Or found by the recruiter id a participant quotes in a message.
+    page.get_by_role("link", name="Dashboard").click()
+    page.get_by_label("Find a participant").fill("BROWSER-done-3")
+    page.get_by_role("button", name="Open").click()
+    expect(page.get_by_text("BROWSER-done-3")).to_be_visible()
+
     # The analysis of the live data, with its interactive chart.
     page.get_by_role("link", name="Analysis").click()
     expect(page.get_by_role("heading", name="Analysis of the live data")).to_be_visible()
