@@ -142,7 +142,7 @@ async function refresh() {
       submissionsShown = submitted;
     }
     live.classList.remove("stale");
-    live.textContent = `Live · updated ${new Date().toLocaleTimeString()}`;
+    live.textContent = `Live · updated ${new Date().toISOString().slice(11, 19)} UTC`;
   } catch (error) {
     live.classList.add("stale");
     live.textContent = `Not updating (${error.message}); retrying`;
