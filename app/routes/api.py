@@ -63,8 +63,8 @@ def _token_from(request: Request) -> str | None:
     return request.cookies.get(PARTICIPANT_COOKIE)
 
 
-def current_participant(request: Request, session: SessionDep) -> Participant:
-    return authenticate(session, _token_from(request), utcnow())
+def current_participant(request: Request, session: SessionDep, design: DesignDep) -> Participant:
+    return authenticate(session, _token_from(request), design, utcnow())
 
 
 ParticipantDep = Annotated[Participant, Depends(current_participant)]

@@ -20,7 +20,7 @@ from app.design import StudyDesign
 from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event
-from app.services.protocol import require_current_phase, take_slot
+from app.services.protocol import reclaim_slot, require_current_phase, take_slot, was_inactive
 from app.services.trials import validate_points
 
 TOKEN_BYTES = 32
@@ -86,8 +86,13 @@ def create_participant(
     return participant, token
 
 
-def authenticate(session: Session, token: str | None, now: datetime) -> Participant:
+def authenticate(
+    session: Session, token: str | None, design: StudyDesign, now: datetime
+) -> Participant:
     """The participant holding ``token``, with ``last_seen_at`` updated and committed.
+
+    A participant back after longer than the inactivity timeout may have lost their place
+    in the group balance; they take a free one of their group back (protocol.reclaim_slot).
 
     Committing here keeps the write lock short: the route's own work (a simulation, say)
     runs after it, outside any transaction.
@@ -102,6 +107,8 @@ def authenticate(session: Session, token: str | None, now: datetime) -> Particip
     )
     if participant is None:
         raise NotAuthenticated("the participant token is not valid")
+    if was_inactive(participant, design, now):
+        reclaim_slot(session, participant, design, now)
     participant.last_seen_at = now
     session.commit()
     return participant
@@ -132,8 +139,14 @@ def save_draft(
 
 
 def current_draft(session: Session, participant: Participant) -> list[tuple[float, float]] | None:
-    """The saved sliders of the participant's current phase, if any."""
+    """The saved sliders of the participant's current phase, if any.
+
+    The read's transaction is ended here: on SQLite it holds the write lock, which must
+    not wait for the route's response to be built (that needs a free worker thread, and
+    under load every one may be queued on this very lock).
+    """
     draft = session.get(Draft, participant.id)
+    session.commit()
     if draft is None or draft.phase != participant.current_phase:
         return None
     return [(float(q), float(qd)) for q, qd in draft.points]

@@ -6,7 +6,8 @@ group block_size / len(groups) times in the order of a permutation drawn by
 the seed alone. A participant who has been silent for longer than the design's inactivity
 timeout without completing gives their slot back; the next arrival takes the lowest free
 slot before a new one is opened, so every block fills up with people who finish and the
-groups stay balanced among finishers. Releasing and taking a slot happen in one
+groups stay balanced among finishers. A dropout who comes back takes a free slot of their
+own group again when there is one. Releasing and taking a slot happen in one
 transaction that holds the write lock (SQLite: BEGIN IMMEDIATE; PostgreSQL: an advisory
 lock), so simultaneous arrivals, in one process or many, never share a slot.
 
@@ -48,9 +49,14 @@ def block_groups(groups: tuple[str, ...], block_size: int, seed: int, block: int
     return [str(group) for group in np.random.default_rng([seed, block]).permutation(repeated)]
 
 
+def inactivity_cutoff(design: StudyDesign, now: datetime) -> datetime:
+    """A participant last seen before this time is inactive."""
+    return now - timedelta(minutes=design.inactivity_timeout_minutes)
+
+
 def release_inactive_slots(session: Session, design: StudyDesign, now: datetime) -> list[int]:
     """Free the slots of participants silent for longer than the timeout; their ids."""
-    cutoff = now - timedelta(minutes=design.inactivity_timeout_minutes)
+    cutoff = inactivity_cutoff(design, now)
     stale = session.execute(
         select(AssignmentSlot, Participant.id)
         .join(Participant, AssignmentSlot.participant_id == Participant.id)
@@ -94,6 +100,45 @@ def take_slot(session: Session, design: StudyDesign, seed: int, now: datetime) -
     slot.assigned_at = now
     slot.released_at = None
     session.flush()
+    return slot
+
+
+def was_inactive(participant: Participant, design: StudyDesign, now: datetime) -> bool:
+    """Whether the participant's previous request is older than the inactivity timeout."""
+    return participant.last_seen_at < inactivity_cutoff(design, now)
+
+
+def reclaim_slot(
+    session: Session, participant: Participant, design: StudyDesign, now: datetime
+) -> AssignmentSlot | None:
+    """Give a returning dropout a free slot of their own group back, if there is one.
+
+    Their group is fixed, so holding such a slot again makes them count in the balance
+    once more, and the next arrival opens or takes another slot instead of this one.
+    """
+    if participant.completed_at is not None:
+        return None
+    lock_for_update(session, ASSIGNMENT_LOCK)
+    holds = select(AssignmentSlot.slot).where(AssignmentSlot.participant_id == participant.id)
+    if session.scalar(holds) is not None:
+        return None
+    slot = session.scalars(
+        select(AssignmentSlot)
+        .where(AssignmentSlot.participant_id.is_(None), AssignmentSlot.group == participant.group)
+        .order_by(AssignmentSlot.slot)
+        .limit(1)
+    ).first()
+    if slot is None:
+        return None
+    slot.participant_id, slot.assigned_at, slot.released_at = participant.id, now, None
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="slot_reclaimed",
+        phase=None,
+        payload={"slot": slot.slot, "block": slot.block},
+        created_at=now,
+    )
     return slot
 
 

@@ -149,6 +149,7 @@ def submit_demonstration(
     session.refresh(participant)
     existing = _existing(session, participant, phase)
     if existing is not None:
+        session.commit()  # end the read: see current_draft for why it must not linger
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
     skill_name = current_phase_design(participant, design).skill
@@ -169,6 +170,7 @@ def submit_demonstration(
     session.refresh(participant, with_for_update=True)
     existing = _existing(session, participant, phase)
     if existing is not None:  # a concurrent copy of this request got there first
+        session.commit()
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
     shown_at = _first_event_at(session, participant, "trial_shown", phase)

@@ -16,9 +16,10 @@ from study_client import ORDINARY, enrol, enrol_directly, submit
 
 from app.config import Settings
 from app.db import utcnow
+from app.design import default_design
 from app.models import AssignmentSlot, Participant
 from app.services.events import first_broken_event
-from app.services.protocol import block_groups
+from app.services.protocol import block_groups, release_inactive_slots
 
 GROUPS = ("target", "control")
 
@@ -175,3 +176,37 @@ def test_simultaneous_arrivals_in_processes_never_share_a_slot(
     _assert_blocks_balanced(slots)
     with db() as session:
         assert first_broken_event(session) is None
+
+
+def test_a_returning_dropout_takes_a_free_slot_of_their_group_back(
+    client: TestClient, db: sessionmaker[Session], engine
+) -> None:
+    dropout, other = enrol(client, db), enrol(client, db)
+    _make_inactive(db, dropout.participant_id, minutes=90)
+    with Session(engine) as session:  # what the next arrival's enrolment does first
+        assert release_inactive_slots(session, default_design(), utcnow()) == [
+            dropout.participant_id
+        ]
+        session.commit()
+    assert _slots(db)[0].participant_id is None
+
+    assert client.get("/api/participants/me", headers=dropout.headers).status_code == 200
+
+    slots = _slots(db)
+    assert [slot.participant_id for slot in slots] == [dropout.participant_id, other.participant_id]
+    assert slots[0].group == dropout.group and slots[0].released_at is None
+    newcomer = enrol(client, db)
+    assert [slot.participant_id for slot in _slots(db)][2] == newcomer.participant_id
+
+
+def test_a_returning_dropout_whose_place_was_taken_goes_on_without_one(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    dropout = enrol(client, db)
+    _make_inactive(db, dropout.participant_id, minutes=90)
+    replacement = enrol(client, db)
+
+    response = client.get("/api/participants/me", headers=dropout.headers)
+
+    assert response.status_code == 200
+    assert [slot.participant_id for slot in _slots(db)] == [replacement.participant_id]
