@@ -43,9 +43,11 @@ NO_STORE = {"Cache-Control": "no-store"}
 router = APIRouter(include_in_schema=False)
 
 
-def _participant_or_none(request: Request, session: SessionDep) -> Participant | None:
+def _participant_or_none(
+    request: Request, session: SessionDep, design: DesignDep
+) -> Participant | None:
     try:
-        return current_participant(request, session)
+        return current_participant(request, session, design)
     except NotAuthenticated:
         return None
 
