@@ -170,4 +170,6 @@ def get_session(engine: Annotated[Engine, Depends(get_engine)]) -> Iterator[Sess
         yield session
 
 
-SessionDep = Annotated[Session, Depends(get_session)]
+# Closed as soon as the route function returns, before the response is sent: a transaction
+# a route left open (on SQLite, holding the write lock) never waits on the client.
+SessionDep = Annotated[Session, Depends(get_session, scope="function")]
