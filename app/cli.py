@@ -145,6 +145,12 @@ def _port(text: str) -> int:
     return value
 
 
+# A participant pauses between requests (watching, moving sliders) for longer than
+# uvicorn's default 5 s; closing idle connections that early makes the browser's next
+# request race the close. 75 s is nginx's default keep-alive.
+KEEP_ALIVE_SECONDS = 75
+
+
 def _add_serve(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "serve",
@@ -178,18 +184,17 @@ def _run_serve(args: argparse.Namespace) -> int:
     _migrate(settings.database_url)
     host, port = args.host or settings.host, args.port or settings.port
     _announce_admin_token(settings, host, port)
+    options = {
+        "host": host,
+        "port": port,
+        "log_level": settings.log_level,
+        "timeout_keep_alive": KEEP_ALIVE_SECONDS,
+    }
     if args.workers == 1:
-        uvicorn.run(app, host=host, port=port, log_level=settings.log_level)
+        uvicorn.run(app, **options)
     else:
         # Each worker process builds its own app (and engine) from the same environment.
-        uvicorn.run(
-            "app.main:create_app",
-            factory=True,
-            workers=args.workers,
-            host=host,
-            port=port,
-            log_level=settings.log_level,
-        )
+        uvicorn.run("app.main:create_app", factory=True, workers=args.workers, **options)
     return 0
 
 
