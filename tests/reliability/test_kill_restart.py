@@ -46,6 +46,8 @@ async def _run_with_a_kill(
         runs = [asyncio.create_task(p.run()) for p in participants]
         records = [p.record for p in participants]
         while sum(len(r.acknowledged) for r in records) < KILL_AFTER_SUBMISSIONS:
+            if all(run.done() for run in runs):  # they failed (gather below says why)
+                break
             await asyncio.sleep(0.01)
         # Nothing runs between taking this snapshot and the kill (one event loop).
         before_kill = {(r.external_id, phase) for r in records for phase in r.acknowledged}
