@@ -19,7 +19,7 @@ from urllib.parse import urlsplit
 
 from fastapi import FastAPI, status
 from fastapi.responses import JSONResponse
-from starlette.datastructures import URL, Headers, MutableHeaders
+from starlette.datastructures import URL, Headers
 from starlette.requests import cookie_parser
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
@@ -58,6 +58,20 @@ SESSION_COOKIES = (PARTICIPANT_COOKIE, ADMIN_COOKIE)
 OWN_FETCH_SITES = frozenset({"same-origin", "none"})
 
 
+def _encoded(headers: dict[str, str]) -> tuple[tuple[bytes, bytes], ...]:
+    return tuple(
+        (name.encode("latin-1"), value.encode("latin-1")) for name, value in headers.items()
+    )
+
+
+# Encoded once: they go out with every response.
+_PAGE_HEADERS = _encoded({"content-security-policy": CONTENT_SECURITY_POLICY, **SECURITY_HEADERS})
+_DOCS_HEADERS = _encoded(
+    {"content-security-policy": API_DOCS_CONTENT_SECURITY_POLICY, **SECURITY_HEADERS}
+)
+_HSTS_HEADER = _encoded({"strict-transport-security": HSTS})
+
+
 class SecurityHeaders:
     """Add the security headers to every response (pages, API, static files, errors).
 
@@ -71,21 +85,16 @@ class SecurityHeaders:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        policy = (
-            API_DOCS_CONTENT_SECURITY_POLICY
-            if scope["path"] in API_DOCS_PATHS
-            else CONTENT_SECURITY_POLICY
-        )
-        https = scope.get("scheme") == "https"
+        extra = _DOCS_HEADERS if scope["path"] in API_DOCS_PATHS else _PAGE_HEADERS
+        if scope.get("scheme") == "https":
+            extra += _HSTS_HEADER
 
         async def send_with_headers(message: Message) -> None:
             if message["type"] == "http.response.start":
-                headers = MutableHeaders(scope=message)
-                headers.setdefault("content-security-policy", policy)
-                for name, value in SECURITY_HEADERS.items():
-                    headers.setdefault(name, value)
-                if https:
-                    headers.setdefault("strict-transport-security", HSTS)
+                headers = list(message.get("headers", ()))
+                present = {name.lower() for name, _ in headers}
+                headers.extend(pair for pair in extra if pair[0] not in present)
+                message["headers"] = headers
             await send(message)
 
         await self.app(scope, receive, send_with_headers)
@@ -113,8 +122,12 @@ class CrossSiteGuard:
             await self.app(scope, receive, send)
             return
         headers = Headers(scope=scope)
-        cookies = cookie_parser(headers.get("cookie", ""))
-        if not any(name in cookies for name in SESSION_COOKIES):
+        cookie = headers.get("cookie", "")
+        # Parse the cookies only when one of ours may be among them (most requests: no).
+        carries_session = any(name in cookie for name in SESSION_COOKIES) and any(
+            name in cookie_parser(cookie) for name in SESSION_COOKIES
+        )
+        if not carries_session:
             await self.app(scope, receive, send)
             return
         origin = headers.get("origin")
