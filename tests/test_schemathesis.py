@@ -29,7 +29,7 @@ from study_client import BASE_URL, enrol
 from app.config import Settings
 from app.main import create_app
 
-EXAMPLES_PER_OPERATION = 15
+EXAMPLES_PER_OPERATION = 25
 
 
 def _operations() -> list[tuple[str, str]]:

@@ -17,6 +17,7 @@ from typing import Annotated, Any, Literal
 from urllib.parse import quote
 
 from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, status
+from fastapi import Path as UrlPath
 from fastapi.responses import RedirectResponse, Response, StreamingResponse
 from fastapi.templating import Jinja2Templates
 
@@ -62,6 +63,8 @@ def _admin_token(request: Request) -> AdminToken:
 
 
 TokenDep = Annotated[AdminToken, Depends(_admin_token)]
+# A larger number than an id can be is a 422, not a 500 from the database driver.
+ParticipantId = Annotated[int, UrlPath(ge=1, le=dashboard.MAX_ID)]
 
 
 def _bearer(request: Request) -> str | None:
@@ -231,7 +234,7 @@ def find_participant(
 
 @pages.get("/participants/{participant_id}", dependencies=[Depends(require_admin_page)])
 def participant_page(
-    request: Request, participant_id: int, session: SessionDep, design: DesignDep
+    request: Request, participant_id: ParticipantId, session: SessionDep, design: DesignDep
 ) -> Response:
     """One participant: submissions, every score check in order, timings, events."""
     detail = dashboard.participant_detail(session, design, participant_id)
@@ -261,7 +264,9 @@ def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
 
 
 @api.get("/participants/{participant_id}", responses={404: {"description": "No such id."}})
-def participant(participant_id: int, session: SessionDep, design: DesignDep) -> dict[str, Any]:
+def participant(
+    participant_id: ParticipantId, session: SessionDep, design: DesignDep
+) -> dict[str, Any]:
     """A participant's record, submissions, score checks in order, timings and events."""
     detail = dashboard.participant_detail(session, design, participant_id)
     if detail is None:

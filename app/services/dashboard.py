@@ -26,6 +26,8 @@ Status = Literal["completed", "active", "dropped_out"]
 
 #: Participants listed under "recent activity" on the dashboard.
 RECENT_LIMIT = 25
+#: The largest id a participant can have: ids are signed 64-bit integers on every backend.
+MAX_ID = 2**63 - 1
 #: Events listed on a participant's page at most (a participant makes a few dozen).
 EVENT_LIMIT = 2000
 
@@ -290,10 +292,10 @@ def find_participant(session: Session, query: str) -> int | None:
     """The id of the participant ``query`` names: their recruiter id, or ``12`` / ``#12``."""
     text = query.strip()
     found = session.scalar(select(Participant.id).where(Participant.external_id == text))
-    if found is None and text.removeprefix("#").isdigit():
-        found = session.scalar(
-            select(Participant.id).where(Participant.id == int(text.removeprefix("#")))
-        )
+    number = text.removeprefix("#")
+    # A number beyond a 64-bit id names nobody (and would overflow the database's integer).
+    if found is None and number.isdigit() and int(number) <= MAX_ID:
+        found = session.scalar(select(Participant.id).where(Participant.id == int(number)))
     return found
 
 
