@@ -1,0 +1,100 @@
+"""In a real browser, the pages run under the Content-Security-Policy without a violation.
+
+Chromium reports everything the policy blocks as a ``securitypolicyviolation`` event; a
+script installed before each page records them. Each page of the participant and of the
+experimenter is opened and given time to run its scripts (drawing, polling); none may
+report a violation. A blocked inline script, injected on purpose, shows the recorder works.
+"""
+
+from __future__ import annotations
+
+import sys
+from collections.abc import Iterator
+from pathlib import Path
+from urllib.parse import urlsplit
+
+import httpx
+import pytest
+from playwright.sync_api import Page, sync_playwright
+from serving import ServerRun, clean_environment, free_port, running_server
+
+from app.routes.api import PARTICIPANT_COOKIE
+from app.services.admin_auth import ADMIN_COOKIE, AdminToken
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+CHROMIUM = "/usr/bin/chromium"
+ADMIN_TOKEN = "csp-test-admin-token-0123456789abcdef"
+RECORD_VIOLATIONS = """
+window.__violations = [];
+document.addEventListener("securitypolicyviolation", (event) => {
+  window.__violations.push(`${event.violatedDirective} blocked ${event.blockedURI || "inline"}`);
+});
+"""
+PAGES = ["/", "/instructions", "/study", "/admin", "/admin/analysis"]
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerRun]:
+    folder = tmp_path_factory.mktemp("csp-server")
+    port = free_port()
+    env = clean_environment(
+        TEACHLAB_DATABASE_URL=f"sqlite:///{folder / 'study.db'}",
+        TEACHLAB_ADMIN_TOKEN=ADMIN_TOKEN,
+        TEACHLAB_PORT=str(port),
+        TEACHLAB_LOG_LEVEL="warning",
+    )
+    command = [sys.executable, "-m", "app", "serve"]
+    with running_server(command, port=port, cwd=folder, env=env, logs=folder / "logs") as run:
+        yield run
+
+
+def _cookie(server: ServerRun, name: str, value: str) -> dict[str, str]:
+    return {
+        "name": name,
+        "value": value,
+        "domain": urlsplit(server.base_url).hostname or "",
+        "path": "/",
+    }
+
+
+@pytest.fixture
+def page(server: ServerRun) -> Iterator[Page]:
+    """A page of the experimenter's signed-in browser (violations recorded)."""
+    if not Path(CHROMIUM).exists():
+        pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium)")
+    session = AdminToken(ADMIN_TOKEN, "environment").issue_session()
+    with sync_playwright() as driver:
+        browser = driver.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
+        context = browser.new_context()
+        context.add_cookies([_cookie(server, ADMIN_COOKIE, session)])
+        context.add_init_script(RECORD_VIOLATIONS)
+        yield context.new_page()
+        browser.close()
+
+
+def _violations(page: Page) -> list[str]:
+    page.wait_for_timeout(1500)  # the page's scripts draw, animate and poll meanwhile
+    return page.evaluate("window.__violations")
+
+
+def test_every_page_runs_without_a_policy_violation(page: Page, server: ServerRun) -> None:
+    for path in PAGES:
+        if path == "/instructions":  # from here on, as a participant who has consented
+            enrolled = httpx.post(server.base_url + "/api/participants", json={"consent": True})
+            token = enrolled.json()["token"]
+            page.context.add_cookies([_cookie(server, PARTICIPANT_COOKIE, token)])
+        answer = page.goto(server.base_url + path)
+        assert answer is not None and answer.status == 200, path
+        assert urlsplit(page.url).path == path, (path, page.url)  # not sent elsewhere
+        assert _violations(page) == [], path
+
+
+def test_the_recorder_sees_what_the_policy_blocks(page: Page, server: ServerRun) -> None:
+    page.goto(server.base_url + "/")
+    page.evaluate(
+        "() => { const s = document.createElement('script');"
+        " s.textContent = 'window.ran = true'; document.body.append(s); }"
+    )
+    assert page.evaluate("window.ran === undefined")
+    assert any(v.startswith("script-src") for v in _violations(page))
