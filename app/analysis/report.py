@@ -13,7 +13,6 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from app.analysis.figures import comparison_figure_png
 from app.analysis.records import MEASURES
 from app.analysis.stats import OUTLIER_SDS, Contrast, GroupSample, StudyAnalysis, Summary
 
@@ -219,6 +218,9 @@ def write_report(analysis: StudyAnalysis, out_dir: Path) -> list[Path]:
     written: list[Path] = []
     figure: str | None = None
     if analysis.comparisons:
+        # Imported here: matplotlib is slow to import and the web app renders reports without it.
+        from app.analysis.figures import comparison_figure_png
+
         path = out_dir / FIGURE_NAME
         path.write_bytes(comparison_figure_png(analysis))
         written.append(path)

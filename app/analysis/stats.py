@@ -14,7 +14,6 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
-from scipy import stats
 
 from app.analysis.plan import AnalysisPlan, Comparison
 from app.analysis.records import MEASURES, SubmissionRecord, records_by_participant
@@ -134,6 +133,10 @@ def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampl
         return TwoSampleTest(
             difference, None, float(df), None, None, None, None, None, None, None, ""
         )
+    # Imported here: scipy.stats takes seconds to import and the server needs it only when
+    # an experimenter opens the analysis.
+    from scipy import stats
+
     with warnings.catch_warnings():
         # scipy warns of cancellation whenever one sample is constant (e.g. two participants
         # who chose the same points); its variance is then exactly 0 and the test is sound.

@@ -22,7 +22,6 @@ from fastapi.responses import RedirectResponse, Response, StreamingResponse
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import StudyAnalysis
-from app.analysis.figures import comparison_figure_png
 from app.analysis.report import analysis_json, report_tables
 from app.config import Settings
 from app.db import SessionDep, utcnow
@@ -304,6 +303,9 @@ def analysis_figure(study: AnalysisDep) -> Response:
         raise HTTPException(
             status.HTTP_409_CONFLICT, "the study has no comparisons to plot (no guided phase)"
         )
+    # Imported here: matplotlib takes seconds to import and only this route draws.
+    from app.analysis.figures import comparison_figure_png
+
     return Response(
         comparison_figure_png(study),
         media_type="image/png",

@@ -8,7 +8,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.optimize import differential_evolution
 
 from app.teaching.features import FeatureMap, PendulumFeatures, as_states
 
@@ -209,6 +208,9 @@ def _search_optimum(
         # A finite penalty for singular sets keeps the search's arithmetic finite.
         value = np.where(np.isfinite(log_abs_det), -log_abs_det, 1e3)
         return value if np.ndim(flat) == 2 else float(value[0])
+
+    # Imported here: scipy.optimize is slow to import and only this search needs it.
+    from scipy.optimize import differential_evolution
 
     bounds = [q_range, (-v_max, v_max)] * n_points
     result = differential_evolution(
