@@ -121,31 +121,27 @@ def check_database(database_url: str, records: list[ParticipantRecord]) -> dict[
             per_phase = Counter(
                 session.execute(select(Submission.participant_id, Submission.phase)).all()
             )
-            events = Counter(
-                session.execute(
+            stored_events = {
+                (participant_id, kind): count
+                for participant_id, kind, count in session.execute(
                     select(Event.participant_id, Event.kind, func.count()).group_by(
                         Event.participant_id, Event.kind
                     )
-                ).all()
-            )
+                )
+            }
         started = time.perf_counter()
         report = verify_database(engine)
         verify_seconds = time.perf_counter() - started
     finally:
         engine.dispose()
-    stored_events = {(pid, kind): count for (pid, kind, count) in events}
     groups = Counter(row.group for row in people)
+    # (participant, kind, sent by the client, stored) wherever the two differ.
     missing_events = [
-        (
-            record.external_id,
-            kind,
-            sent,
-            stored_events.get((by_external[record.external_id].id, kind), 0),
-        )
+        (record.external_id, kind, sent, stored)
         for record in records
         if record.external_id in by_external
         for kind, sent in record.events.items()
-        if stored_events.get((by_external[record.external_id].id, kind), 0) != sent
+        if (stored := stored_events.get((by_external[record.external_id].id, kind), 0)) != sent
     ]
     complete = [
         row
