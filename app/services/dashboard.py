@@ -26,8 +26,8 @@ Status = Literal["completed", "active", "dropped_out"]
 
 #: Participants listed under "recent activity" on the dashboard.
 RECENT_LIMIT = 25
-#: The largest id a participant can have: ids are signed 64-bit integers on every backend.
-MAX_ID = 2**63 - 1
+#: The largest id a participant can have: ids are INTEGER columns, 32-bit on PostgreSQL.
+MAX_ID = 2**31 - 1
 #: Events listed on a participant's page at most (a participant makes a few dozen).
 EVENT_LIMIT = 2000
 

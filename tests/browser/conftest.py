@@ -12,16 +12,15 @@ from __future__ import annotations
 import os
 import secrets
 import socket
-import sqlite3
 import subprocess
 import sys
 import time
 from collections.abc import Callable, Iterator
-from dataclasses import dataclass
 from pathlib import Path
 
 import httpx
 import pytest
+from live_site import LiveServer
 from playwright.sync_api import (
     Browser,
     BrowserContext,
@@ -45,25 +44,6 @@ CHROMIUM_ARGS = [
 SERVER_START_SECONDS = 60.0
 LAPTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
-
-
-@dataclass(frozen=True)
-class LiveServer:
-    """A running server: where to reach it, the environment it runs with, its database."""
-
-    base_url: str
-    env: dict[str, str]
-    database_path: Path
-    admin_token: str
-
-    def url(self, path: str) -> str:
-        return self.base_url + path
-
-    def query(self, sql: str, *params: object) -> list[sqlite3.Row]:
-        """Rows of a read-only query on the server's database (what the study stored)."""
-        with sqlite3.connect(f"file:{self.database_path}?mode=ro", uri=True) as connection:
-            connection.row_factory = sqlite3.Row
-            return connection.execute(sql, params).fetchall()
 
 
 def _free_port() -> int:
@@ -124,13 +104,15 @@ def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer
             process.wait()
 
 
-@pytest.fixture(scope="session")
+# Module scope: Playwright's sync API keeps an event loop running in the main thread while
+# it is open, which would break later tests that call asyncio.run or start Playwright again.
+@pytest.fixture(scope="module")
 def playwright() -> Iterator[Playwright]:
     with sync_playwright() as driver:
         yield driver
 
 
-@pytest.fixture(scope="session")
+@pytest.fixture(scope="module")
 def browser(playwright: Playwright) -> Iterator[Browser]:
     if not Path(CHROMIUM).exists():
         pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium)")

@@ -15,7 +15,7 @@ from pathlib import Path
 
 import httpx
 import pytest
-from conftest import LiveServer
+from live_site import LiveServer
 from playwright.sync_api import Page, expect
 
 pytestmark = pytest.mark.browser

@@ -20,7 +20,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from conftest import LiveServer
+from live_site import LiveServer
 from playwright.sync_api import Page, Route, ViewportSize, expect
 
 from app.teaching import teaching_score

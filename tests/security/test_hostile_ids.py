@@ -1,7 +1,8 @@
-"""Numbers no id can be (zero, negative, beyond 64 bits) are refused, never a server error.
+"""Numbers no id can be (zero, negative, beyond the id column) are refused, never a 500.
 
-The database driver cannot even bind an integer beyond 64 bits; asking for such a
-participant must answer like asking for anyone who does not exist.
+PostgreSQL cannot compare an INTEGER column with a number beyond 32 bits, and no driver
+binds one beyond 64 bits; asking for such a participant must answer like asking for
+anyone who does not exist.
 """
 
 from __future__ import annotations
@@ -14,7 +15,7 @@ from study_client import BASE_URL
 
 from app.config import Settings
 
-HOSTILE = ["0", "-1", str(2**63), "9" * 40]
+HOSTILE = ["0", "-1", str(2**31), str(2**63), "9" * 40]
 
 
 @pytest.fixture
