@@ -85,19 +85,23 @@ def append_event(
     return event
 
 
+def recomputed_hash(event: Event) -> str:
+    """What ``event.hash`` must be for the row's content and its stored link."""
+    return event_hash(
+        event.prev_hash,
+        participant_id=event.participant_id,
+        kind=event.kind,
+        phase=event.phase,
+        payload=event.payload,
+        created_at=event.created_at,
+    )
+
+
 def first_broken_event(session: Session) -> int | None:
     """The id of the first row whose link or content does not match, or None if intact."""
     expected_prev = GENESIS_HASH
     for event in session.scalars(select(Event).order_by(Event.id)):
-        recomputed = event_hash(
-            event.prev_hash,
-            participant_id=event.participant_id,
-            kind=event.kind,
-            phase=event.phase,
-            payload=event.payload,
-            created_at=event.created_at,
-        )
-        if event.prev_hash != expected_prev or event.hash != recomputed:
+        if event.prev_hash != expected_prev or event.hash != recomputed_hash(event):
             return event.id
         expected_prev = event.hash
     return None

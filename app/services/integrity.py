@@ -35,7 +35,7 @@ from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
 
 from app.models import Event, Participant, Submission
-from app.services.events import GENESIS_HASH, event_hash
+from app.services.events import GENESIS_HASH, recomputed_hash
 from app.services.export import read_snapshot
 from app.services.trials import draw_noise
 from app.teaching import evaluate_demonstration, get_skill
@@ -166,15 +166,7 @@ def _chain_problems(
     rows = session.scalars(select(Event).order_by(Event.id).execution_options(yield_per=BATCH_ROWS))
     for event in rows:
         count += 1
-        recomputed = event_hash(
-            event.prev_hash,
-            participant_id=event.participant_id,
-            kind=event.kind,
-            phase=event.phase,
-            payload=event.payload,
-            created_at=event.created_at,
-        )
-        if event.hash != recomputed:
+        if event.hash != recomputed_hash(event):
             findings.append(Finding("event", event.id, "its content does not match its hash"))
         if event.prev_hash != previous_hash:
             after = "the start of the log" if previous_id is None else f"event {previous_id}"
