@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import argparse
 import sys
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -44,6 +44,23 @@ def _non_negative_float(text: str) -> float:
     if not value >= 0 or value == float("inf"):
         raise argparse.ArgumentTypeError(f"expected a finite number >= 0, got {text}")
     return value
+
+
+def _write_outputs(out: Path, write: Callable[[], Iterable[Path]]) -> int:
+    """Run ``write`` (which fills ``out``), print every file it wrote; exit status 0.
+
+    A ValueError (the data cannot make the files) or an OSError (``out`` cannot be written)
+    becomes a one-line CommandError.
+    """
+    try:
+        written = list(write())
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    except OSError as exc:
+        raise CommandError(f"cannot write to {out}: {exc.strerror}") from None
+    for path in written:
+        print(path)
+    return 0
 
 
 # --- study -------------------------------------------------------------------------------
@@ -96,13 +113,7 @@ def _run_study(args: argparse.Namespace) -> int:
     finally:
         if bar is not None:
             bar.close()
-    try:
-        written = write_study_outputs(result, args.out)
-    except OSError as exc:
-        raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
-    for path in written:
-        print(path)
-    return 0
+    return _write_outputs(args.out, lambda: write_study_outputs(result, args.out))
 
 
 # --- migrate and serve ---------------------------------------------------------------------
@@ -358,15 +369,7 @@ def _run_export(args: argparse.Namespace) -> int:
 
     design = _study_design(args)
     with _study_database(args) as engine:
-        try:
-            written = write_export(engine, design, args.out)
-        except OSError as exc:
-            raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
-        except ValueError as exc:
-            raise CommandError(str(exc)) from None
-    for path in written:
-        print(path)
-    return 0
+        return _write_outputs(args.out, lambda: write_export(engine, design, args.out))
 
 
 def _add_analyse(sub: argparse._SubParsersAction) -> None:
@@ -407,13 +410,7 @@ def _run_analyse(args: argparse.Namespace) -> int:
         analysis = analyse(records, plan_from_design(design), design.groups)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    try:
-        written = write_report(analysis, args.out)
-    except OSError as exc:
-        raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
-    for path in written:
-        print(path)
-    return 0
+    return _write_outputs(args.out, lambda: write_report(analysis, args.out))
 
 
 # --- pilot and power ------------------------------------------------------------------------
@@ -575,17 +572,12 @@ def _run_pilot(args: argparse.Namespace) -> int:
         transfer=args.transfer if learner else None,
         max_checks=args.max_checks if learner else None,
     )
-    try:
-        written = write_pilot_report(
+    return _write_outputs(
+        args.out,
+        lambda: write_pilot_report(
             data, design, description, args.out, alpha=args.alpha, power=args.power
-        )
-    except ValueError as exc:
-        raise CommandError(str(exc)) from None
-    except OSError as exc:
-        raise CommandError(f"cannot write to {args.out}: {exc.strerror}") from None
-    for path in written:
-        print(path)
-    return 0
+        ),
+    )
 
 
 def _add_power(sub: argparse._SubParsersAction) -> None:
