@@ -20,7 +20,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
-from app.routes import admin, api, health, pages
+from app.routes import admin, api, docs, health, pages
 from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
 from app.services.admin_auth import install_log_redaction
@@ -187,6 +187,10 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app = FastAPI(
         title="teachlab",
         summary="Participants teach a simulated pendulum robot by demonstration.",
+        # FastAPI's docs pages load Swagger UI and ReDoc from a CDN with an inline script,
+        # which the site's policy forbids: app.routes.docs serves /docs from this server.
+        docs_url=None,
+        redoc_url=None,
     )
     app.state.settings = settings
     app.state.design = design_from_settings(settings.study_file)
@@ -200,5 +204,6 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(pages.router)
     app.include_router(admin.router)
     app.include_router(health.router)
+    docs.install_api_docs(app)
     app.mount("/static", StaticFiles(directory=STATIC_DIR, check_dir=False), name="static")
     return app

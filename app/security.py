@@ -31,16 +31,6 @@ CONTENT_SECURITY_POLICY = (
     "default-src 'self'; script-src 'self'; style-src 'self'; img-src 'self' data:; "
     "object-src 'none'; frame-ancestors 'none'; base-uri 'none'; form-action 'self'"
 )
-# FastAPI's interactive API docs load Swagger UI and ReDoc from a CDN and start them with an
-# inline script; these pages (and only these) may do that. They hold no participant data.
-API_DOCS_PATHS = frozenset({"/docs", "/docs/oauth2-redirect", "/redoc"})
-API_DOCS_CONTENT_SECURITY_POLICY = (
-    "default-src 'self'; script-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net; "
-    "style-src 'self' 'unsafe-inline' https://cdn.jsdelivr.net https://fonts.googleapis.com; "
-    "font-src https://fonts.gstatic.com; img-src 'self' data: https://fastapi.tiangolo.com "
-    "https://cdn.redoc.ly; worker-src blob:; object-src 'none'; frame-ancestors 'none'; "
-    "base-uri 'none'; form-action 'self'"
-)
 SECURITY_HEADERS = {
     "x-content-type-options": "nosniff",
     # Not no-referrer: browsers then send "Origin: null" on same-site form posts.
@@ -66,9 +56,6 @@ def _encoded(headers: dict[str, str]) -> tuple[tuple[bytes, bytes], ...]:
 
 # Encoded once: they go out with every response.
 _PAGE_HEADERS = _encoded({"content-security-policy": CONTENT_SECURITY_POLICY, **SECURITY_HEADERS})
-_DOCS_HEADERS = _encoded(
-    {"content-security-policy": API_DOCS_CONTENT_SECURITY_POLICY, **SECURITY_HEADERS}
-)
 _HSTS_HEADER = _encoded({"strict-transport-security": HSTS})
 
 
@@ -85,7 +72,7 @@ class SecurityHeaders:
         if scope["type"] != "http":
             await self.app(scope, receive, send)
             return
-        extra = _DOCS_HEADERS if scope["path"] in API_DOCS_PATHS else _PAGE_HEADERS
+        extra = _PAGE_HEADERS
         if scope.get("scheme") == "https":
             extra += _HSTS_HEADER
 

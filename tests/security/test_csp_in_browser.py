@@ -2,8 +2,9 @@
 
 Chromium reports everything the policy blocks as a ``securitypolicyviolation`` event; a
 script installed before each page records them. Each page of the participant and of the
-experimenter is opened and given time to run its scripts (drawing, polling); none may
-report a violation. A blocked inline script, injected on purpose, shows the recorder works.
+experimenter, and the API docs (Swagger UI), is opened and given time to run its scripts
+(drawing, polling); none may report a violation. A blocked inline script, injected on
+purpose, shows the recorder works.
 """
 
 from __future__ import annotations
@@ -15,7 +16,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
-from playwright.sync_api import Page, sync_playwright
+from playwright.sync_api import Page, expect, sync_playwright
 from serving import ServerRun, clean_environment, free_port, running_server
 
 from app.routes.api import PARTICIPANT_COOKIE
@@ -98,3 +99,28 @@ def test_the_recorder_sees_what_the_policy_blocks(page: Page, server: ServerRun)
     )
     assert page.evaluate("window.ran === undefined")
     assert any(v.startswith("script-src") for v in _violations(page))
+
+
+def test_the_api_docs_render_and_work_under_the_policy(page: Page, server: ServerRun) -> None:
+    console: list[str] = []
+    page.on("console", lambda message: console.append(f"{message.type}: {message.text}"))
+    requested: list[str] = []
+    page.on("request", lambda request: requested.append(request.url))
+    answer = page.goto(server.base_url + "/docs")
+    assert answer is not None and answer.status == 200
+    # Every operation of the schema is listed (Swagger UI 4 could not even read it: it
+    # says "Unable to render this definition" for OpenAPI 3.1).
+    schema = httpx.get(server.base_url + "/openapi.json").json()
+    operations = sum(len(item) for item in schema["paths"].values())
+    expect(page.get_by_text("/api/participants", exact=True).first).to_be_visible()
+    expect(page.locator(".opblock")).to_have_count(operations)
+    # "Try it out" sends the request from the page (connect-src 'self').
+    health = page.locator(".opblock", has=page.locator('[data-path="/healthz"]'))
+    health.locator(".opblock-summary").click()
+    health.get_by_role("button", name="Try it out").click()
+    health.get_by_role("button", name="Execute").click()
+    expect(health.locator(".live-responses-table tbody .response-col_status")).to_have_text("200")
+    assert _violations(page) == []
+    assert [line for line in console if "Content Security Policy" in line] == []
+    own = urlsplit(server.base_url).netloc
+    assert {urlsplit(url).netloc for url in requested} == {own}, requested

@@ -92,15 +92,6 @@ def test_https_answers_ask_browsers_to_stay_on_https(web_app) -> None:
         assert "strict-transport-security" not in plain.get("/").headers
 
 
-def test_only_the_api_docs_may_load_their_cdn_and_they_cannot_be_framed(
-    client: TestClient,
-) -> None:
-    docs = client.get("/docs")
-    assert docs.status_code == 200
-    assert policy_of(docs)["frame-ancestors"] == {"'none'"}
-    assert_secured(client.get("/"))
-
-
 class _PageAudit(HTMLParser):
     """Collects what a strict policy blocks: inline scripts and styles, handlers, foreign
     script and style sources."""
@@ -183,6 +174,7 @@ def test_every_page_runs_under_the_policy(
         "trial": client.get("/study", headers=participant_cookie(participant)),
         "guided trial": client.get("/study", headers=participant_cookie(guided_trial)),
         "sign-in": client.get("/admin/login"),
+        "api docs": client.get("/docs"),  # Swagger UI: served by us, under the same policy
         "dashboard": client.get("/admin", headers=admin_cookie(settings)),
         "analysis": client.get("/admin/analysis", headers=admin_cookie(settings)),
         "participant": client.get(
