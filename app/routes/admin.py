@@ -12,6 +12,7 @@ pages: besides SameSite=Strict, ``app.security.CrossSiteGuard`` refuses them whe
 
 from __future__ import annotations
 
+from collections.abc import Mapping
 from pathlib import Path
 from typing import Annotated, Any, Literal
 from urllib.parse import quote
@@ -136,9 +137,19 @@ def _signed_in(request: Request, token: AdminToken, target: str) -> RedirectResp
 NO_STORE = {"Cache-Control": "no-store"}
 
 
-def _page(request: Request, name: str, context: dict[str, Any], status_code: int = 200) -> Response:
+def _page(
+    request: Request,
+    name: str,
+    context: dict[str, Any],
+    status_code: int = 200,
+    headers: Mapping[str, str] | None = None,
+) -> Response:
     return TEMPLATES.TemplateResponse(
-        request, f"admin/{name}", context, status_code=status_code, headers=NO_STORE
+        request,
+        f"admin/{name}",
+        context,
+        status_code=status_code,
+        headers={**NO_STORE, **(headers or {})},
     )
 
 
@@ -147,9 +158,62 @@ def _no_store(response: Response) -> None:
 
 
 def _login_form(
-    request: Request, target: str, error: str | None = None, status_code: int = 200
+    request: Request,
+    target: str,
+    error: str | None = None,
+    status_code: int = 200,
+    headers: Mapping[str, str] | None = None,
 ) -> Response:
-    return _page(request, "login.html", {"next": _safe_next(target), "error": error}, status_code)
+    context = {"next": _safe_next(target), "error": error}
+    return _page(request, "login.html", context, status_code, headers)
+
+
+def prefers_html(accept: str) -> bool:
+    """Whether an ``Accept`` header asks for a page rather than JSON.
+
+    A browser's navigation or form submission lists ``text/html``; an API client sends
+    ``application/json`` or ``*/*`` (the default of curl, httpx, requests), which is not
+    taken as asking for a page.
+    """
+    quality: dict[str, float] = {}
+    for item in accept.split(","):
+        media, *parameters = (part.strip() for part in item.split(";"))
+        weight = 1.0
+        for parameter in parameters:
+            name, _, value = parameter.partition("=")
+            if name.strip().lower() == "q":
+                try:
+                    weight = float(value)
+                except ValueError:
+                    weight = 0.0  # a malformed weight asks for nothing
+        media = media.lower()
+        quality[media] = max(weight, quality.get(media, 0.0))
+    html = max(quality.get("text/html", 0.0), quality.get("application/xhtml+xml", 0.0))
+    return html > 0 and html >= quality.get("application/json", 0.0)
+
+
+def _count_sign_in(request: Request, target: str) -> Response | None:
+    """Count a sign-in attempt against the client's allowance.
+
+    None when the attempt may go ahead. A browser beyond its allowance gets the sign-in
+    form again, 429 with ``Retry-After`` and a message saying how long to wait (a raw JSON
+    429 would be all it showed); an API client gets ``app.rate_limit``'s JSON 429.
+    """
+    try:
+        limit_sign_in(request)
+    except HTTPException as refusal:
+        browser = prefers_html(request.headers.get("accept", ""))
+        if refusal.status_code != status.HTTP_429_TOO_MANY_REQUESTS or not browser:
+            raise
+        headers = refusal.headers or {}
+        seconds = headers.get("Retry-After", "60")
+        allowance = limit_sign_in.allowance(_settings(request))
+        message = (
+            f"Too many sign-in attempts from this address (at most {allowance} a minute): "
+            f"try again in {seconds} s."
+        )
+        return _login_form(request, target, message, refusal.status_code, headers)
+    return None
 
 
 pages = APIRouter(prefix="/admin", include_in_schema=False)
@@ -167,13 +231,15 @@ def login_page(
         if authentication(request, token) is not None:
             return RedirectResponse(_safe_next(next), status_code=status.HTTP_303_SEE_OTHER)
         return _login_form(request, next or "/admin")
-    limit_sign_in(request)
+    refused = _count_sign_in(request, next or "/admin")
+    if refused is not None:
+        return refused
     if token.matches(candidate):
         return _signed_in(request, token, next or "/admin")
     return _login_form(request, next or "/admin", "That token is not right.", 401)
 
 
-@pages.post("/login", dependencies=[Depends(limit_sign_in)])
+@pages.post("/login")
 def login(
     request: Request,
     token: TokenDep,
@@ -181,6 +247,9 @@ def login(
     next: Annotated[str, Form()] = "/admin",
 ) -> Response:
     """Exchange the admin token for the session cookie."""
+    refused = _count_sign_in(request, next)
+    if refused is not None:
+        return refused
     if token.matches(candidate.strip()):
         return _signed_in(request, token, next)
     return _login_form(request, next, "That token is not right.", 401)
