@@ -16,6 +16,7 @@ from app.teaching.pendulum import (
     Rollout,
     batch_rmse,
     downsample_rollout,
+    rollout_rmse,
     simulate_rollout,
     target_rollout,
 )
@@ -50,6 +51,7 @@ __all__ = [
     "optimal_demonstrations",
     "register_skill",
     "rmse_error",
+    "rollout_rmse",
     "simulate_rollout",
     "target_rollout",
     "teacher_actions",

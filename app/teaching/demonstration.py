@@ -14,8 +14,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from app.teaching.features import PendulumFeatures, as_states
 from app.teaching.learner import RidgeLearner
-from app.teaching.metrics import l2_error, rmse_error
-from app.teaching.pendulum import simulate_rollout, target_rollout
+from app.teaching.metrics import l2_error
+from app.teaching.pendulum import rollout_rmse, target_rollout
 from app.teaching.quality import abs_det_phibar
 from app.teaching.skills import Skill
 
@@ -126,15 +126,14 @@ def evaluate_demonstration(
     F = features.transform(states)
     u = F @ np.asarray(skill.theta_star, dtype=float) + noise
     theta = RidgeLearner(lam=lam).fit(F, u).coef_
-    learnt = simulate_rollout(theta, skill.x0, skill.duration)
-    target = target_rollout(skill)
+    e_rmse, diverged = rollout_rmse(theta, target_rollout(skill))
     return DemonstrationResult(
         phi=F.T.tolist(),
         phibar=features.normalised(states, v_max).T.tolist(),
         abs_det_phibar=abs_det,
         score=100.0 * abs_det,
         theta=tuple(float(t) for t in theta),
-        e_rmse=rmse_error(target.states, learnt.states),
+        e_rmse=e_rmse,
         e_l2=l2_error(theta, skill.theta_star),
-        diverged=learnt.diverged,
+        diverged=diverged,
     )

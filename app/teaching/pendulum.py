@@ -123,6 +123,35 @@ def _rollout_kernel(
     return False
 
 
+@numba.njit(cache=True, nogil=True)
+def _rollout_rmse_kernel(
+    k: float,
+    d: float,
+    q0: float,
+    v0: float,
+    dt: float,
+    target_q: NDArray[np.float64],
+    target_v: NDArray[np.float64],
+) -> tuple[float, bool]:
+    # The arithmetic of one lane of _batch_rmse_kernel, so both give the same E_RMSE.
+    n = target_q.size - 1
+    q = q0
+    v = v0
+    acc = 0.0
+    diverged = False
+    for i in range(1, n + 1):
+        qn, vn = _rk4_step(q, v, k, d, dt)
+        if (abs(qn) <= DIVERGENCE_BOUND) & (abs(vn) <= DIVERGENCE_BOUND):
+            q = qn
+            v = vn
+        else:
+            diverged = True
+        eq = q - target_q[i]
+        ev = v - target_v[i]
+        acc += math.sqrt(eq * eq + ev * ev)
+    return acc / n, diverged
+
+
 @numba.njit(cache=True, parallel=True)
 def _batch_rmse_kernel(
     ks: NDArray[np.float64],
@@ -230,6 +259,42 @@ def target_rollout(skill: Skill) -> Rollout:
     rollout.times.flags.writeable = False
     rollout.states.flags.writeable = False
     return rollout
+
+
+def rollout_rmse(theta: ArrayLike, target: Rollout) -> tuple[float, bool]:
+    """E_RMSE (eq. rmse) of one controller against ``target``, and whether it diverged.
+
+    The serial twin of :func:`batch_rmse` (the same arithmetic, so the same numbers):
+    theta = (k, d) is rolled out from the target's start state on its time grid and
+    E_RMSE = (1/S) sum_{s=1}^{S} ||x_s - x^_s|| is accumulated as it integrates, without
+    storing the learnt states. Equal to ``rmse_error(target.states,
+    simulate_rollout(theta, ...).states)`` up to the order of the summation.
+
+    Parameters
+    ----------
+    theta : array_like, shape (2,)
+    target : Rollout
+        For instance :func:`target_rollout` of a skill.
+
+    Returns
+    -------
+    e_rmse : float
+    diverged : bool
+    """
+    k, d = _as_theta(theta)
+    if target.times.size < 2:
+        raise ValueError("the target rollout needs at least one step")
+    q0, v0 = _as_start(target.states[0])
+    e_rmse, diverged = _rollout_rmse_kernel(
+        float(k),
+        float(d),
+        q0,
+        v0,
+        float(target.times[1] - target.times[0]),
+        np.ascontiguousarray(target.states[:, 0]),
+        np.ascontiguousarray(target.states[:, 1]),
+    )
+    return float(e_rmse), bool(diverged)
 
 
 def batch_rmse(thetas: ArrayLike, target: Rollout) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:

@@ -16,6 +16,7 @@ from app.teaching import (
     batch_rmse,
     downsample_rollout,
     rmse_error,
+    rollout_rmse,
     simulate_rollout,
     target_rollout,
 )
@@ -66,6 +67,20 @@ def test_batch_errors_equal_single_rollout_errors() -> None:
     expected = [rmse_error(target.states, simulate_rollout(t, S1.x0, 0.3).states) for t in thetas]
     np.testing.assert_allclose(e_rmse, expected, rtol=1e-9)
     assert not diverged.any()
+
+
+@pytest.mark.parametrize("theta", [(9.81, 0.0), (7.5, 1.25), (14.0, -0.3), (9.81, -20.0)])
+def test_one_rollout_error_is_the_batch_lane_and_the_stored_rollout_error(
+    theta: tuple[float, float],
+) -> None:
+    target = target_rollout(S1)
+    e_rmse, diverged = rollout_rmse(theta, target)
+    batch_e_rmse, batch_diverged = batch_rmse([theta], target)
+    # The same arithmetic as a lane of the batch kernel: the same number, bit for bit.
+    assert (e_rmse, diverged) == (float(batch_e_rmse[0]), bool(batch_diverged[0]))
+    learnt = simulate_rollout(theta, S1.x0, S1.duration)
+    assert diverged == learnt.diverged
+    assert e_rmse == pytest.approx(rmse_error(target.states, learnt.states), rel=1e-12)
 
 
 def test_batch_agrees_with_plain_python_rk4() -> None:
