@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import sqlite3
 import threading
-from collections.abc import Iterator
+from collections.abc import AsyncIterator
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Annotated, Any
@@ -110,6 +110,7 @@ def _configure_sqlite(engine: Engine) -> None:
 
 _SQLITE_BEGIN_OPTION = "teachlab_sqlite_begin"
 _HOLDS_WRITER = "teachlab_holds_writer"
+_READING = {_SQLITE_BEGIN_OPTION: "DEFERRED"}
 
 
 def reading(engine: Engine) -> Engine:
@@ -118,7 +119,19 @@ def reading(engine: Engine) -> Engine:
     On SQLite its transactions begin DEFERRED: they read a snapshot and never hold the
     write lock, so a long export does not make participants wait.
     """
-    return engine.execution_options(**{_SQLITE_BEGIN_OPTION: "DEFERRED"})
+    return engine.execution_options(**_READING)
+
+
+def begin_reading(session: Session) -> None:
+    """Begin ``session``'s transaction as one that only reads (SQLite: DEFERRED).
+
+    Call it before the transaction's first statement. Readers run side by side instead of
+    queueing on the write lock; the transaction must not write, and a request that writes
+    afterwards commits this one first and writes in a transaction of its own.
+    """
+    if session.in_transaction():
+        raise RuntimeError("begin_reading must start the transaction, not join one")
+    session.connection(execution_options=_READING)
 
 
 def create_db_engine(url: str) -> Engine:
@@ -160,12 +173,21 @@ def migrate_to_head(url: str) -> None:
     command.upgrade(config, "head")
 
 
-def get_engine(request: Request) -> Engine:
+# The two dependencies below are async because they do no I/O (a Session connects at its
+# first statement): FastAPI would run a plain ``def`` one in its threadpool, and every such
+# hop costs a request a wait for a free thread and for the GIL once the server is busy.
+
+
+async def get_engine(request: Request) -> Engine:
     return request.app.state.engine
 
 
-def get_session(engine: Annotated[Engine, Depends(get_engine)]) -> Iterator[Session]:
-    """One session per request; whatever the route did not commit is rolled back."""
+async def get_session(engine: Annotated[Engine, Depends(get_engine)]) -> AsyncIterator[Session]:
+    """One session per request; whatever the route did not commit is rolled back.
+
+    Routes end their transactions themselves, so closing the session here, on the event
+    loop, only returns an already released connection (or rolls back a failed request).
+    """
     with Session(engine, expire_on_commit=False) as session:
         yield session
 

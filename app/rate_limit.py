@@ -76,6 +76,11 @@ class ClientRateLimit:
         digest = hashlib.sha256(token.encode()).hexdigest()[:32] if token else "-"
         return f"{address} {digest}"
 
+    async def dependency(self, request: Request) -> None:
+        """The limit as an async route dependency: the counts are in memory, so checking
+        them on the event loop spares the request a hop to the threadpool."""
+        self(request)
+
     def __call__(self, request: Request) -> None:
         retry_after = self._limiter(request).hit(self.key(request))
         if retry_after is None:

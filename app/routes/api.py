@@ -6,11 +6,13 @@ simulation never blocks the event loop.
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import Annotated, Any
 
 from fastapi import APIRouter, Depends, Query, Request, Response, status
+from sqlalchemy.orm import Session
 
-from app.db import SessionDep, utcnow
+from app.db import SessionDep, begin_reading, utcnow
 from app.design import StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit
@@ -35,11 +37,12 @@ from app.services.participants import (
     create_participant,
     current_draft,
     record_client_event,
+    require_token,
     save_draft,
 )
-from app.services.protocol import current_phase_design, is_guided_now
+from app.services.protocol import current_phase_design, is_guided_now, mark_seen_after_reading
 from app.services.trials import score_points, submit_demonstration
-from app.teaching import downsample_rollout, get_skill, target_rollout
+from app.teaching import Skill, downsample_rollout, get_skill, target_rollout
 
 PARTICIPANT_COOKIE = "teachlab_participant"
 # Long enough to come back to an unfinished study after closing the browser.
@@ -49,7 +52,11 @@ MAX_FPS = 240
 router = APIRouter(prefix="/api", tags=["participant"])
 
 
-def get_design(request: Request) -> StudyDesign:
+# The dependencies here do no I/O, so they are async and run on the event loop: a plain
+# ``def`` dependency would cost every request a hop to the threadpool (see app.db).
+
+
+async def get_design(request: Request) -> StudyDesign:
     return request.app.state.design
 
 
@@ -63,11 +70,21 @@ def _token_from(request: Request) -> str | None:
     return request.cookies.get(PARTICIPANT_COOKIE)
 
 
-def current_participant(request: Request, session: SessionDep, design: DesignDep) -> Participant:
-    return authenticate(session, _token_from(request), design, utcnow())
+async def participant_token(request: Request) -> str:
+    """The participant's token from the Bearer header or the cookie, 401 without one.
+
+    Whether it is valid is checked by the route, in the transaction it acts in
+    (``authenticate``).
+    """
+    return require_token(_token_from(request))
 
 
-ParticipantDep = Annotated[Participant, Depends(current_participant)]
+async def participant_token_or_none(request: Request) -> str | None:
+    return _token_from(request)
+
+
+TokenDep = Annotated[str, Depends(participant_token)]
+MaybeTokenDep = Annotated[str | None, Depends(participant_token_or_none)]
 
 limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
 
@@ -118,11 +135,10 @@ def enrol(
     )
 
 
-@router.get("/participants/me", responses=NEEDS_TOKEN)
-def my_state(
-    participant: ParticipantDep, session: SessionDep, design: DesignDep
+def participant_state(
+    session: Session, participant: Participant, design: StudyDesign
 ) -> ParticipantState:
-    """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
+    """Where ``participant`` is: phase, skill, guidance, the box and the saved sliders."""
     completed = participant.completed_at is not None
     draft = None if completed else current_draft(session, participant)
     code = participant.completion_code if completed else None
@@ -140,18 +156,35 @@ def my_state(
     )
 
 
+def read_participant_state(
+    session: Session, token: str | None, design: StudyDesign
+) -> ParticipantState:
+    """The state of the participant holding ``token``, read without the write lock."""
+    now = utcnow()
+    begin_reading(session)
+    participant = authenticate(session, token)
+    state = participant_state(session, participant, design)
+    session.commit()
+    mark_seen_after_reading(session, participant, design, now)
+    return state
+
+
+@router.get("/participants/me", responses=NEEDS_TOKEN)
+def my_state(token: TokenDep, session: SessionDep, design: DesignDep) -> ParticipantState:
+    """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
+    return read_participant_state(session, token, design)
+
+
 @router.put(
     "/participants/me/draft",
     status_code=status.HTTP_204_NO_CONTENT,
     responses={**NEEDS_TOKEN, 409: {"description": "not the current phase"}},
 )
-def put_draft(
-    body: DraftRequest, participant: ParticipantDep, session: SessionDep, design: DesignDep
-) -> None:
+def put_draft(body: DraftRequest, token: TokenDep, session: SessionDep, design: DesignDep) -> None:
     """Save the sliders' current values so that a reload or a second tab restores them."""
     save_draft(
         session,
-        participant,
+        authenticate(session, token),
         design,
         phase=body.phase,
         points=_as_tuples(body.points),
@@ -162,13 +195,11 @@ def put_draft(
 @router.post(
     "/participants/me/events", status_code=status.HTTP_204_NO_CONTENT, responses=NEEDS_TOKEN
 )
-def post_event(
-    body: ClientEvent, participant: ParticipantDep, session: SessionDep, design: DesignDep
-) -> None:
+def post_event(body: ClientEvent, token: TokenDep, session: SessionDep, design: DesignDep) -> None:
     """Log a page view, focus change, trial display or slider move."""
     record_client_event(
         session,
-        participant,
+        authenticate(session, token),
         design,
         kind=body.kind,
         phase=body.phase,
@@ -179,7 +210,7 @@ def post_event(
 
 @router.post(
     "/participants/me/score",
-    dependencies=[Depends(limit_score_checks)],
+    dependencies=[Depends(limit_score_checks.dependency)],
     responses={
         **NEEDS_TOKEN,
         409: {"description": "the current trial is not guided"},
@@ -187,9 +218,10 @@ def post_event(
     },
 )
 def check_score(
-    body: ScoreRequest, participant: ParticipantDep, session: SessionDep, design: DesignDep
+    body: ScoreRequest, token: TokenDep, session: SessionDep, design: DesignDep
 ) -> ScoreResponse:
     """100 |det Phibar| of the points; only in a guided trial."""
+    participant = authenticate(session, token)
     score = score_points(session, participant, design, _as_tuples(body.points), utcnow())
     return ScoreResponse(score=score)
 
@@ -206,14 +238,15 @@ def check_score(
 def submit(
     body: DemonstrationRequest,
     response: Response,
-    participant: ParticipantDep,
+    token: TokenDep,
     session: SessionDep,
     design: DesignDep,
 ) -> DemonstrationOutcome:
     """Submit the phase's via points (once); the answer says what comes next."""
+    begin_reading(session)
     outcome = submit_demonstration(
         session,
-        participant,
+        authenticate(session, token),
         design,
         phase=body.phase,
         points=_as_tuples(body.points),
@@ -228,12 +261,33 @@ def submit(
     )
 
 
-@router.get("/skills/{name}/trajectory", responses={404: {"description": "unknown skill"}})
-def trajectory(name: str, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60) -> Trajectory:
+# The target behaviour never changes while the server runs: browsers may keep it for an
+# hour, and the server builds each (skill, fps) answer once.
+TRAJECTORY_CACHE_CONTROL = "public, max-age=3600"
+
+
+@lru_cache(maxsize=64)
+def _trajectory_json(skill: Skill, fps: int) -> bytes:
+    times, q, qd = downsample_rollout(target_rollout(skill), fps)
+    trajectory = Trajectory(
+        skill=skill.name, fps=fps, times=times.tolist(), q=q.tolist(), qd=qd.tolist()
+    )
+    return trajectory.model_dump_json().encode()
+
+
+@router.get(
+    "/skills/{name}/trajectory",
+    response_model=Trajectory,
+    responses={404: {"description": "unknown skill"}},
+)
+def trajectory(name: str, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60) -> Response:
     """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
     try:
         skill = get_skill(name)
     except KeyError as exc:
         raise NotFound(str(exc.args[0])) from None
-    times, q, qd = downsample_rollout(target_rollout(skill), fps)
-    return Trajectory(skill=skill.name, fps=fps, times=times.tolist(), q=q.tolist(), qd=qd.tolist())
+    return Response(
+        _trajectory_json(skill, fps),
+        media_type="application/json",
+        headers={"Cache-Control": TRAJECTORY_CACHE_CONTROL},
+    )

@@ -24,8 +24,7 @@ from fastapi.templating import Jinja2Templates
 
 from app.db import SessionDep
 from app.design import StudyDesign
-from app.models import Participant
-from app.routes.api import DesignDep, current_participant, my_state
+from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
 from app.schemas import ParticipantState
 from app.services.errors import NotAuthenticated
 
@@ -43,16 +42,16 @@ NO_STORE = {"Cache-Control": "no-store"}
 router = APIRouter(include_in_schema=False)
 
 
-def _participant_or_none(
-    request: Request, session: SessionDep, design: DesignDep
-) -> Participant | None:
+def _state_or_none(
+    token: MaybeTokenDep, session: SessionDep, design: DesignDep
+) -> ParticipantState | None:
     try:
-        return current_participant(request, session, design)
+        return read_participant_state(session, token, design)
     except NotAuthenticated:
         return None
 
 
-MaybeParticipantDep = Annotated[Participant | None, Depends(_participant_or_none)]
+MaybeStateDep = Annotated[ParticipantState | None, Depends(_state_or_none)]
 
 
 @dataclass(frozen=True)
@@ -118,12 +117,10 @@ def _render(request: Request, template: str, **context: object) -> HTMLResponse:
 
 
 @router.get("/", name="consent_page")
-def consent_page(
-    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
-) -> Response:
+def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The study link: what the study is and records, and the consent checkbox."""
-    if participant is not None:
-        return _redirect(request, _where_is(my_state(participant, session, design)))
+    if state is not None:
+        return _redirect(request, _where_is(state))
     params = dict(request.query_params)
     id_param = next((name for name in RECRUITER_ID_PARAMS if params.get(name)), None)
     external_id = params.pop(id_param) if id_param else None
@@ -138,13 +135,11 @@ def consent_page(
 
 
 @router.get("/instructions", name="instructions_page")
-def instructions_page(
-    request: Request, participant: MaybeParticipantDep, design: DesignDep
-) -> Response:
+def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The interactive walk-through: the robot, a via point to set, the task."""
-    if participant is None:
+    if state is None:
         return _redirect(request, "consent_page")
-    if participant.completed_at is not None:
+    if state.completed:
         return _redirect(request, "done_page")
     sliders = SliderRange.of(design)
     return _render(
@@ -154,20 +149,17 @@ def instructions_page(
         v_max=design.v_max,
         sliders=sliders,
         points=[SliderPosition.of(1, 0.0, 0.0, sliders)],
-        phase=participant.current_phase,
+        phase=state.phase,
         phases_total=design.phases_total,
         points_per_trial=design.points_per_trial,
     )
 
 
 @router.get("/study", name="study_page")
-def study_page(
-    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
-) -> Response:
+def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The participant's current trial, with their saved sliders."""
-    if participant is None:
+    if state is None:
         return _redirect(request, "consent_page")
-    state = my_state(participant, session, design)
     if state.completed:
         return _redirect(request, "done_page")
     sliders = SliderRange.of(design)
@@ -185,13 +177,10 @@ def study_page(
 
 
 @router.get("/done", name="done_page")
-def done_page(
-    request: Request, participant: MaybeParticipantDep, session: SessionDep, design: DesignDep
-) -> Response:
+def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The completion code, or the recruiter's completion link with the code in it."""
-    if participant is None:
+    if state is None:
         return _redirect(request, "consent_page")
-    state = my_state(participant, session, design)
     if not state.completed:
         return _redirect(request, "study_page")
     if state.completion_url is not None:

@@ -14,7 +14,7 @@ import json
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import insert, select
 from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
@@ -51,6 +51,11 @@ def event_hash(
     return hashlib.sha256((prev_hash + canonical_json(row)).encode()).hexdigest()
 
 
+# Built once: constructing a statement costs more than SQLite takes to run it.
+_LAST_HASH = select(Event.hash).order_by(Event.id.desc()).limit(1)
+_INSERT_EVENT = insert(Event.__table__)
+
+
 def append_event(
     session: Session,
     *,
@@ -59,30 +64,25 @@ def append_event(
     phase: int | None,
     payload: dict[str, Any] | None,
     created_at: datetime,
-) -> Event:
-    """Add one row at the end of the chain (committed with the caller's transaction)."""
+) -> None:
+    """Add one row at the end of the chain (committed with the caller's transaction).
+
+    The row is inserted with a Core statement: the log is append-only, so nothing needs
+    the ORM object, and its unit of work would double the cost of every logged request.
+    """
     lock_for_update(session, EVENT_CHAIN_LOCK)
-    prev_hash = session.scalar(select(Event.hash).order_by(Event.id.desc()).limit(1))
-    prev_hash = prev_hash or GENESIS_HASH
-    event = Event(
-        participant_id=participant_id,
-        kind=kind,
-        phase=phase,
-        payload=payload,
-        created_at=created_at,
-        prev_hash=prev_hash,
-        hash=event_hash(
-            prev_hash,
-            participant_id=participant_id,
-            kind=kind,
-            phase=phase,
-            payload=payload,
-            created_at=created_at,
-        ),
+    session.flush()  # rows the caller added so far come before this one in the chain
+    prev_hash = session.scalar(_LAST_HASH) or GENESIS_HASH
+    row = {
+        "participant_id": participant_id,
+        "kind": kind,
+        "phase": phase,
+        "payload": payload,
+        "created_at": created_at,
+    }
+    session.execute(
+        _INSERT_EVENT, {**row, "prev_hash": prev_hash, "hash": event_hash(prev_hash, **row)}
     )
-    session.add(event)
-    session.flush()
-    return event
 
 
 def recomputed_hash(event: Event) -> str:

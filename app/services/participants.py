@@ -12,7 +12,7 @@ import secrets
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import select
+from sqlalchemy import bindparam, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -20,7 +20,7 @@ from app.design import StudyDesign
 from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event
-from app.services.protocol import reclaim_slot, require_current_phase, take_slot, was_inactive
+from app.services.protocol import mark_seen, require_current_phase, take_slot
 from app.services.trials import validate_points
 
 TOKEN_BYTES = 32
@@ -86,31 +86,29 @@ def create_participant(
     return participant, token
 
 
-def authenticate(
-    session: Session, token: str | None, design: StudyDesign, now: datetime
-) -> Participant:
-    """The participant holding ``token``, with ``last_seen_at`` updated and committed.
+_BY_TOKEN_HASH = select(Participant).where(Participant.token_hash == bindparam("token_hash"))
 
-    A participant back after longer than the inactivity timeout may have lost their place
-    in the group balance; they take a free one of their group back (protocol.reclaim_slot).
 
-    Committing here keeps the write lock short: the route's own work (a simulation, say)
-    runs after it, outside any transaction.
-    """
+def require_token(token: str | None) -> str:
+    """``token`` if the request carries one, else the 401 that says how to send it."""
     if not token:
         raise NotAuthenticated(
             "not signed in: send the participant token as the teachlab_participant cookie "
             "or an 'Authorization: Bearer' header"
         )
-    participant = session.scalar(
-        select(Participant).where(Participant.token_hash == hash_token(token))
-    )
+    return token
+
+
+def authenticate(session: Session, token: str | None) -> Participant:
+    """The participant holding ``token``, read in the session's current transaction.
+
+    A route that writes calls this inside its writing transaction, so the participant's
+    phase it acts on cannot change under it; a route that only reads begins a reading
+    transaction first (:func:`app.db.begin_reading`).
+    """
+    participant = session.scalar(_BY_TOKEN_HASH, {"token_hash": hash_token(require_token(token))})
     if participant is None:
         raise NotAuthenticated("the participant token is not valid")
-    if was_inactive(participant, design, now):
-        reclaim_slot(session, participant, design, now)
-    participant.last_seen_at = now
-    session.commit()
     return participant
 
 
@@ -125,7 +123,6 @@ def save_draft(
 ) -> None:
     """Keep the sliders' values of the current phase so that a reload restores them."""
     validate_points(points, design)
-    session.refresh(participant)
     require_current_phase(participant, phase)
     draft = session.get(Draft, participant.id)
     values = [[q, qd] for q, qd in points]
@@ -135,18 +132,13 @@ def save_draft(
         )
     else:
         draft.phase, draft.points, draft.updated_at = phase, values, now
+    mark_seen(session, participant, design, now)
     session.commit()
 
 
 def current_draft(session: Session, participant: Participant) -> list[tuple[float, float]] | None:
-    """The saved sliders of the participant's current phase, if any.
-
-    The read's transaction is ended here: on SQLite it holds the write lock, which must
-    not wait for the route's response to be built (that needs a free worker thread, and
-    under load every one may be queued on this very lock).
-    """
+    """The saved sliders of the participant's current phase, if any."""
     draft = session.get(Draft, participant.id)
-    session.commit()
     if draft is None or draft.phase != participant.current_phase:
         return None
     return [(float(q), float(qd)) for q, qd in draft.points]
@@ -173,4 +165,5 @@ def record_client_event(
         payload=detail,
         created_at=now,
     )
+    mark_seen(session, participant, design, now)
     session.commit()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 from datetime import datetime
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, case, func, select
 from sqlalchemy.orm import Session
 
 from app.design import StudyDesign
@@ -27,6 +27,8 @@ from app.services.protocol import (
     advance,
     current_phase_design,
     is_guided_now,
+    mark_seen,
+    mark_seen_after_reading,
     next_phase_after,
     require_current_phase,
     require_guided,
@@ -65,9 +67,11 @@ def validate_points(points: Points, design: StudyDesign) -> None:
 def score_points(
     session: Session, participant: Participant, design: StudyDesign, points: Points, now: datetime
 ) -> float:
-    """100 |det Phibar| of ``points``, only in a guided trial; every request is logged."""
+    """100 |det Phibar| of ``points``, only in a guided trial; every request is logged.
+
+    ``participant`` was read in this writing transaction (``authenticate``).
+    """
     validate_points(points, design)
-    session.refresh(participant)
     require_guided(participant, design)
     score = teaching_score(np.asarray(points, dtype=float), v_max=design.v_max)
     append_event(
@@ -78,6 +82,7 @@ def score_points(
         payload={"points": [list(point) for point in points], "score": score},
         created_at=now,
     )
+    mark_seen(session, participant, design, now)
     session.commit()
     return score
 
@@ -113,22 +118,35 @@ def _outcome(
     )
 
 
+# Built once (constructing a statement costs more than running it on SQLite).
+_SUBMISSION_OF_PHASE = select(Submission).where(
+    Submission.participant_id == bindparam("participant_id"),
+    Submission.phase == bindparam("phase"),
+)
+_FIRST_SHOWN_AND_MOVED = select(
+    *(
+        func.min(case((Event.kind == kind, Event.created_at)))
+        for kind in ("trial_shown", "slider_move")
+    )
+).where(
+    Event.participant_id == bindparam("participant_id"),
+    Event.phase == bindparam("phase"),
+    Event.kind.in_(("trial_shown", "slider_move")),
+)
+
+
 def _existing(session: Session, participant: Participant, phase: int) -> Submission | None:
-    return session.scalar(
-        select(Submission).where(
-            Submission.participant_id == participant.id, Submission.phase == phase
-        )
-    )
+    return session.scalar(_SUBMISSION_OF_PHASE, {"participant_id": participant.id, "phase": phase})
 
 
-def _first_event_at(
-    session: Session, participant: Participant, kind: str, phase: int
-) -> datetime | None:
-    return session.scalar(
-        select(func.min(Event.created_at)).where(
-            Event.participant_id == participant.id, Event.kind == kind, Event.phase == phase
-        )
-    )
+def _first_shown_and_moved(
+    session: Session, participant: Participant, phase: int
+) -> tuple[datetime | None, datetime | None]:
+    """When the phase's trial was first displayed and a slider first moved, if ever."""
+    shown_at, first_move_at = session.execute(
+        _FIRST_SHOWN_AND_MOVED, {"participant_id": participant.id, "phase": phase}
+    ).one()
+    return shown_at, first_move_at
 
 
 def _seconds_since(start: datetime | None, end: datetime) -> float | None:
@@ -144,17 +162,21 @@ def submit_demonstration(
     points: Points,
     now: datetime,
 ) -> SubmissionOutcome:
-    """Store the one submission of ``phase`` and advance; a repeat returns the first outcome."""
+    """Store the one submission of ``phase`` and advance; a repeat returns the first outcome.
+
+    ``participant`` was read in a reading transaction (``begin_reading``, then
+    ``authenticate``), which this ends before the simulation; the checks are repeated in
+    the writing transaction that stores the result, so no lock is held while it runs.
+    """
     validate_points(points, design)
-    session.refresh(participant)
     existing = _existing(session, participant, phase)
     if existing is not None:
-        session.commit()  # end the read: see current_draft for why it must not linger
+        session.commit()
+        mark_seen_after_reading(session, participant, design, now)
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
     skill_name = current_phase_design(participant, design).skill
     guided = is_guided_now(participant, design)
-    # Release the write lock while the simulation runs; the checks are repeated after it.
     session.commit()
 
     noise = draw_noise(participant.noise_seed, phase, skill_name, points, design.sigma)
@@ -170,11 +192,11 @@ def submit_demonstration(
     session.refresh(participant, with_for_update=True)
     existing = _existing(session, participant, phase)
     if existing is not None:  # a concurrent copy of this request got there first
+        mark_seen(session, participant, design, now)
         session.commit()
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
-    shown_at = _first_event_at(session, participant, "trial_shown", phase)
-    first_move_at = _first_event_at(session, participant, "slider_move", phase)
+    shown_at, first_move_at = _first_shown_and_moved(session, participant, phase)
     submission = Submission(
         participant_id=participant.id,
         phase=phase,
@@ -212,6 +234,7 @@ def submit_demonstration(
         created_at=now,
     )
     advance(participant, design, now)
+    mark_seen(session, participant, design, now)
     if participant.completed_at is not None:
         append_event(
             session,

@@ -3,14 +3,16 @@
 from __future__ import annotations
 
 import math
-from datetime import UTC, datetime
+from datetime import UTC, datetime, timedelta
 
 from fastapi.testclient import TestClient
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import Enrolled, enrol
 
+from app.design import StudyDesign
 from app.models import AssignmentSlot, Event, Participant
+from app.services.protocol import LAST_SEEN_RESOLUTION, last_seen_resolution
 
 
 def _count(db: sessionmaker[Session], model: type) -> int:
@@ -99,14 +101,36 @@ def test_missing_or_wrong_tokens_are_401(client: TestClient, participant: Enroll
         assert client.request(method, path, json=body).status_code == 401, path
 
 
-def test_every_authenticated_request_updates_last_seen(
+def _last_seen(db: sessionmaker[Session], participant: Enrolled) -> datetime:
+    with db() as session:
+        return session.get(Participant, participant.participant_id).last_seen_at
+
+
+def test_a_request_renews_a_stale_last_seen_and_a_fresh_one_is_left_alone(
     client: TestClient, db: sessionmaker[Session], participant: Enrolled
 ) -> None:
-    before = datetime.now(UTC)
-    client.get("/api/participants/me", headers=participant.headers)
+    stale = datetime.now(UTC) - 2 * LAST_SEEN_RESOLUTION
     with db() as session:
-        seen = session.get(Participant, participant.participant_id).last_seen_at
-    assert seen.tzinfo is not None and seen >= before
+        session.get(Participant, participant.participant_id).last_seen_at = stale
+        session.commit()
+
+    before = datetime.now(UTC)
+    assert client.get("/api/participants/me", headers=participant.headers).status_code == 200
+    renewed = _last_seen(db, participant)
+    assert renewed.tzinfo is not None and renewed >= before
+
+    # Within the resolution neither a read nor a write touches the participant's row.
+    assert client.get("/api/participants/me", headers=participant.headers).status_code == 200
+    event = {"kind": "focus", "phase": 1}
+    response = client.post("/api/participants/me/events", json=event, headers=participant.headers)
+    assert response.status_code == 204
+    assert _last_seen(db, participant) == renewed
+
+
+def test_last_seen_is_renewed_well_within_a_short_inactivity_timeout() -> None:
+    quick = StudyDesign(inactivity_timeout_minutes=1.0)
+    assert last_seen_resolution(quick) == timedelta(seconds=1)
+    assert last_seen_resolution(StudyDesign()) == LAST_SEEN_RESOLUTION
 
 
 def test_consent_must_be_true_and_nothing_is_stored_without_it(

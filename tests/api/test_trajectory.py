@@ -48,3 +48,12 @@ def test_an_unknown_skill_is_404(client: TestClient) -> None:
 def test_a_bad_rate_is_422_naming_fps(client: TestClient, fps: str) -> None:
     response = client.get(f"/api/skills/S1/trajectory?fps={fps}")
     assert response.status_code == 422 and response.json()["detail"].startswith("fps")
+
+
+def test_browsers_may_keep_the_playback_and_a_repeat_is_the_same(client: TestClient) -> None:
+    first = client.get("/api/skills/S1/trajectory?fps=30")
+    again = client.get("/api/skills/S1/trajectory?fps=30")
+    assert first.headers["content-type"] == "application/json"
+    assert first.headers["cache-control"] == "public, max-age=3600"
+    assert first.content == again.content
+    assert client.get("/api/skills/S2/trajectory?fps=30").json()["skill"] == "S2"
