@@ -123,6 +123,13 @@ _SUBMISSION_OF_PHASE = select(Submission).where(
     Submission.participant_id == bindparam("participant_id"),
     Submission.phase == bindparam("phase"),
 )
+# Reloads the participant's row into the identity map (their phase may have moved on).
+_PARTICIPANT_FOR_UPDATE = (
+    select(Participant)
+    .where(Participant.id == bindparam("participant_id"))
+    .with_for_update()
+    .execution_options(populate_existing=True)
+)
 _FIRST_SHOWN_AND_MOVED = select(
     *(
         func.min(case((Event.kind == kind, Event.created_at)))
@@ -189,7 +196,7 @@ def submit_demonstration(
     )
 
     # Row lock on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises writers).
-    session.refresh(participant, with_for_update=True)
+    session.scalar(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id})
     existing = _existing(session, participant, phase)
     if existing is not None:  # a concurrent copy of this request got there first
         mark_seen(session, participant, design, now)
