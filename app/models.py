@@ -37,6 +37,9 @@ class Participant(Base):
     id: Mapped[int] = mapped_column(Integer, primary_key=True)
     token_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), unique=True)
     external_id: Mapped[str | None] = mapped_column(String(128), unique=True)
+    # SHA-256 of the random key the browser made for its consent: a repeat of the consent
+    # request whose answer was lost finds this participant again instead of a second one.
+    enrolment_key_hash: Mapped[str | None] = mapped_column(String(SHA256_HEX_LENGTH), unique=True)
     # The recruiter's other query parameters (e.g. Prolific's STUDY_ID and SESSION_ID).
     recruiter_params: Mapped[dict[str, str]] = mapped_column(JSON, default=dict)
     group: Mapped[str] = mapped_column(String(32))

@@ -39,6 +39,15 @@ class ParticipantCreate(_Body):
         description="The recruiter's participant id (e.g. PROLIFIC_PID); it can start once.",
     )
     consent: StrictBool = Field(description="Must be true: no consent, no participation.")
+    enrolment_key: str | None = Field(
+        default=None,
+        min_length=22,
+        max_length=128,
+        pattern=r"^[A-Za-z0-9_-]+$",
+        description="A random key the client makes once per consent (URL-safe base64 of at "
+        "least 16 random bytes). Repeating the request with it, when its answer was lost, "
+        "gives the same participant a new token (200) instead of a second participant.",
+    )
     recruiter_params: dict[
         Annotated[str, Field(max_length=64)], Annotated[str, Field(max_length=256)]
     ] = Field(

@@ -109,7 +109,7 @@ def enrol_directly(database_url: str, count: int, assignment_seed: int) -> list[
     try:
         for _ in range(count):
             with Session(engine, expire_on_commit=False) as session:
-                participant, _ = create_participant(
+                enrolment = create_participant(
                     session,
                     default_design(),
                     assignment_seed=assignment_seed,
@@ -117,7 +117,7 @@ def enrol_directly(database_url: str, count: int, assignment_seed: int) -> list[
                     recruiter_params={},
                     now=utcnow(),
                 )
-                ids.append(participant.id)
+                ids.append(enrolment.participant.id)
     finally:
         engine.dispose()
     return ids

@@ -50,3 +50,36 @@ def test_sqlite_files_run_in_wal_mode_with_foreign_keys(tmp_path) -> None:
             assert connection.exec_driver_sql("PRAGMA busy_timeout").scalar() > 0
     finally:
         engine.dispose()
+
+
+def test_a_database_of_the_first_schema_upgrades_with_its_participants(
+    database_url: str,
+) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0001")
+    engine = create_db_engine(database_url)
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at) VALUES ('t', '{}', 'target', :now, 7, 2, :now, :now, :now)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.connect() as connection:
+            rows = connection.execute(
+                text("SELECT token_hash, current_phase, enrolment_key_hash FROM participant")
+            ).all()
+        assert [tuple(row) for row in rows] == [("t", 2, None)]
+    finally:
+        engine.dispose()

@@ -17,6 +17,7 @@ the database against.
 from __future__ import annotations
 
 import asyncio
+import secrets
 import time
 from collections import defaultdict
 from dataclasses import dataclass, field
@@ -108,6 +109,8 @@ class ScriptedParticipant:
         self.think_seconds = think_seconds
         self.retry_seconds = retry_seconds
         self.record = ParticipantRecord(external_id)
+        # As the consent page does: one key per consent, so a retry finds the participant.
+        self.enrolment_key = secrets.token_urlsafe(16)
 
     async def run(self) -> ParticipantRecord:
         """Consent if not yet done, then take every remaining phase to completion."""
@@ -127,11 +130,17 @@ class ScriptedParticipant:
             "enrol",
             "POST",
             "/api/participants",
-            {201},
-            json={"external_id": self.record.external_id, "consent": True},
+            {200, 201},
+            json={
+                "external_id": self.record.external_id,
+                "enrolment_key": self.enrolment_key,
+                "consent": True,
+            },
         )
         self.record.token = response.json()["token"]
         self.record.events["consent"] += 1
+        if response.status_code == 200:  # the consent of a lost answer, found again
+            self.record.events["consent_repeated"] += 1
 
     async def event(self, kind: str, phase: int | None) -> None:
         await self._call(

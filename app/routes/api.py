@@ -103,7 +103,14 @@ def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
 @router.post(
     "/participants",
     status_code=status.HTTP_201_CREATED,
-    responses={409: {"description": "this recruiter id has already started"}},
+    responses={
+        200: {
+            "model": ParticipantCreated,
+            "description": "a repeat (same enrolment_key) of a consent request whose answer "
+            "was lost: the same participant, with a new token",
+        },
+        409: {"description": "this recruiter id has already started"},
+    },
 )
 def enrol(
     body: ParticipantCreate,
@@ -113,17 +120,20 @@ def enrol(
     design: DesignDep,
 ) -> ParticipantCreated:
     """Start the study after consent; the token comes back in the body and as a cookie."""
-    participant, token = create_participant(
+    enrolment = create_participant(
         session,
         design,
         assignment_seed=request.app.state.settings.assignment_seed,
         external_id=body.external_id,
+        enrolment_key=body.enrolment_key,
         recruiter_params=body.recruiter_params,
         now=utcnow(),
     )
+    if not enrolment.created:
+        response.status_code = status.HTTP_200_OK
     response.set_cookie(
         PARTICIPANT_COOKIE,
-        token,
+        enrolment.token,
         max_age=COOKIE_MAX_AGE_SECONDS,
         path="/",
         httponly=True,
@@ -131,7 +141,9 @@ def enrol(
         secure=request.url.scheme == "https",
     )
     return ParticipantCreated(
-        token=token, phase=participant.current_phase, phases_total=design.phases_total
+        token=enrolment.token,
+        phase=enrolment.participant.current_phase,
+        phases_total=design.phases_total,
     )
 
 

@@ -206,8 +206,10 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "kind",
             "text",
             "",
-            "consent, page_view, focus, blur, trial_shown, slider_move, score_check "
-            "(payload: points and score), submission, completed, ...",
+            "consent, consent_repeated (a consent request sent again after its answer was "
+            "lost: the same participant, a new token), page_view, focus, blur, trial_shown, "
+            "slider_move, score_check (payload: points and score), submission, completed, "
+            "slot_released, slot_reclaimed",
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),

@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import hashlib
 import secrets
-from datetime import datetime
+from dataclasses import dataclass
+from datetime import datetime, timedelta
 from typing import Any
 
 from sqlalchemy import bindparam, select
@@ -25,6 +26,8 @@ from app.services.trials import validate_points
 
 TOKEN_BYTES = 32
 NOISE_SEED_BITS = 63  # fits a signed 64-bit column on every backend
+# How long a consent request may be repeated with its enrolment key (a browser's retries).
+ENROLMENT_REPEAT_WINDOW = timedelta(minutes=10)
 
 
 def hash_token(token: str) -> str:
@@ -38,16 +41,34 @@ def _external_id_taken(external_id: str) -> Conflict:
     )
 
 
+@dataclass(frozen=True)
+class Enrolment:
+    participant: Participant
+    token: str
+    created: bool  # False for a repeat of a consent request whose answer was lost
+
+
 def create_participant(
     session: Session,
     design: StudyDesign,
     *,
     assignment_seed: int,
     external_id: str | None,
+    enrolment_key: str | None = None,
     recruiter_params: dict[str, str],
     now: datetime,
-) -> tuple[Participant, str]:
-    """Enrol a consenting participant, assign their group, commit; (participant, token)."""
+) -> Enrolment:
+    """Enrol a consenting participant, assign their group, commit.
+
+    With ``enrolment_key``, a repeat of the same request within
+    :data:`ENROLMENT_REPEAT_WINDOW` (the browser retrying after its answer was lost) gives
+    the participant it made a new token instead of making a second participant, or, with
+    a recruiter id, refusing them as already started.
+    """
+    if enrolment_key is not None and (
+        repeat := _repeated_enrolment(session, enrolment_key, external_id, now)
+    ):
+        return repeat
     if external_id is not None and session.scalar(
         select(Participant.id).where(Participant.external_id == external_id)
     ):
@@ -57,6 +78,7 @@ def create_participant(
     participant = Participant(
         token_hash=hash_token(token),
         external_id=external_id,
+        enrolment_key_hash=None if enrolment_key is None else hash_token(enrolment_key),
         recruiter_params=recruiter_params,
         group=slot.group,
         assigned_at=now,
@@ -70,8 +92,13 @@ def create_participant(
     try:
         session.flush()
     except IntegrityError:
-        # Two first requests with the same recruiter id raced past the check above.
+        # A concurrent copy of this request, or another with the same recruiter id, got
+        # past the checks above first (PostgreSQL; SQLite runs one writer at a time).
         session.rollback()
+        if enrolment_key is not None and (
+            repeat := _repeated_enrolment(session, enrolment_key, external_id, now)
+        ):
+            return repeat
         raise _external_id_taken(external_id or "") from None
     slot.participant_id = participant.id
     append_event(
@@ -83,7 +110,42 @@ def create_participant(
         created_at=now,
     )
     session.commit()
-    return participant, token
+    return Enrolment(participant, token, created=True)
+
+
+def _repeated_enrolment(
+    session: Session, enrolment_key: str, external_id: str | None, now: datetime
+) -> Enrolment | None:
+    """The participant an earlier request with ``enrolment_key`` made, with a new token.
+
+    The old token is no longer valid: its answer never arrived (or, if it did, the same
+    browser now holds the new one).
+    """
+    participant = session.scalar(
+        select(Participant).where(Participant.enrolment_key_hash == hash_token(enrolment_key))
+    )
+    if participant is None:
+        return None
+    if participant.external_id != external_id:
+        raise Conflict("this enrolment key was made for another consent; make a new one")
+    if now - participant.consented_at > ENROLMENT_REPEAT_WINDOW:
+        raise Conflict(
+            "this consent was given more than "
+            f"{ENROLMENT_REPEAT_WINDOW.total_seconds() / 60:g} minutes ago and cannot be "
+            "repeated; return to the browser you started in to continue"
+        )
+    token = secrets.token_urlsafe(TOKEN_BYTES)
+    participant.token_hash = hash_token(token)
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="consent_repeated",
+        phase=None,
+        payload=None,
+        created_at=now,
+    )
+    session.commit()
+    return Enrolment(participant, token, created=False)
 
 
 _BY_TOKEN_HASH = select(Participant).where(Participant.token_hash == bindparam("token_hash"))

@@ -8,6 +8,21 @@ const checkbox = document.getElementById("consent");
 const button = document.getElementById("consent-submit");
 const errorBox = document.getElementById("consent-error");
 
+// One random key per consent, kept across a reload of this tab: when an answer is lost and
+// the request is sent again, the server finds the participant it made instead of starting a
+// second one (or refusing a recruiter id as already started).
+const ENROLMENT_KEY_ITEM = "teachlab-enrolment-key";
+
+function enrolmentKey() {
+  let key = sessionStorage.getItem(ENROLMENT_KEY_ITEM);
+  if (!key) {
+    const bytes = crypto.getRandomValues(new Uint8Array(16));
+    key = btoa(String.fromCharCode(...bytes)).replace(/\+/g, "-").replace(/\//g, "_").replace(/=+$/, "");
+    sessionStorage.setItem(ENROLMENT_KEY_ITEM, key);
+  }
+  return key;
+}
+
 function showError(message) {
   errorBox.textContent = message;
   errorBox.hidden = false;
@@ -27,11 +42,15 @@ form.addEventListener("submit", (event) => {
   button.disabled = true;
   const body = {
     external_id: form.dataset.externalId || null,
+    enrolment_key: enrolmentKey(),
     recruiter_params: JSON.parse(form.dataset.recruiter),
     consent: true,
   };
   untilAnswered(() => apiRequest("POST", PARTICIPANTS_URL, body), "Starting the study").then(
-    () => window.location.assign(form.dataset.next),
+    () => {
+      sessionStorage.removeItem(ENROLMENT_KEY_ITEM);
+      window.location.assign(form.dataset.next);
+    },
     (error) => {
       showError(error.message);
       button.disabled = false;

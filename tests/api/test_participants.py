@@ -3,15 +3,19 @@
 from __future__ import annotations
 
 import math
+import secrets
 from datetime import UTC, datetime, timedelta
 
+import pytest
 from fastapi.testclient import TestClient
+from httpx import Response
 from sqlalchemy import func, select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import Enrolled, enrol
 
 from app.design import StudyDesign
 from app.models import AssignmentSlot, Event, Participant
+from app.services.participants import ENROLMENT_REPEAT_WINDOW
 from app.services.protocol import LAST_SEEN_RESOLUTION, last_seen_resolution
 
 
@@ -175,3 +179,68 @@ def test_enrolment_is_logged_as_the_first_event(
     assert [(event.kind, event.participant_id) for event in events] == [
         ("consent", enrolled.participant_id)
     ]
+
+
+def _consent(client: TestClient, **fields: object) -> Response:
+    client.cookies.clear()  # each request as from a browser whose first answer was lost
+    return client.post("/api/participants", json={"consent": True, **fields})
+
+
+def test_a_repeated_consent_request_finds_its_participant_again(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    key = secrets.token_urlsafe(16)
+    first = _consent(client, enrolment_key=key)
+    again = _consent(client, enrolment_key=key)
+
+    assert (first.status_code, again.status_code) == (201, 200)
+    assert again.json()["token"] != first.json()["token"]
+    assert f"teachlab_participant={again.json()['token']}" in again.headers["set-cookie"]
+    assert _count(db, Participant) == 1 and _count(db, AssignmentSlot) == 1
+    with db() as session:
+        kinds = session.scalars(select(Event.kind).order_by(Event.id)).all()
+    assert kinds == ["consent", "consent_repeated"]
+    # The lost answer's token is void; the new one is the participant's.
+    old = {"Authorization": f"Bearer {first.json()['token']}"}
+    new = {"Authorization": f"Bearer {again.json()['token']}"}
+    client.cookies.clear()
+    assert client.get("/api/participants/me", headers=old).status_code == 401
+    assert client.get("/api/participants/me", headers=new).status_code == 200
+    # Another key is another consent: a second participant.
+    assert _consent(client, enrolment_key=secrets.token_urlsafe(16)).status_code == 201
+    assert _count(db, Participant) == 2
+
+
+def test_a_recruiter_id_resumes_only_with_its_own_enrolment_key(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    key = secrets.token_urlsafe(16)
+    assert _consent(client, external_id="pid-7", enrolment_key=key).status_code == 201
+    assert _consent(client, external_id="pid-7", enrolment_key=key).status_code == 200
+    for other in ({"enrolment_key": secrets.token_urlsafe(16)}, {}):
+        refused = _consent(client, external_id="pid-7", **other)
+        assert refused.status_code == 409 and "already started" in refused.json()["detail"]
+    # The key belongs to pid-7's consent; it cannot start, or take over, anyone else.
+    stolen = _consent(client, external_id="pid-8", enrolment_key=key)
+    assert stolen.status_code == 409 and "another consent" in stolen.json()["detail"]
+    assert _count(db, Participant) == 1
+
+
+def test_a_consent_cannot_be_repeated_after_the_window(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    key = secrets.token_urlsafe(16)
+    assert _consent(client, enrolment_key=key).status_code == 201
+    with db() as session:
+        participant = session.scalars(select(Participant)).one()
+        participant.consented_at -= ENROLMENT_REPEAT_WINDOW + timedelta(seconds=1)
+        session.commit()
+    late = _consent(client, enrolment_key=key)
+    assert late.status_code == 409 and "cannot be repeated" in late.json()["detail"]
+    assert _count(db, Participant) == 1
+
+
+@pytest.mark.parametrize("key", ["short", "x" * 129, "has spaces in it, 22 chars+", 12345])
+def test_a_malformed_enrolment_key_is_422(client: TestClient, key: object) -> None:
+    response = _consent(client, enrolment_key=key)
+    assert response.status_code == 422 and response.json()["detail"].startswith("enrolment_key")

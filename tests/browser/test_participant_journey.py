@@ -414,6 +414,30 @@ def test_a_participant_takes_part_from_consent_to_completion(
     assert blocked == [], "the pages need inline script or style"
 
 
+def test_a_consent_whose_answer_is_lost_starts_the_same_participant_on_retry(
+    live_server: LiveServer, page: Page
+) -> None:
+    external_id = "browser-lost-consent"
+    page.goto(live_server.url(f"/?PROLIFIC_PID={external_id}"))
+    page.route("**/api/participants", lose_first_answer, times=1)
+    page.get_by_label("I have read the information above").check()
+    page.get_by_role("button", name="Start the study").click()
+    banner = page.locator("#status")
+    expect(banner).to_contain_text("could not be reached")
+    # The server has this participant already; without the enrolment key the retry would
+    # be refused as "already started" and the participant lost.
+    (row,) = live_server.query("SELECT id FROM participant WHERE external_id = ?", external_id)
+    banner.get_by_role("button", name="Try again").click()
+    page.wait_for_url(live_server.url("/instructions"))
+    events = live_server.query(
+        "SELECT kind FROM event WHERE participant_id = ? ORDER BY id", row["id"]
+    )
+    assert [event["kind"] for event in events][:2] == ["consent", "consent_repeated"]
+    assert (
+        len(live_server.query("SELECT id FROM participant WHERE external_id = ?", external_id)) == 1
+    )
+
+
 def test_pages_without_a_participant_lead_to_the_consent_page(
     live_server: LiveServer, page: Page
 ) -> None:
