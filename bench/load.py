@@ -15,8 +15,11 @@ nothing about time.
     .venv/bin/python bench/load.py --postgres URL --workers 2
     .venv/bin/python bench/load.py --think 0             # every request at once
 
-``--think`` is the mean pause [s] before each action of a participant (exponential): a
-person watching a playback and moving sliders; 0 is a pure stress test.
+``--think`` is the mean pause [s] before each action of a participant (exponential). The
+default, 3 s, takes a participant through the whole study in about two minutes, several
+times faster than a person who reads the instructions, watches each playback and weighs
+where to put the via points; ``--think 1`` is a stress test at three times that pace and
+0 sends every request at once. All 200 consent in the same second whatever the pace.
 """
 
 from __future__ import annotations
@@ -179,7 +182,7 @@ def check_database(database_url: str, records: list[ParticipantRecord]) -> dict[
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--participants", type=int, default=200)
-    parser.add_argument("--think", type=float, default=1.0, help="mean pause per action [s]")
+    parser.add_argument("--think", type=float, default=3.0, help="mean pause per action [s]")
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument(
         "--postgres",
