@@ -9,6 +9,7 @@ from __future__ import annotations
 import os
 import socket
 import subprocess
+import sys
 import time
 from collections.abc import Iterator, Mapping, Sequence
 from contextlib import contextmanager
@@ -83,3 +84,18 @@ def running_server(
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+@contextmanager
+def serving_study(folder: Path, **settings: str) -> Iterator[ServerRun]:
+    """``teachlab serve`` on a new SQLite file in ``folder``, with ``settings`` as well."""
+    port = free_port()
+    env = clean_environment(
+        TEACHLAB_DATABASE_URL=f"sqlite:///{folder / 'study.db'}",
+        TEACHLAB_PORT=str(port),
+        TEACHLAB_LOG_LEVEL="warning",
+        **settings,
+    )
+    command = [sys.executable, "-m", "app", "serve"]
+    with running_server(command, port=port, cwd=folder, env=env, logs=folder / "logs") as run:
+        yield run

@@ -9,7 +9,6 @@ purpose, shows the recorder works.
 
 from __future__ import annotations
 
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 from urllib.parse import urlsplit
@@ -17,7 +16,7 @@ from urllib.parse import urlsplit
 import httpx
 import pytest
 from playwright.sync_api import Page, expect, sync_playwright
-from serving import ServerRun, clean_environment, free_port, running_server
+from serving import ServerRun, serving_study
 
 from app.routes.api import PARTICIPANT_COOKIE
 from app.services.admin_auth import ADMIN_COOKIE, AdminToken
@@ -38,15 +37,7 @@ PAGES = ["/", "/instructions", "/study", "/admin", "/admin/analysis"]
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerRun]:
     folder = tmp_path_factory.mktemp("csp-server")
-    port = free_port()
-    env = clean_environment(
-        TEACHLAB_DATABASE_URL=f"sqlite:///{folder / 'study.db'}",
-        TEACHLAB_ADMIN_TOKEN=ADMIN_TOKEN,
-        TEACHLAB_PORT=str(port),
-        TEACHLAB_LOG_LEVEL="warning",
-    )
-    command = [sys.executable, "-m", "app", "serve"]
-    with running_server(command, port=port, cwd=folder, env=env, logs=folder / "logs") as run:
+    with serving_study(folder, TEACHLAB_ADMIN_TOKEN=ADMIN_TOKEN) as run:
         yield run
 
 

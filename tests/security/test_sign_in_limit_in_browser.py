@@ -9,13 +9,12 @@ so that the other browser tests' sign-ins are not limited.
 from __future__ import annotations
 
 import re
-import sys
 from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
 from playwright.sync_api import Page, expect, sync_playwright
-from serving import ServerRun, clean_environment, free_port, running_server
+from serving import ServerRun, serving_study
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -27,16 +26,11 @@ ALLOWANCE = 2
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerRun]:
     folder = tmp_path_factory.mktemp("sign-in-limit-server")
-    port = free_port()
-    env = clean_environment(
-        TEACHLAB_DATABASE_URL=f"sqlite:///{folder / 'study.db'}",
+    with serving_study(
+        folder,
         TEACHLAB_ADMIN_TOKEN=ADMIN_TOKEN,
-        TEACHLAB_PORT=str(port),
-        TEACHLAB_LOG_LEVEL="warning",
         TEACHLAB_SIGN_IN_ATTEMPTS_PER_MINUTE=str(ALLOWANCE),
-    )
-    command = [sys.executable, "-m", "app", "serve"]
-    with running_server(command, port=port, cwd=folder, env=env, logs=folder / "logs") as run:
+    ) as run:
         yield run
 
 
