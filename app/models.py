@@ -48,7 +48,9 @@ class Participant(Base):
     current_phase: Mapped[int] = mapped_column(Integer, default=1)
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     consented_at: Mapped[datetime]
-    last_seen_at: Mapped[datetime]
+    # Indexed: every enrolment looks for the slots of participants silent since a cutoff,
+    # and the dashboard sorts by it; neither should read the whole table.
+    last_seen_at: Mapped[datetime] = mapped_column(index=True)
     completed_at: Mapped[datetime | None]
     completion_code: Mapped[str | None] = mapped_column(String(32))
 
