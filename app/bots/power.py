@@ -73,7 +73,13 @@ def t_test_power(effect: float, n1: int, n2: int, alpha: float = 0.05) -> float:
     df = n1 + n2 - 2
     delta = abs(effect) * math.sqrt(n1 * n2 / (n1 + n2))
     t_crit = stats.t.ppf(1.0 - alpha / 2.0, df)
-    return float(stats.nct.sf(t_crit, df, delta) + stats.nct.cdf(-t_crit, df, delta))
+    power = float(stats.nct.sf(t_crit, df, delta) + stats.nct.cdf(-t_crit, df, delta))
+    if not math.isfinite(power):
+        # scipy's noncentral t gives NaN for some large noncentralities (d = 50 with two
+        # per group, say: a pilot group whose values hardly differ); the power is 1 there
+        # to double precision, as the normal approximation, exact in that limit, says.
+        power = float(stats.norm.sf(t_crit - delta) + stats.norm.cdf(-t_crit - delta))
+    return min(power, 1.0)
 
 
 def sample_size(effect: float, alpha: float = 0.05, power: float = 0.8) -> SampleSize:

@@ -65,6 +65,16 @@ def test_power_needs_two_per_group() -> None:
         t_test_power(0.5, 1, 10)
 
 
+def test_power_of_a_huge_effect_is_one_not_nan() -> None:
+    # A pilot group of two whose values hardly differ gives such effects; scipy's noncentral
+    # t returns NaN for some of them (d = 50 here), which power.json cannot hold.
+    effects = [5.0, 10.0, 20.0, 50.0, 100.0, 1e3, 1e6]
+    powers = [t_test_power(d, 2, 2) for d in effects]
+    assert all(0.0 <= p <= 1.0 for p in powers)
+    assert powers == sorted(powers)
+    assert powers[-1] == 1.0
+
+
 def analysis_document(effects: list[float | None]) -> dict:
     return {
         "comparisons": [
