@@ -149,3 +149,16 @@ class Event(Base):
     created_at: Mapped[datetime]
     prev_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH))
     hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), unique=True)
+
+
+class AdminSessionEnd(Base):
+    """An experimenter's session that was signed out before its cookie expired.
+
+    Keyed by the SHA-256 of the session id; kept until the cookie would have expired.
+    """
+
+    __tablename__ = "admin_session_end"
+
+    session_id_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), primary_key=True)
+    ended_at: Mapped[datetime]
+    expires_at: Mapped[datetime] = mapped_column(index=True)

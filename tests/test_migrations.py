@@ -9,7 +9,15 @@ from sqlalchemy import inspect, text
 import app.models  # noqa: F401 (registers the tables)
 from app.db import Base, create_db_engine, migrate_to_head
 
-TABLES = {"participant", "assignment_slot", "submission", "draft", "event", "alembic_version"}
+TABLES = {
+    "participant",
+    "assignment_slot",
+    "submission",
+    "draft",
+    "event",
+    "admin_session_end",
+    "alembic_version",
+}
 
 
 def test_empty_to_head_creates_every_table_and_matches_the_models(database_url: str) -> None:

@@ -35,6 +35,7 @@ from app.services.admin_auth import (
     AdminToken,
     load_admin_token,
 )
+from app.services.admin_sessions import end_session, session_ended
 from app.services.export import MEDIA_TYPES, UnknownTable, iter_table, iter_zip
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
@@ -76,7 +77,8 @@ def authentication(request: Request, token: AdminToken) -> AuthMethod | None:
     """How the request proves it is the experimenter's, or None when it does not."""
     if token.matches(_bearer(request)):
         return "bearer"
-    if token.session_is_valid(request.cookies.get(ADMIN_COOKIE)):
+    session_id = token.session_id_of(request.cookies.get(ADMIN_COOKIE))
+    if session_id is not None and not session_ended(request.app.state.engine, session_id):
         return "cookie"
     return None
 
@@ -256,8 +258,12 @@ def login(
 
 
 @pages.post("/logout")
-def logout() -> Response:
-    """Sign out: the browser forgets its session cookie."""
+def logout(request: Request, token: TokenDep, session: SessionDep) -> Response:
+    """Sign out: the session ends on the server, and the browser forgets its cookie."""
+    session_id = token.session_id_of(request.cookies.get(ADMIN_COOKIE))
+    if session_id is not None:
+        end_session(session, session_id, utcnow())
+        session.commit()
     response = RedirectResponse("/admin/login", status_code=status.HTTP_303_SEE_OTHER)
     response.delete_cookie(ADMIN_COOKIE, path="/", httponly=True, samesite="strict")
     return response

@@ -3,8 +3,10 @@
 The token is ``TEACHLAB_ADMIN_TOKEN`` or, when that is unset, a random token generated at
 the first start and kept in a file readable only by its owner beside the database, so
 that every worker process and every restart agrees on it. The browser exchanges it once
-for a session cookie; the cookie carries no token, only its issue time and an HMAC-SHA256
-of that time keyed by the token, so changing the token signs every browser out.
+for a session cookie; the cookie carries no token, only its issue time, a random session
+id and an HMAC-SHA256 of both keyed by the token, so changing the token signs every browser
+out. Signing out ends the one session on the server too (``app.services.admin_sessions``),
+so a copy of its cookie opens nothing afterwards.
 """
 
 from __future__ import annotations
@@ -36,7 +38,9 @@ TOKEN_BYTES = 32
 
 TokenSource = Literal["environment", "file", "generated"]
 
-_SESSION_PREFIX = "v1"
+# v2 added the session id; a v1 cookie (no id, so it could not be signed out) is refused.
+_SESSION_PREFIX = "v2"
+SESSION_ID_BYTES = 16
 
 
 class AdminTokenError(Exception):
@@ -68,30 +72,43 @@ class AdminToken:
             return False
         return hmac.compare_digest(candidate.encode(), self.value.encode())
 
-    def _session_mac(self, issued_at: int) -> str:
+    def _session_mac(self, issued_at: int, session_id: str) -> str:
         # A key derived from the token rather than the token itself, so a session cookie
         # and the token are never interchangeable.
         key = hashlib.sha256(b"teachlab admin session key\0" + self.value.encode()).digest()
-        message = f"{_SESSION_PREFIX}.{issued_at}".encode()
+        message = f"{_SESSION_PREFIX}.{issued_at}.{session_id}".encode()
         return hmac.new(key, message, hashlib.sha256).hexdigest()
 
     def issue_session(self, now: float | None = None) -> str:
-        """A session cookie value ``v1.<issued_at>.<HMAC-SHA256(key, "v1.<issued_at>")>``."""
+        """A new session cookie ``v2.<issued_at>.<session id>.<HMAC-SHA256(key, the rest)>``.
+
+        The random session id lets one session be ended (signed out) and not the others.
+        """
         issued_at = int(time.time() if now is None else now)
-        return f"{_SESSION_PREFIX}.{issued_at}.{self._session_mac(issued_at)}"
+        session_id = secrets.token_urlsafe(SESSION_ID_BYTES)
+        mac = self._session_mac(issued_at, session_id)
+        return f"{_SESSION_PREFIX}.{issued_at}.{session_id}.{mac}"
+
+    def session_id_of(self, cookie: str | None, now: float | None = None) -> str | None:
+        """The id of the session in ``cookie`` if :meth:`issue_session` made it less than
+        12 hours ago, else None. Whether it has been signed out is for the caller to ask
+        (``app.services.admin_sessions``)."""
+        if not cookie:
+            return None
+        parts = cookie.split(".")
+        if len(parts) != 4 or parts[0] != _SESSION_PREFIX or not parts[1].isdigit():
+            return None
+        issued_at, session_id, mac = int(parts[1]), parts[2], parts[3]
+        age = (time.time() if now is None else now) - issued_at
+        if not 0 <= age <= SESSION_MAX_AGE_SECONDS or not session_id:
+            return None
+        if not hmac.compare_digest(mac, self._session_mac(issued_at, session_id)):
+            return None
+        return session_id
 
     def session_is_valid(self, cookie: str | None, now: float | None = None) -> bool:
-        """Whether ``cookie`` was issued by :meth:`issue_session` less than 12 hours ago."""
-        if not cookie:
-            return False
-        parts = cookie.split(".")
-        if len(parts) != 3 or parts[0] != _SESSION_PREFIX or not parts[1].isdigit():
-            return False
-        issued_at = int(parts[1])
-        age = (time.time() if now is None else now) - issued_at
-        if not 0 <= age <= SESSION_MAX_AGE_SECONDS:
-            return False
-        return hmac.compare_digest(parts[2], self._session_mac(issued_at))
+        """Whether ``cookie`` holds a session of this token younger than 12 hours."""
+        return self.session_id_of(cookie, now) is not None
 
 
 def token_file_path(database_url: str, cwd: Path | None = None) -> Path:

@@ -148,6 +148,25 @@ def test_sign_out_ends_the_session(browser_client: TestClient, admin_token: str)
     assert browser_client.get("/api/admin/progress").status_code == 401
 
 
+def test_a_copy_of_a_signed_out_cookie_opens_nothing(
+    browser_client: TestClient, web_app, admin_token: str
+) -> None:
+    _sign_in(browser_client, admin_token)
+    copied = browser_client.cookies[ADMIN_COOKIE]
+    with TestClient(web_app, base_url=BASE_URL, follow_redirects=False) as elsewhere:
+        _sign_in(elsewhere, admin_token)  # another browser, its own session
+        assert browser_client.post("/admin/logout", headers=SAME_SITE).status_code == 303
+
+        thief = {"Cookie": f"{ADMIN_COOKIE}={copied}"}
+        assert browser_client.get("/api/admin/progress", headers=thief).status_code == 401
+        assert browser_client.get("/admin", headers=thief).status_code == 303
+        # Only the one session ended: the other browser is still signed in.
+        assert elsewhere.get("/api/admin/progress").status_code == 200
+        # Signing in again opens a new session.
+        _sign_in(browser_client, admin_token)
+        assert browser_client.get("/api/admin/progress").status_code == 200
+
+
 def test_the_printed_link_signs_in_and_drops_the_token_from_the_address(
     browser_client: TestClient, admin_token: str
 ) -> None:

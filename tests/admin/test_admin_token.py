@@ -134,11 +134,25 @@ def test_a_session_is_valid_for_twelve_hours_and_bound_to_the_token() -> None:
 def test_a_forged_session_is_refused() -> None:
     token = AdminToken("one-token", "environment")
     issued = 1_700_000_000
-    prefix, stamp, mac = token.issue_session(now=issued).split(".")
-    # Moving the issue time forward (to extend the session) breaks the MAC.
-    assert not token.session_is_valid(f"{prefix}.{int(stamp) + 3600}.{mac}", now=issued)
-    for forged in ("", "v1", "v1.abc.def", f"v1.{stamp}.{'0' * 64}", f"v2.{stamp}.{mac}"):
+    prefix, stamp, session_id, mac = token.issue_session(now=issued).split(".")
+    # Moving the issue time forward (to extend the session) breaks the MAC, and so does
+    # giving the session another id (to dodge its sign-out).
+    assert not token.session_is_valid(
+        f"{prefix}.{int(stamp) + 3600}.{session_id}.{mac}", now=issued
+    )
+    assert not token.session_is_valid(f"{prefix}.{stamp}.{session_id}x.{mac}", now=issued)
+    for forged in (
+        "",
+        "v2",
+        "v2.abc.def.ghi",
+        f"v2.{stamp}.{session_id}.{'0' * 64}",
+        f"v2.{stamp}..{mac}",
+        f"v1.{stamp}.{mac}",  # the earlier format, which could not be signed out
+        f"v3.{stamp}.{session_id}.{mac}",
+    ):
         assert not token.session_is_valid(forged, now=issued)
+    # Every session has an id of its own.
+    assert token.issue_session(now=issued).split(".")[2] != session_id
 
 
 def test_the_log_filter_removes_tokens_from_uvicorn_access_lines() -> None:
