@@ -40,8 +40,8 @@ def end_session(session: Session, session_id: str, now: datetime) -> None:
 
 def session_ended(engine: Engine, session_id: str) -> bool:
     """Whether ``session_id`` has been signed out (a short read of its own)."""
-    with Session(reading(engine)) as session:
-        ended = select(AdminSessionEnd.session_id_hash).where(
-            AdminSessionEnd.session_id_hash == _hash(session_id)
-        )
-        return session.scalar(ended) is not None
+    ended = select(AdminSessionEnd.session_id_hash).where(
+        AdminSessionEnd.session_id_hash == _hash(session_id)
+    )
+    with reading(engine).connect() as connection:
+        return connection.scalar(ended) is not None

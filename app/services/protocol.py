@@ -31,6 +31,7 @@ from app.models import AssignmentSlot, Participant
 from app.services.errors import Conflict
 from app.services.events import append_event
 
+# last_seen_at is renewed at most this often (see last_seen_resolution).
 LAST_SEEN_RESOLUTION = timedelta(seconds=30)
 # Advisory lock key (PostgreSQL) for the assignment sequence.
 ASSIGNMENT_LOCK = 0x7465_6163_6802
@@ -153,23 +154,21 @@ def last_seen_resolution(design: StudyDesign) -> timedelta:
     return min(LAST_SEEN_RESOLUTION, timedelta(minutes=design.inactivity_timeout_minutes) / 60)
 
 
-def needs_marking_seen(participant: Participant, design: StudyDesign, now: datetime) -> bool:
-    return now - participant.last_seen_at >= last_seen_resolution(design)
-
-
 def mark_seen(
     session: Session, participant: Participant, design: StudyDesign, now: datetime
-) -> None:
-    """Note the participant's request in ``last_seen_at`` when it is stale; the caller commits.
+) -> bool:
+    """Note the participant's request in ``last_seen_at`` when it is stale; the caller
+    commits. Whether anything changed.
 
     A participant back after longer than the inactivity timeout may have lost their place
     in the group balance; they take a free one of their group back (:func:`reclaim_slot`).
     """
-    if not needs_marking_seen(participant, design, now):
-        return
+    if now - participant.last_seen_at < last_seen_resolution(design):
+        return False
     if was_inactive(participant, design, now):
         reclaim_slot(session, participant, design, now)
     participant.last_seen_at = now
+    return True
 
 
 def mark_seen_after_reading(
@@ -177,8 +176,7 @@ def mark_seen_after_reading(
 ) -> None:
     """:func:`mark_seen` for a request that only read: its reading transaction has ended,
     and this writes, in a short transaction of its own, only when there is a change."""
-    if needs_marking_seen(participant, design, now):
-        mark_seen(session, participant, design, now)
+    if mark_seen(session, participant, design, now):
         session.commit()
 
 

@@ -195,8 +195,9 @@ def submit_demonstration(
         lam=RIDGE_LAMBDA,
     )
 
-    # Row lock on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises writers).
-    session.scalar(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id})
+    # Fresh, and row-locked on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises
+    # writers): another tab may have submitted this phase while the simulation ran.
+    participant = session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
     existing = _existing(session, participant, phase)
     if existing is not None:  # a concurrent copy of this request got there first
         mark_seen(session, participant, design, now)

@@ -4,18 +4,21 @@ from __future__ import annotations
 
 import math
 import secrets
+import threading
+from concurrent.futures import ThreadPoolExecutor
 from datetime import UTC, datetime, timedelta
 
 import pytest
 from fastapi.testclient import TestClient
 from httpx import Response
-from sqlalchemy import func, select
+from sqlalchemy import Engine, func, select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import Enrolled, enrol
 
-from app.design import StudyDesign
+from app.db import create_db_engine, utcnow
+from app.design import StudyDesign, default_design
 from app.models import AssignmentSlot, Event, Participant
-from app.services.participants import ENROLMENT_REPEAT_WINDOW
+from app.services.participants import ENROLMENT_REPEAT_WINDOW, create_participant
 from app.services.protocol import LAST_SEEN_RESOLUTION, last_seen_resolution
 
 
@@ -244,3 +247,33 @@ def test_a_consent_cannot_be_repeated_after_the_window(
 def test_a_malformed_enrolment_key_is_422(client: TestClient, key: object) -> None:
     response = _consent(client, enrolment_key=key)
     assert response.status_code == 422 and response.json()["detail"].startswith("enrolment_key")
+
+
+def test_two_copies_of_one_consent_at_once_make_one_participant(
+    database_url: str, engine: Engine, db: sessionmaker[Session]
+) -> None:
+    key = secrets.token_urlsafe(16)
+    start = threading.Barrier(2)
+
+    def consent(_: int) -> bool:
+        copy_engine = create_db_engine(database_url)
+        try:
+            with Session(copy_engine, expire_on_commit=False) as session:
+                start.wait()
+                return create_participant(
+                    session,
+                    default_design(),
+                    assignment_seed=0,
+                    external_id="pid-twice",
+                    enrolment_key=key,
+                    recruiter_params={},
+                    now=utcnow(),
+                ).created
+        finally:
+            copy_engine.dispose()
+
+    with ThreadPoolExecutor(max_workers=2) as pool:
+        created = sorted(pool.map(consent, range(2)))
+
+    assert created == [False, True]
+    assert _count(db, Participant) == 1 and _count(db, AssignmentSlot) == 1
