@@ -30,6 +30,18 @@ PLAYBACK_FPS = 60
 #: Score checks in a guided trial (issue 6's load).
 SCORE_CHECKS = 10
 RETRY_PAUSE_SECONDS = 0.2
+#: Decimals the scripted participant sends, as a slider's resolution would give them.
+Q_DECIMALS = 4
+QD_DECIMALS = 2
+
+
+def rounded_into(value: float, decimals: int, low: float, high: float) -> float:
+    """``value`` rounded to ``decimals``, then clipped to [low, high].
+
+    Rounding alone can leave the box: a draw near pi becomes 3.1416 > pi, which the server
+    rightly refuses; the clip brings it back to the bound itself.
+    """
+    return min(max(round(value, decimals), low), high)
 
 
 class ScriptError(RuntimeError):
@@ -197,7 +209,13 @@ class ScriptedParticipant:
         (q_low, q_high), (qd_low, qd_high) = state["domain"]["q"], state["domain"]["qd"]
         q = self.rng.uniform(q_low, q_high, state["points_per_trial"])
         qd = self.rng.uniform(qd_low, qd_high, state["points_per_trial"])
-        return [(round(float(a), 4), round(float(b), 2)) for a, b in zip(q, qd, strict=True)]
+        return [
+            (
+                rounded_into(float(a), Q_DECIMALS, q_low, q_high),
+                rounded_into(float(b), QD_DECIMALS, qd_low, qd_high),
+            )
+            for a, b in zip(q, qd, strict=True)
+        ]
 
     @staticmethod
     def _points_json(points: list[tuple[float, float]]) -> list[dict[str, float]]:
