@@ -365,3 +365,118 @@ def test_cli_export_of_a_missing_database_is_one_line(tmp_path: Path, capsys) ->
     err = capsys.readouterr().err
     assert err == f"teachlab export: error: there is no database at {missing}\n"
     assert not missing.exists()
+
+
+# --- spreadsheet formulas (CWE-1236) ------------------------------------------------------
+
+HOSTILE_IDS = [
+    '=HYPERLINK("http://attacker.example/?leak="&A1,"x")',
+    "+1-555-0100",
+    "-2+3",
+    "@SUM(A1:A9)",
+    "\tTAB",
+    "\rCR",
+    "in\rside",  # not a formula, but a bare CR that a reader must keep in its cell
+]
+ADMIN = {"Authorization": "Bearer test-admin-token-0123456789abcdef"}
+
+
+@pytest.fixture
+def hostile_study(client: TestClient, db: sessionmaker[Session]) -> list[Enrolled]:
+    """Participants whose recruiter ids and link parameters are spreadsheet formulas, each
+    through a phase with negative via-point coordinates."""
+    people = []
+    for external_id in HOSTILE_IDS:
+        answer = client.post(
+            "/api/participants",
+            json={
+                "external_id": external_id,
+                "consent": True,
+                "recruiter_params": {"STUDY_ID": "=1+1"},
+            },
+        )
+        assert answer.status_code == 201, answer.text
+        client.cookies.clear()
+        who = Enrolled(answer.json()["token"], 0, "")
+        submit(client, who, 1, [{"q": -0.5, "qd": -2.25}, {"q": -3.0, "qd": 4.5}])
+        people.append(who)
+    return people
+
+
+def _spreadsheet_safe(cell: str) -> bool:
+    return not cell.startswith(("=", "+", "-", "@", "\t", "\r"))
+
+
+def test_csv_text_cells_cannot_run_as_formulas(
+    hostile_study: list[Enrolled], engine: Engine, client: TestClient, tmp_path: Path
+) -> None:
+    written = write_export(engine, DESIGN, tmp_path / "out")
+    served = client.get("/api/admin/export/participants.csv", headers=ADMIN)
+    assert served.status_code == 200
+    bundle = zipfile.ZipFile(io.BytesIO(client.get("/api/admin/export.zip", headers=ADMIN).content))
+    sources = {
+        "file": (tmp_path / "out" / "participants.csv").read_bytes().decode(),
+        "endpoint": served.text,
+        "zip": bundle.read("participants.csv").decode(),
+    }
+    assert {p.name for p in written} >= {"participants.csv", "export.zip"}
+    for where, text in sources.items():
+        _, rows = _csv_rows(text)
+        ids = [row["external_id"] for row in rows]
+        assert ids == [
+            ("'" if i < 6 else "") + external_id for i, external_id in enumerate(HOSTILE_IDS)
+        ], where
+        assert all(_spreadsheet_safe(cell) for row in rows for cell in row.values()), where
+    for table in TABLES:
+        _, rows = _csv_rows("".join(_csv(engine, table, DESIGN)))
+        assert all(_spreadsheet_safe(cell) or _is_number(cell) for r in rows for cell in r.values())
+
+
+def _is_number(cell: str) -> bool:
+    try:
+        float(cell)
+    except ValueError:
+        return False
+    return True
+
+
+def test_json_exports_keep_the_text_exactly(hostile_study: list[Enrolled], engine: Engine) -> None:
+    rows = json.loads("".join(_json(engine, "participants", DESIGN)))
+    assert [row["external_id"] for row in rows] == HOSTILE_IDS
+    assert all(row["recruiter_params"] == {"STUDY_ID": "=1+1"} for row in rows)
+
+
+def test_negative_numbers_are_not_mangled(hostile_study: list[Enrolled], engine: Engine) -> None:
+    _, rows = _csv_rows("".join(_csv(engine, "submissions", DESIGN)))
+    assert len(rows) == len(HOSTILE_IDS)
+    for row in rows:
+        assert (row["q_1"], row["qd_1"], row["q_2"], row["qd_2"]) == (
+            "-0.5",
+            "-2.25",
+            "-3.0",
+            "4.5",
+        )
+    from app.services.export import encode_csv
+
+    text = "".join(encode_csv(["x", "n", "t"], [{"x": -0.5, "n": -3, "t": "-3"}]))
+    assert text.splitlines()[1] == "-0.5,-3,'-3"
+
+
+def test_analyse_reads_an_export_of_hostile_ids(
+    hostile_study: list[Enrolled], engine: Engine, database_url: str, tmp_path: Path
+) -> None:
+    from app.cli import main
+
+    assert main(["export", "--db", database_url, "--out", str(tmp_path / "data")]) == 0
+    exported = tmp_path / "data" / "submissions.csv"
+    from_csv = parse_submissions_csv(io.StringIO(exported.read_text()), "submissions.csv")
+    with Session(engine) as session:
+        from_db = submission_records(session)
+    assert sorted(from_csv, key=lambda r: (r.participant_id, r.phase)) == from_db
+    assert main(["analyse", "--csv", str(exported), "--out", str(tmp_path / "csv")]) == 0
+
+
+def test_the_codebook_says_how_csv_text_is_neutralised() -> None:
+    codebook = codebook_markdown(DESIGN)
+    assert "added apostrophe" in codebook
+    assert "JSON files keep every text exactly" in codebook

@@ -466,7 +466,7 @@ def _csv_cell(value: Any) -> str:
     if kind is float:
         return repr(_finite(value))
     if kind is str:
-        return value
+        return neutralised_text(value)
     if value is None:
         return ""
     if kind is bool:
@@ -478,6 +478,21 @@ def _csv_cell(value: Any) -> str:
     if isinstance(value, dict | list):
         return json.dumps(value, sort_keys=True, separators=(",", ":"), allow_nan=False)
     return str(value)
+
+
+#: What a spreadsheet takes for the start of a formula (OWASP, CSV injection; CWE-1236).
+FORMULA_TRIGGERS = ("=", "+", "-", "@", "\t", "\r")
+
+
+def neutralised_text(text: str) -> str:
+    """``text``, with a leading apostrophe if a spreadsheet would run it as a formula.
+
+    A recruiter id such as ``=HYPERLINK(...)`` is data a participant chose; opened in a
+    spreadsheet as it is, it would run. Only text cells pass through here: numbers (-0.5)
+    are written by their own branch of :func:`_csv_cell` and never changed, and the JSON
+    exports keep every text exactly.
+    """
+    return "'" + text if text.startswith(FORMULA_TRIGGERS) else text
 
 
 def _finite(value: float) -> float:
@@ -495,9 +510,14 @@ def encode_csv(columns: Iterable[str], rows: Iterable[Row]) -> Iterator[str]:
     names = list(columns)
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
+    # With lines ending in "\n" the csv module quotes a cell holding "\n" but not one
+    # holding a bare "\r" (a hostile recruiter id), which readers then take for a line
+    # break; the rare row with one is written with every cell quoted.
+    quoting_all = csv.writer(buffer, lineterminator="\n", quoting=csv.QUOTE_ALL)
     writer.writerow(names)
     for count, row in enumerate(rows, start=1):
-        writer.writerow([_csv_cell(row[name]) for name in names])
+        cells = [_csv_cell(row[name]) for name in names]
+        (quoting_all if "\r" in "".join(cells) else writer).writerow(cells)
         if count % CHUNK_ROWS == 0:
             yield buffer.getvalue()
             buffer.seek(0)
@@ -684,6 +704,12 @@ def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = N
         "cells are compact JSON) and as JSON (an array of objects with the same keys, null "
         "for no value). Timestamps are UTC in ISO 8601. Units assume the pendulum's "
         "m = 1 kg, l = 1 m.",
+        "",
+        "In the CSV files a text cell that begins with =, +, -, @, a tab or a carriage "
+        "return (a recruiter id, say) starts with an added apostrophe ('), so that a "
+        "spreadsheet shows it instead of running it as a formula; drop that apostrophe to "
+        "get the text back. Numbers are never changed, and the JSON files keep every text "
+        "exactly as stored.",
         "",
         *_design_section(design),
     ]
