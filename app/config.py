@@ -45,6 +45,23 @@ class Settings(BaseSettings):
     sign_in_attempts_per_minute: int = Field(
         default=10, ge=1, description="Experimenter sign-in attempts a client address may make."
     )
+    enrolments_per_minute: int = Field(
+        default=120,
+        ge=1,
+        description="New participants a client address may enrol a minute; generous, since "
+        "a lab room or a campus reaches the server from one address.",
+    )
+    events_per_minute: int = Field(
+        default=360,
+        ge=1,
+        description="Events and saved drafts a participant may send a minute (per address "
+        "and token); the trial page sends at most one draft per 0.4 s pause of the sliders.",
+    )
+    max_event_detail_bytes: int = Field(
+        default=4096,
+        ge=256,
+        description="Largest detail of a client event, as compact JSON (UTF-8 bytes).",
+    )
     log_level: str = "info"
 
 

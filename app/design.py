@@ -15,7 +15,14 @@ import tomllib
 from pathlib import Path
 from typing import Annotated
 
-from pydantic import BaseModel, ConfigDict, Field, ValidationError, model_validator
+from pydantic import (
+    BaseModel,
+    ConfigDict,
+    Field,
+    ValidationError,
+    field_validator,
+    model_validator,
+)
 
 GroupName = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
 
@@ -69,6 +76,27 @@ class StudyDesign(BaseModel):
         description="Where a finished participant is sent, e.g. Prolific's completion link; "
         "'{completion_code}' in it is replaced by the participant's code.",
     )
+    require_external_id: bool = Field(
+        default=False,
+        description="Whether a participant must come with the recruiter's id (the link's "
+        "PROLIFIC_PID or participant parameter); without one, enrolment is refused.",
+    )
+    external_id_pattern: str | None = Field(
+        default=None,
+        min_length=1,
+        description="A regular expression the whole recruiter id must match, e.g. "
+        "'^[0-9a-f]{24}$' for Prolific's ids; another id is refused.",
+    )
+
+    @field_validator("external_id_pattern")
+    @classmethod
+    def _valid_regular_expression(cls, pattern: str | None) -> str | None:
+        if pattern is not None:
+            try:
+                re.compile(pattern)
+            except re.error as exc:
+                raise ValueError(f"not a valid regular expression ({exc}): {pattern!r}") from None
+        return pattern
 
     @model_validator(mode="after")
     def _check_consistency(self) -> StudyDesign:
@@ -116,6 +144,29 @@ class StudyDesign(BaseModel):
 
     def is_guided(self, number: int, group: str) -> bool:
         return group in self.phase(number).guided_groups
+
+    def external_id_problem(self, external_id: str | None) -> str | None:
+        """Why this study refuses the recruiter id ``external_id``, or None if it takes it.
+
+        The pattern must match the whole id (``re.fullmatch``: a trailing newline does not
+        slip past a ``$``).
+        """
+        if external_id is None:
+            if self.require_external_id:
+                return (
+                    "this study needs the recruiter's participant id; open the study from "
+                    "the link your recruiter gave you"
+                )
+            return None
+        if self.external_id_pattern is not None and not re.fullmatch(
+            self.external_id_pattern, external_id
+        ):
+            return (
+                f"{external_id!r} is not a participant id of this study's recruiter (it must "
+                f"match {self.external_id_pattern}); open the study from the link your "
+                "recruiter gave you"
+            )
+        return None
 
     def completion_link(self, completion_code: str) -> str | None:
         if self.completion_url is None:

@@ -10,6 +10,8 @@ of workers but never refuses an honest client.
 from __future__ import annotations
 
 import hashlib
+import time
+from collections import OrderedDict
 from collections.abc import Callable
 from typing import Any
 
@@ -18,8 +20,13 @@ from fastapi import HTTPException, Request, status
 from app.config import Settings
 from app.schemas import ErrorMessage
 from app.services.admin_auth import SlidingWindowLimiter
+from app.services.participants import ENROLMENT_REPEAT_WINDOW
 
 WINDOW_SECONDS = 60.0
+#: Repeats of one admitted enrolment (its answer lost) let through a minute beyond the limit.
+ENROLMENT_REPEATS_PER_MINUTE = 3
+#: Admitted enrolment keys remembered at most (the oldest are forgotten first).
+ENROLMENT_KEYS_KEPT = 10_000
 
 #: The ``responses=`` entry of a limited route, for its OpenAPI description.
 RATE_LIMITED: dict[int | str, dict[str, Any]] = {
@@ -83,12 +90,71 @@ class ClientRateLimit:
 
     def __call__(self, request: Request) -> None:
         retry_after = self._limiter(request).hit(self.key(request))
-        if retry_after is None:
+        if retry_after is not None:
+            raise self.refusal(request, retry_after)
+
+    def refusal(self, request: Request, retry_after: float) -> HTTPException:
+        """The 429 that says what was counted, the allowance and when to try again."""
+        return too_many(self.what, self.allowance(request.app.state.settings), retry_after)
+
+
+def too_many(what: str, allowance: int, retry_after: float) -> HTTPException:
+    """429 ``too many <what>: at most <allowance> a minute; try again in <s> s``."""
+    seconds = max(1, round(retry_after))
+    return HTTPException(
+        status.HTTP_429_TOO_MANY_REQUESTS,
+        detail=f"too many {what}: at most {allowance} a minute; try again in {seconds} s",
+        headers={"Retry-After": str(seconds)},
+    )
+
+
+class EnrolmentRateLimit(ClientRateLimit):
+    """At most ``settings.enrolments_per_minute`` enrolments a minute per client address.
+
+    A consent request sent again with the same ``enrolment_key`` after the limit let the
+    first one through (its answer was lost on the way) makes no new participant: it is not
+    counted again, so that a browser in a busy lab room is not refused the participant it
+    already has. Those repeats have their own small allowance per key
+    (:data:`ENROLMENT_REPEATS_PER_MINUTE`), so a key cannot be replayed without bound. The
+    admitted keys are remembered in the process for :data:`ENROLMENT_REPEAT_WINDOW` (by
+    their digest); after a restart, or on another worker, a repeat counts as an enrolment.
+    """
+
+    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+        super().__init__("enrolments from this address", "enrolments_per_minute")
+        self.clock = clock
+
+    def _admitted(self, request: Request) -> tuple[OrderedDict[str, float], SlidingWindowLimiter]:
+        state = request.app.state
+        if not hasattr(state, "admitted_enrolments"):
+            repeats = SlidingWindowLimiter(
+                ENROLMENT_REPEATS_PER_MINUTE, WINDOW_SECONDS, clock=self.clock
+            )
+            state.admitted_enrolments = (OrderedDict(), repeats)
+        admitted: tuple[OrderedDict[str, float], SlidingWindowLimiter]
+        admitted = state.admitted_enrolments
+        return admitted
+
+    def check(self, request: Request, enrolment_key: str | None) -> None:
+        """Count an enrolment of ``request``'s address unless it repeats an admitted key;
+        429 beyond the allowance."""
+        if enrolment_key is None:
+            self(request)
             return
-        seconds = max(1, round(retry_after))
-        raise HTTPException(
-            status.HTTP_429_TOO_MANY_REQUESTS,
-            detail=f"too many {self.what}: at most {self.allowance(request.app.state.settings)} "
-            f"a minute; try again in {seconds} s",
-            headers={"Retry-After": str(seconds)},
-        )
+        digest = hashlib.sha256(enrolment_key.encode()).hexdigest()
+        admitted, repeats = self._admitted(request)
+        now = self.clock()
+        first_admitted = admitted.get(digest)
+        if first_admitted is not None and now - first_admitted <= _REPEAT_SECONDS:
+            retry_after = repeats.hit(digest)
+            if retry_after is not None:
+                raise too_many("repeats of this consent", ENROLMENT_REPEATS_PER_MINUTE, retry_after)
+            return
+        self(request)
+        admitted[digest] = now
+        admitted.move_to_end(digest)
+        while len(admitted) > ENROLMENT_KEYS_KEPT:
+            admitted.popitem(last=False)
+
+
+_REPEAT_SECONDS = ENROLMENT_REPEAT_WINDOW.total_seconds()

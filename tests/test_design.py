@@ -125,3 +125,36 @@ def test_the_app_follows_the_study_file(tmp_path: Path) -> None:
     assert score.status_code == 200 and 0 <= score.json()["score"] <= 100
     assert done["completed"] is True and done["next_phase"] is None
     assert final["completion_url"] == f"https://example.org/done?cc={done['completion_code']}"
+
+
+def test_the_paper_study_takes_any_recruiter_id_or_none() -> None:
+    design = default_design()
+    assert (design.require_external_id, design.external_id_pattern) == (False, None)
+    assert design.external_id_problem(None) is None
+    assert design.external_id_problem("=1+1") is None
+
+
+def test_the_example_file_documents_the_recruiter_keys() -> None:
+    text = _paper_text()
+    assert "# require_external_id = true" in text
+    assert '# external_id_pattern = "^[0-9a-f]{24}$"' in text
+    commented = text.replace("# require_external_id", "require_external_id").replace(
+        "# external_id_pattern", "external_id_pattern"
+    )
+    design = parse_design(commented)
+    assert design.external_id_problem("5f8d0c2a9b1e4d3c2b1a0f9e") is None
+    assert design.external_id_problem(None) is not None
+    assert design.external_id_problem("not-prolific") is not None
+
+
+@pytest.mark.parametrize("pattern", ["[0-9a-f", "(?P<x>a", "a{2,1}", "*"])
+def test_a_bad_external_id_pattern_is_refused_with_key_and_line(pattern: str) -> None:
+    text = _paper_text().replace(
+        '# external_id_pattern = "^[0-9a-f]{24}$"', f"external_id_pattern = '{pattern}'"
+    )
+    with pytest.raises(DesignError) as raised:
+        parse_design(text, source="lab.toml")
+    message = str(raised.value)
+    line = _line_of(text, "external_id_pattern = '")
+    assert message.startswith(f"lab.toml, line {line}: external_id_pattern: not a valid regular")
+    assert repr(pattern) in message

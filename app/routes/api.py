@@ -15,7 +15,7 @@ from sqlalchemy.orm import Session
 from app.db import SessionDep, begin_reading, utcnow
 from app.design import StudyDesign
 from app.models import Participant
-from app.rate_limit import RATE_LIMITED, ClientRateLimit
+from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
     ClientEvent,
     DemonstrationOutcome,
@@ -87,6 +87,16 @@ TokenDep = Annotated[str, Depends(participant_token)]
 MaybeTokenDep = Annotated[str | None, Depends(participant_token_or_none)]
 
 limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
+# Events and saved drafts share one allowance: both are what a page sends as it is used.
+limit_events = ClientRateLimit("events and saved drafts", "events_per_minute", _token_from)
+limit_enrolments = EnrolmentRateLimit()
+
+
+async def limit_enrolment(request: Request, body: ParticipantCreate) -> None:
+    """The enrolment limit, which needs the request's enrolment key (FastAPI parses the
+    body once for this dependency and the route, whose parameter has the same name)."""
+    limit_enrolments.check(request, body.enrolment_key)
+
 
 NEEDS_TOKEN: dict[int | str, dict[str, Any]] = {
     401: {
@@ -103,6 +113,7 @@ def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
 @router.post(
     "/participants",
     status_code=status.HTTP_201_CREATED,
+    dependencies=[Depends(limit_enrolment)],
     responses={
         200: {
             "model": ParticipantCreated,
@@ -110,6 +121,7 @@ def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
             "was lost: the same participant, with a new token",
         },
         409: {"description": "this recruiter id has already started"},
+        **RATE_LIMITED,
     },
 )
 def enrol(
@@ -190,7 +202,8 @@ def my_state(token: TokenDep, session: SessionDep, design: DesignDep) -> Partici
 @router.put(
     "/participants/me/draft",
     status_code=status.HTTP_204_NO_CONTENT,
-    responses={**NEEDS_TOKEN, 409: {"description": "not the current phase"}},
+    dependencies=[Depends(limit_events.dependency)],
+    responses={**NEEDS_TOKEN, 409: {"description": "not the current phase"}, **RATE_LIMITED},
 )
 def put_draft(body: DraftRequest, token: TokenDep, session: SessionDep, design: DesignDep) -> None:
     """Save the sliders' current values so that a reload or a second tab restores them."""
@@ -205,9 +218,14 @@ def put_draft(body: DraftRequest, token: TokenDep, session: SessionDep, design: 
 
 
 @router.post(
-    "/participants/me/events", status_code=status.HTTP_204_NO_CONTENT, responses=NEEDS_TOKEN
+    "/participants/me/events",
+    status_code=status.HTTP_204_NO_CONTENT,
+    dependencies=[Depends(limit_events.dependency)],
+    responses={**NEEDS_TOKEN, **RATE_LIMITED},
 )
-def post_event(body: ClientEvent, token: TokenDep, session: SessionDep, design: DesignDep) -> None:
+def post_event(
+    body: ClientEvent, request: Request, token: TokenDep, session: SessionDep, design: DesignDep
+) -> None:
     """Log a page view, focus change, trial display or slider move."""
     record_client_event(
         session,
@@ -216,6 +234,7 @@ def post_event(body: ClientEvent, token: TokenDep, session: SessionDep, design: 
         kind=body.kind,
         phase=body.phase,
         detail=body.detail,
+        max_detail_bytes=request.app.state.settings.max_event_detail_bytes,
         now=utcnow(),
     )
 

@@ -20,7 +20,7 @@ from sqlalchemy.orm import Session
 from app.design import StudyDesign
 from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
-from app.services.events import append_event
+from app.services.events import append_event, canonical_json
 from app.services.protocol import mark_seen, require_current_phase, take_slot
 from app.services.trials import validate_points
 
@@ -63,8 +63,11 @@ def create_participant(
     With ``enrolment_key``, a repeat of the same request within
     :data:`ENROLMENT_REPEAT_WINDOW` (the browser retrying after its answer was lost) gives
     the participant it made a new token instead of making a second participant, or, with
-    a recruiter id, refusing them as already started.
+    a recruiter id, refusing them as already started. A recruiter id the study does not
+    take (:meth:`StudyDesign.external_id_problem`) is refused before anything is stored.
     """
+    if problem := design.external_id_problem(external_id):
+        raise InvalidInput("external_id", problem)
     if enrolment_key is not None and (
         repeat := _repeated_enrolment(session, enrolment_key, external_id, now)
     ):
@@ -214,11 +217,24 @@ def record_client_event(
     kind: str,
     phase: int | None,
     detail: dict[str, Any] | None,
+    max_detail_bytes: int,
     now: datetime,
 ) -> None:
-    """Log what the participant's browser reports (page views, focus, trial display...)."""
+    """Log what the participant's browser reports (page views, focus, trial display...).
+
+    ``detail`` is bounded (``max_detail_bytes`` of compact JSON): the study's pages send a
+    few dozen bytes, and a client that sends more would fill the log, not inform it.
+    """
     if phase is not None and phase > design.phases_total:
         raise InvalidInput("phase", f"must be in 1..{design.phases_total}, got {phase}")
+    if detail is not None:
+        size = len(canonical_json(detail).encode())
+        if size > max_detail_bytes:
+            raise InvalidInput(
+                "detail",
+                f"is {size} bytes as JSON; an event's detail may hold at most "
+                f"{max_detail_bytes} bytes",
+            )
     append_event(
         session,
         participant_id=participant.id,

@@ -173,12 +173,13 @@ def test_an_oversized_body_is_413_and_stores_nothing(
 
 def test_a_body_just_under_the_limit_is_accepted(client: TestClient, participant: Enrolled) -> None:
     limit = client.app.state.settings.max_body_bytes  # type: ignore[attr-defined]
-    envelope = len(json.dumps({"kind": "page_view", "phase": 1, "detail": {"padding": ""}}))
-    body = {"kind": "page_view", "phase": 1, "detail": {"padding": "x" * (limit - envelope)}}
-    assert len(json.dumps(body)) == limit
+    # Padded with JSON whitespace: an event's detail has a bound of its own, far below.
+    event = json.dumps({"kind": "page_view", "phase": 1, "detail": {"padding": "x"}})
+    body = event + " " * (limit - len(event))
+    assert len(body) == limit
     response = client.post(
         "/api/participants/me/events",
-        content=json.dumps(body),
+        content=body,
         headers={**participant.headers, "content-type": "application/json"},
     )
     assert response.status_code == 204
