@@ -27,6 +27,7 @@ WINDOW_SECONDS = 60.0
 ENROLMENT_REPEATS_PER_MINUTE = 3
 #: Admitted enrolment keys remembered at most (the oldest are forgotten first).
 ENROLMENT_KEYS_KEPT = 10_000
+_REPEAT_SECONDS = ENROLMENT_REPEAT_WINDOW.total_seconds()
 
 #: The ``responses=`` entry of a limited route, for its OpenAPI description.
 RATE_LIMITED: dict[int | str, dict[str, Any]] = {
@@ -108,6 +109,25 @@ def too_many(what: str, allowance: int, retry_after: float) -> HTTPException:
     )
 
 
+class _AdmittedEnrolments:
+    """The enrolment keys the limit let through lately (their digests, with the time), and
+    the allowance of repeats per key."""
+
+    def __init__(self) -> None:
+        self.since: OrderedDict[str, float] = OrderedDict()
+        self.repeats = SlidingWindowLimiter(ENROLMENT_REPEATS_PER_MINUTE, WINDOW_SECONDS)
+
+    def admitted_lately(self, digest: str, now: float) -> bool:
+        since = self.since.get(digest)
+        return since is not None and now - since <= _REPEAT_SECONDS
+
+    def admit(self, digest: str, now: float) -> None:
+        self.since[digest] = now
+        self.since.move_to_end(digest)
+        while len(self.since) > ENROLMENT_KEYS_KEPT:
+            self.since.popitem(last=False)
+
+
 class EnrolmentRateLimit(ClientRateLimit):
     """At most ``settings.enrolments_per_minute`` enrolments a minute per client address.
 
@@ -120,41 +140,31 @@ class EnrolmentRateLimit(ClientRateLimit):
     their digest); after a restart, or on another worker, a repeat counts as an enrolment.
     """
 
-    def __init__(self, clock: Callable[[], float] = time.monotonic) -> None:
+    def __init__(self) -> None:
         super().__init__("enrolments from this address", "enrolments_per_minute")
-        self.clock = clock
 
-    def _admitted(self, request: Request) -> tuple[OrderedDict[str, float], SlidingWindowLimiter]:
+    @staticmethod
+    def _admitted(request: Request) -> _AdmittedEnrolments:
+        # Kept in the app's state, as the limiters are, so that each app counts afresh.
         state = request.app.state
         if not hasattr(state, "admitted_enrolments"):
-            repeats = SlidingWindowLimiter(
-                ENROLMENT_REPEATS_PER_MINUTE, WINDOW_SECONDS, clock=self.clock
-            )
-            state.admitted_enrolments = (OrderedDict(), repeats)
-        admitted: tuple[OrderedDict[str, float], SlidingWindowLimiter]
-        admitted = state.admitted_enrolments
+            state.admitted_enrolments = _AdmittedEnrolments()
+        admitted: _AdmittedEnrolments = state.admitted_enrolments
         return admitted
 
     def check(self, request: Request, enrolment_key: str | None) -> None:
-        """Count an enrolment of ``request``'s address unless it repeats an admitted key;
-        429 beyond the allowance."""
+        """Count an enrolment from ``request``'s address unless it repeats a key admitted
+        lately; 429 beyond the allowance (of the address, or of the key's repeats)."""
         if enrolment_key is None:
             self(request)
             return
         digest = hashlib.sha256(enrolment_key.encode()).hexdigest()
-        admitted, repeats = self._admitted(request)
-        now = self.clock()
-        first_admitted = admitted.get(digest)
-        if first_admitted is not None and now - first_admitted <= _REPEAT_SECONDS:
-            retry_after = repeats.hit(digest)
+        admitted = self._admitted(request)
+        now = time.monotonic()
+        if admitted.admitted_lately(digest, now):
+            retry_after = admitted.repeats.hit(digest)
             if retry_after is not None:
                 raise too_many("repeats of this consent", ENROLMENT_REPEATS_PER_MINUTE, retry_after)
             return
         self(request)
-        admitted[digest] = now
-        admitted.move_to_end(digest)
-        while len(admitted) > ENROLMENT_KEYS_KEPT:
-            admitted.popitem(last=False)
-
-
-_REPEAT_SECONDS = ENROLMENT_REPEAT_WINDOW.total_seconds()
+        admitted.admit(digest, now)

@@ -209,6 +209,9 @@ def main(argv: list[str] | None = None) -> int:
             env={
                 "TEACHLAB_ADMIN_TOKEN": secrets.token_urlsafe(32),
                 "TEACHLAB_ASSIGNMENT_SEED": str(args.seed),
+                # Every participant consents from 127.0.0.1 in the same second: the enrolment
+                # limit makes room for them; the other limits stay at their defaults.
+                "TEACHLAB_ENROLMENTS_PER_MINUTE": str(2 * args.participants),
             },
         )
         with server:
