@@ -108,12 +108,11 @@ def test_a_lost_answer_repeated_is_not_starved_by_the_room(
 def test_repeats_of_one_key_have_their_own_small_allowance(client: TestClient) -> None:
     key = _key()
     assert _consent(client, key).status_code == 201
-    repeats = [_consent(client, key) for _ in range(ENROLMENTS_REPEATS + 1)]
-    assert [a.status_code for a in repeats[:ENROLMENTS_REPEATS]] == [200] * ENROLMENTS_REPEATS
-    _assert_limited(repeats[-1], "repeats of this consent", ENROLMENTS_REPEATS)
-
-
-ENROLMENTS_REPEATS = ENROLMENT_REPEATS_PER_MINUTE
+    repeats = [_consent(client, key) for _ in range(ENROLMENT_REPEATS_PER_MINUTE + 1)]
+    assert [a.status_code for a in repeats[:ENROLMENT_REPEATS_PER_MINUTE]] == [
+        200
+    ] * ENROLMENT_REPEATS_PER_MINUTE
+    _assert_limited(repeats[-1], "repeats of this consent", ENROLMENT_REPEATS_PER_MINUTE)
 
 
 def test_a_key_the_limit_refused_counts_as_a_new_enrolment(client: TestClient) -> None:
