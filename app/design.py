@@ -24,6 +24,8 @@ from pydantic import (
     model_validator,
 )
 
+from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
+
 GroupName = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
 
 
@@ -98,8 +100,40 @@ class StudyDesign(BaseModel):
                 raise ValueError(f"not a valid regular expression ({exc}): {pattern!r}") from None
         return pattern
 
+    language: str = Field(
+        default=SOURCE_LANGUAGE,
+        description="The participant pages' language (a catalog in app/locale); with "
+        "`languages`, the one for browsers that ask for none of them.",
+    )
+    languages: tuple[str, ...] = Field(
+        default=(),
+        description="Languages the participant's browser may choose among (its "
+        "Accept-Language); empty: every participant sees `language`.",
+    )
+
+    @field_validator("language")
+    @classmethod
+    def _check_language(cls, language: str) -> str:
+        _require_catalog(language)
+        return language
+
+    @field_validator("languages")
+    @classmethod
+    def _check_languages(cls, languages: tuple[str, ...]) -> tuple[str, ...]:
+        for language in languages:
+            _require_catalog(language)
+        if len(set(languages)) != len(languages):
+            raise ValueError(f"languages must be distinct, got {list(languages)}")
+        return languages
+
     @model_validator(mode="after")
     def _check_consistency(self) -> StudyDesign:
+        if self.languages and self.language not in self.languages:
+            raise _InvalidAt(
+                ("languages",),
+                f"languages {list(self.languages)} must include language {self.language!r}, "
+                "the language of a browser that asks for none of them",
+            )
         if len(set(self.groups)) != len(self.groups):
             raise _InvalidAt(("groups",), f"groups must be distinct, got {list(self.groups)}")
         if self.block_size % len(self.groups):
@@ -172,6 +206,18 @@ class StudyDesign(BaseModel):
         if self.completion_url is None:
             return None
         return self.completion_url.replace("{completion_code}", completion_code)
+
+
+def _require_catalog(language: str) -> None:
+    """A language the pages can be shown in: its catalog exists, reads, and Babel knows
+    how the language writes numbers (checked at load, not at a participant's first page)."""
+    if language not in available_languages():
+        raise ValueError(
+            f"no catalog for language {language!r}; available: {list(available_languages())} "
+            "(the README says how to add one)"
+        )
+    locale_of(language)
+    translations(language)
 
 
 def default_design() -> StudyDesign:

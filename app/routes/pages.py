@@ -9,26 +9,35 @@ neither its page nor its data mention the score.
 Every page needs the participant's cookie except the consent page; without one a page
 sends the visitor to the consent page, and with one the consent page sends them on to
 where they are in the study (the instructions until they first move a slider of phase 1).
+
+Every page is in the study's language, or in the one the participant's browser asks for
+(Accept-Language) among those the study offers; its text comes from that language's
+catalog (``app.i18n``), its scripts' words from the page (``app.script_messages``).
 """
 
 from __future__ import annotations
 
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
+from functools import cache
 from pathlib import Path
 from typing import Annotated
 
+import jinja2
 from fastapi import APIRouter, Depends, Request
 from fastapi.responses import HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from app.db import SessionDep
 from app.design import StudyDesign
+from app.i18n import decimal_formatter, html_language, negotiate_language, translations
 from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
 from app.schemas import ParticipantState
+from app.script_messages import script_messages
 from app.services.errors import NotAuthenticated
 
-TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
+TEMPLATES_DIR = Path(__file__).resolve().parents[2] / "templates"
 
 # Query parameters that carry the recruiter's participant id, in order of preference
 # (Prolific's, then a generic one); every other parameter is kept as recruiter context.
@@ -112,8 +121,47 @@ def _where_is(state: ParticipantState) -> str:
     return "study_page"
 
 
-def _render(request: Request, template: str, **context: object) -> HTMLResponse:
-    return TEMPLATES.TemplateResponse(request, template, context, headers=NO_STORE)
+@cache
+def templates_in(language: str) -> Jinja2Templates:
+    """The participant pages' templates with ``language``'s catalog installed (one
+    environment per language: each renders with its own gettext and number format)."""
+    environment = jinja2.Environment(
+        loader=jinja2.FileSystemLoader(TEMPLATES_DIR),
+        autoescape=jinja2.select_autoescape(),
+        extensions=["jinja2.ext.i18n"],
+    )
+    environment.install_gettext_translations(translations(language), newstyle=True)
+    environment.filters["decimal"] = decimal_formatter(language)
+    return Jinja2Templates(env=environment)
+
+
+def page_language(request: Request, design: StudyDesign) -> str:
+    """The study's language, or the browser's choice among the study's languages."""
+    return negotiate_language(
+        request.headers.get("accept-language"), design.languages, design.language
+    )
+
+
+def _render(
+    request: Request,
+    design: StudyDesign,
+    template: str,
+    scripts: Sequence[str],
+    **context: object,
+) -> HTMLResponse:
+    """Render ``template`` in the page's language, with the messages of its ``scripts``
+    (groups of app.script_messages)."""
+    language = page_language(request, design)
+    headers = {**NO_STORE, "Content-Language": html_language(language)}
+    if design.languages:
+        # The same address answers in another language to another browser.
+        headers["Vary"] = "Accept-Language"
+    context = {
+        **context,
+        "html_lang": html_language(language),
+        "script_messages": script_messages(scripts, translations(language)),
+    }
+    return templates_in(language).TemplateResponse(request, template, context, headers=headers)
 
 
 @router.get("/", name="consent_page")
@@ -126,7 +174,9 @@ def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> R
     external_id = params.pop(id_param) if id_param else None
     return _render(
         request,
+        design,
         "consent.html",
+        ["consent"],
         external_id=external_id,
         recruiter=params,
         phases_total=design.phases_total,
@@ -144,7 +194,9 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
     sliders = SliderRange.of(design)
     return _render(
         request,
+        design,
         "instructions.html",
+        ["instructions"],
         skill=design.phase(1).skill,
         v_max=design.v_max,
         sliders=sliders,
@@ -168,7 +220,9 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
         starts = [(0.0, 0.0)] * state.points_per_trial
     return _render(
         request,
+        design,
         "study.html",
+        ["study", "guidance"] if state.guided else ["study"],
         trial=state,
         v_max=design.v_max,
         sliders=sliders,
@@ -187,7 +241,9 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(
         request,
+        design,
         "done.html",
+        ["done"],
         completion_code=state.completion_code,
         phases_total=state.phases_total,
     )

@@ -1,5 +1,9 @@
 // The participant's side of the study API: JSON requests, a visible message with a retry
 // when the server cannot be reached, and the event log (page views, focus, first moves).
+// What a participant reads is in the page's language (messages.js); the server's own words
+// (English, for developers) stay in ApiError.detail.
+
+import { language, t } from "./messages.js";
 
 export const PARTICIPANTS_URL = "/api/participants";
 export const DRAFT_URL = "/api/participants/me/draft";
@@ -12,11 +16,21 @@ export function trajectoryUrl(skill) {
   return `/api/skills/${encodeURIComponent(skill)}/trajectory?fps=${PLAYBACK_FPS}`;
 }
 
+// What went wrong, in words for the participant.
+function problemMessage(status) {
+  if (status === 0) return t("error.unreachable");
+  if (status === 429) return t("error.too_many_requests");
+  if (status >= 500) return t("error.server", { status });
+  return t("error.refused", { status });
+}
+
 export class ApiError extends Error {
-  // status 0 means the request never got an answer (offline, server restarting).
-  constructor(status, message) {
-    super(message);
+  // status 0 means the request never got an answer (offline, server restarting); `detail`
+  // is the server's explanation, if it gave one.
+  constructor(status, detail = null) {
+    super(problemMessage(status));
     this.status = status;
+    this.detail = detail;
   }
 
   get retryable() {
@@ -24,10 +38,9 @@ export class ApiError extends Error {
   }
 }
 
-function detailMessage(body, response) {
+function detailOf(body) {
   // Every error of the study's API is {"detail": "what is wrong"}; a proxy's may not be.
-  if (body && typeof body.detail === "string") return body.detail;
-  return `The server answered ${response.status} ${response.statusText}.`;
+  return body && typeof body.detail === "string" ? body.detail : null;
 }
 
 // `keepalive` lets a request finish while the page is being left.
@@ -46,7 +59,7 @@ export async function apiRequest(method, url, body, { keepalive = false } = {}) 
   try {
     response = await fetch(url, options);
   } catch {
-    throw new ApiError(0, "The server could not be reached. Please check your connection.");
+    throw new ApiError(0);
   }
   if (response.status === 401) {
     // The session cookie is gone (cleared, or another browser): start again from the link.
@@ -59,7 +72,7 @@ export async function apiRequest(method, url, body, { keepalive = false } = {}) 
   } catch {
     data = null;
   }
-  if (!response.ok) throw new ApiError(response.status, detailMessage(data, response));
+  if (!response.ok) throw new ApiError(response.status, detailOf(data));
   return data;
 }
 
@@ -93,8 +106,8 @@ export function hideStatus() {
 }
 
 // Runs `request` until it gets an answer: a lost connection or a server error shows what
-// failed with a "Try again" button instead of losing the participant's work. Answers the
-// participant must act on (4xx) are passed to the caller.
+// failed (`what`, in the participant's words) with a "Try again" button instead of losing
+// the participant's work. Answers the participant must act on (4xx) are passed to the caller.
 export function untilAnswered(request, what) {
   return new Promise((resolve, reject) => {
     const attempt = () => {
@@ -105,7 +118,10 @@ export function untilAnswered(request, what) {
         },
         (error) => {
           if (error instanceof ApiError && error.retryable) {
-            showStatus(`${what} failed: ${error.message}`, { retry: attempt, what });
+            showStatus(t("status.failed", { action: what, reason: error.message }), {
+              retry: attempt,
+              what,
+            });
           } else {
             reject(error);
           }
@@ -163,9 +179,10 @@ export function logEvent(kind, phase = null, detail = {}) {
 
 window.addEventListener("online", flushEvents);
 
-// A page view, and the page being hidden or shown again (another tab, a minimised window).
+// A page view (with the language it was shown in: a study may let browsers choose), and the
+// page being hidden or shown again (another tab, a minimised window).
 export function logPageActivity(page, phase = null) {
-  logEvent("page_view", phase, { page });
+  logEvent("page_view", phase, { page, language });
   document.addEventListener("visibilitychange", () => {
     logEvent(document.visibilityState === "hidden" ? "blur" : "focus", phase, { page });
   });

@@ -2,6 +2,7 @@
 // server sets the session cookie) and moves on to the instructions.
 
 import { PARTICIPANTS_URL, apiRequest, untilAnswered } from "./api.js";
+import { t } from "./messages.js";
 
 const form = document.getElementById("consent-form");
 const checkbox = document.getElementById("consent");
@@ -23,6 +24,14 @@ function enrolmentKey() {
   return key;
 }
 
+// Why the server refused the consent, in the participant's words: the recruiter's id has
+// started already (409), or the link's parameters are malformed (422).
+function refusal(error) {
+  if (error.status === 409) return t("consent.already_started");
+  if (error.status === 422) return t("consent.invalid_link");
+  return error.message;
+}
+
 function showError(message) {
   errorBox.textContent = message;
   errorBox.hidden = false;
@@ -35,7 +44,7 @@ checkbox.addEventListener("change", () => {
 form.addEventListener("submit", (event) => {
   event.preventDefault();
   if (!checkbox.checked) {
-    showError("Please tick the box to agree before you start. Without consent you cannot take part.");
+    showError(t("consent.missing"));
     checkbox.focus();
     return;
   }
@@ -46,13 +55,13 @@ form.addEventListener("submit", (event) => {
     recruiter_params: JSON.parse(form.dataset.recruiter),
     consent: true,
   };
-  untilAnswered(() => apiRequest("POST", PARTICIPANTS_URL, body), "Starting the study").then(
+  untilAnswered(() => apiRequest("POST", PARTICIPANTS_URL, body), t("action.start_study")).then(
     () => {
       sessionStorage.removeItem(ENROLMENT_KEY_ITEM);
       window.location.assign(form.dataset.next);
     },
     (error) => {
-      showError(error.message);
+      showError(refusal(error));
       button.disabled = false;
     },
   );

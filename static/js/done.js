@@ -1,6 +1,7 @@
 // Logs the page view and copies the completion code, for pasting at the recruiter's site.
 
 import { logPageActivity } from "./api.js";
+import { t } from "./messages.js";
 
 logPageActivity("done");
 
@@ -11,10 +12,10 @@ if (button) {
   button.addEventListener("click", () => {
     navigator.clipboard.writeText(button.dataset.code).then(
       () => {
-        note.textContent = "Copied.";
+        note.textContent = t("copy.done");
       },
       () => {
-        note.textContent = "Select the code and copy it with your keyboard.";
+        note.textContent = t("copy.failed");
       },
     );
   });

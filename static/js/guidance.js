@@ -2,6 +2,7 @@
 // via points on the sliders and shows it as a number and a bar, as often as asked.
 
 import { apiRequest, showStatus, untilAnswered } from "./api.js";
+import { formatNumber, t } from "./messages.js";
 import { controls } from "./trial.js";
 
 const SCORE_URL = "/api/participants/me/score";
@@ -26,11 +27,11 @@ button.addEventListener("click", () => {
   button.disabled = true;
   untilAnswered(
     () => apiRequest("POST", SCORE_URL, { points: controls.points() }),
-    "Checking the score",
+    t("action.check_score"),
   )
     .then(
       ({ score }) => {
-        value.textContent = score.toFixed(1);
+        value.textContent = formatNumber(score, 1);
         meter.value = score;
         checked = true;
         markStale(false);

@@ -2,6 +2,7 @@
 // done when the sliders show what it asks), then the task of each phase.
 
 import { logPageActivity } from "./api.js";
+import { t } from "./messages.js";
 import { playMovement } from "./pendulum.js";
 import { ViaPointControls, drawViaPoints } from "./viapoints.js";
 
@@ -55,7 +56,7 @@ function drawPractice() {
 // The tick is drawn by the style sheet; screen readers hear the same news.
 function showTask(task, done) {
   task.classList.toggle("is-done", done);
-  task.querySelector("[data-task-state]").textContent = done ? "Done." : "";
+  task.querySelector("[data-task-state]").textContent = done ? t("task.done") : "";
 }
 
 function checkTasks() {

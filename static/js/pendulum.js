@@ -4,6 +4,7 @@
 // coordinates (y grows downwards) and moves along L (cos q, -sin q) qd.
 
 import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+import { formatNumber, t } from "./messages.js";
 
 const ROD_COLOUR = "#334155";
 const GUIDE_COLOUR = "#cbd5e1";
@@ -65,12 +66,13 @@ export function drawScene(geometry) {
   ctx.textBaseline = "middle";
   // Outside the bob's reach, so that a pose never hides a label.
   const labelRadius = length + bobRadius + 8;
-  ctx.fillText("0°", pivotX, pivotY + labelRadius + 4);
-  ctx.fillText("180°", pivotX, pivotY - labelRadius - 4);
+  const degrees = (angle) => t("unit.degrees", { angle: formatNumber(angle) });
+  ctx.fillText(degrees(0), pivotX, pivotY + labelRadius + 4);
+  ctx.fillText(degrees(180), pivotX, pivotY - labelRadius - 4);
   ctx.textAlign = "left";
-  ctx.fillText("90°", pivotX + labelRadius, pivotY);
+  ctx.fillText(degrees(90), pivotX + labelRadius, pivotY);
   ctx.textAlign = "right";
-  ctx.fillText("−90°", pivotX - labelRadius, pivotY);
+  ctx.fillText(degrees(-90), pivotX - labelRadius, pivotY);
 }
 
 // The rod and the bob at angle q; `label` is written on the bob.
@@ -200,7 +202,10 @@ export class TrajectoryPlayer {
 // starts it again. Resolves once the movement is on screen.
 export function playMovement(canvas, replayButton, { skill, vMax, onFrame = () => {} }) {
   replayButton.disabled = true;
-  return untilAnswered(() => apiRequest("GET", trajectoryUrl(skill)), "Loading the movement").then(
+  return untilAnswered(
+    () => apiRequest("GET", trajectoryUrl(skill)),
+    t("action.load_movement"),
+  ).then(
     (trajectory) => {
       const player = new TrajectoryPlayer(canvas, trajectory, { vMax, onFrame });
       replayButton.addEventListener("click", () => player.play());

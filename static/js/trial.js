@@ -11,6 +11,7 @@ import {
   showStatus,
   untilAnswered,
 } from "./api.js";
+import { formatNumber, t } from "./messages.js";
 import { playMovement } from "./pendulum.js";
 import { ViaPointControls, describePoint, drawViaPoints } from "./viapoints.js";
 
@@ -26,6 +27,8 @@ export const controls = new ViaPointControls(form);
 const pointsCanvas = document.getElementById("points-canvas");
 const submitButton = document.getElementById("submit");
 const dialog = document.getElementById("confirm-dialog");
+// The button's own words, from the page, for when it is no longer busy.
+const submitLabel = submitButton.textContent;
 
 logPageActivity("study", phase);
 
@@ -55,7 +58,7 @@ playMovement(document.getElementById("target-canvas"), document.getElementById("
   skill: trial.dataset.skill,
   vMax,
   onFrame: (time) => {
-    clock.textContent = `t = ${time.toFixed(2)} s`;
+    clock.textContent = t("clock", { seconds: formatNumber(time, 2) });
   },
 }).then(
   () => logEvent("trial_shown", phase),
@@ -73,7 +76,7 @@ function draftBody() {
 function saveDraft() {
   draftTimer = null;
   // The retry reads the sliders again, so it saves what they show when it runs.
-  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), "Saving your sliders").catch(
+  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_sliders")).catch(
     (error) => {
       if (error instanceof ApiError && error.status === 409) goToCurrentPhase();
       else showStatus(error.message);
@@ -109,7 +112,7 @@ submitButton.addEventListener("click", () => {
   summary.replaceChildren(
     ...controls.points().map((point, index) => {
       const item = document.createElement("li");
-      item.textContent = `Via point ${index + 1}: ${describePoint(point)}`;
+      item.textContent = t("summary.item", { index: index + 1, point: describePoint(point) });
       return item;
     }),
   );
@@ -122,7 +125,7 @@ function setBusy(busy) {
     fieldset.disabled = busy;
   });
   submitButton.disabled = busy;
-  submitButton.textContent = busy ? "Submitting…" : "Submit my via points";
+  submitButton.textContent = busy ? t("submit.busy") : submitLabel;
 }
 
 dialog.addEventListener("close", () => {
@@ -133,7 +136,7 @@ dialog.addEventListener("close", () => {
   // The body is fixed at confirmation; a retry after a lost answer sends it unchanged and
   // the server answers with the first result.
   const body = draftBody();
-  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), "Submitting").then(
+  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")).then(
     (result) => {
       window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
     },

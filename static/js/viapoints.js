@@ -1,20 +1,24 @@
 // The via point sliders (angles in degrees on screen, radians in the API) and the drawing
 // of the chosen points: the pendulum pose of each with an arrow for its velocity.
 
+import { formatNumber, t } from "./messages.js";
 import { drawPendulum, drawScene, drawVelocityArrow, fitCanvas } from "./pendulum.js";
 
 // Exactly representable for the box edges: 180 / 180 * pi is pi, so q never leaves the domain.
 export const degreesToRadians = (degrees) => (degrees / 180) * Math.PI;
 
 function direction(qd) {
-  if (qd > 0) return "anticlockwise";
-  if (qd < 0) return "clockwise";
-  return "at rest";
+  if (qd > 0) return t("direction.anticlockwise");
+  if (qd < 0) return t("direction.clockwise");
+  return t("direction.at_rest");
 }
 
 export function describePoint(point) {
-  const degrees = Math.round((point.q * 180) / Math.PI);
-  return `${degrees}°, ${point.qd.toFixed(1)} rad/s ${direction(point.qd)}`;
+  return t("point.description", {
+    angle: formatNumber(Math.round((point.q * 180) / Math.PI)),
+    velocity: formatNumber(point.qd, 1),
+    direction: direction(point.qd),
+  });
 }
 
 export class ViaPointControls {
@@ -64,12 +68,14 @@ export class ViaPointControls {
     for (const { q, qd, qReadout, qdReadout } of this.inputs) {
       const degrees = Number(q.value);
       const velocity = Number(qd.value);
-      qReadout.textContent = `${degrees}°`;
-      qdReadout.textContent = `${velocity.toFixed(1)} rad/s`;
-      q.setAttribute("aria-valuetext", `${degrees} degrees`);
+      const angle = formatNumber(degrees);
+      const speed = formatNumber(velocity, 1);
+      qReadout.textContent = t("unit.degrees", { angle });
+      qdReadout.textContent = t("unit.velocity", { velocity: speed });
+      q.setAttribute("aria-valuetext", t("spoken.angle", { angle }));
       qd.setAttribute(
         "aria-valuetext",
-        `${velocity.toFixed(1)} radians per second ${direction(velocity)}`,
+        t("spoken.velocity", { velocity: speed, direction: direction(velocity) }),
       );
     }
   }

@@ -1,0 +1,93 @@
+"""The words the participant pages' scripts show, translated on the server.
+
+A page carries the messages of its scripts as a JSON block (``<script type="application/json"
+id="messages">``: data, never executed, so the site's no-inline-script policy allows it);
+``static/js/messages.js`` reads them. They are grouped by page so that a page carries only
+what its own scripts say: a trial that is not guided must not mention the score, even in
+its data. ``%(name)s`` is filled in by the script (Python's format, which translators'
+tools check).
+
+``N_`` only marks a msgid for extraction; :func:`script_messages` translates it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from gettext import NullTranslations
+
+
+def N_(message: str) -> str:
+    return message
+
+
+# The API client, the status banner and the drawings: every page that loads scripts.
+COMMON = {
+    "error.unreachable": N_("The server could not be reached. Please check your connection."),
+    "error.server": N_("The server had a problem (error %(status)s). Please try again."),
+    "error.too_many_requests": N_(
+        "Too many requests in a short time. Please wait a moment and try again."
+    ),
+    "error.refused": N_("The server refused the request (error %(status)s)."),
+    # TRANSLATORS: the status banner: %(action)s is what was being done ("Submitting"),
+    # %(reason)s an error message ("The server could not be reached. ...").
+    "status.failed": N_("%(action)s failed: %(reason)s"),
+    "action.load_movement": N_("Loading the movement"),
+    "unit.degrees": N_("%(angle)s°"),
+    "unit.velocity": N_("%(velocity)s rad/s"),
+    # TRANSLATORS: read aloud by screen readers for an angle slider.
+    "spoken.angle": N_("%(angle)s degrees"),
+    # TRANSLATORS: read aloud by screen readers for a velocity slider; %(direction)s is
+    # "clockwise", "anticlockwise" or "at rest".
+    "spoken.velocity": N_("%(velocity)s radians per second %(direction)s"),
+    "direction.clockwise": N_("clockwise"),
+    "direction.anticlockwise": N_("anticlockwise"),
+    "direction.at_rest": N_("at rest"),
+    # TRANSLATORS: one via point in words: "90°, 2.0 rad/s anticlockwise".
+    "point.description": N_("%(angle)s°, %(velocity)s rad/s %(direction)s"),
+}
+
+SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
+    "common": COMMON,
+    "consent": {
+        "consent.missing": N_(
+            "Please tick the box to agree before you start. Without consent you cannot take part."
+        ),
+        "consent.already_started": N_(
+            "This study link has already been used to start the study, so it cannot start "
+            "again. If you started in another browser or tab, please continue there."
+        ),
+        "consent.invalid_link": N_(
+            "This study link is not valid. Please open the study again from the site that "
+            "invited you."
+        ),
+        "action.start_study": N_("Starting the study"),
+    },
+    "instructions": {
+        # TRANSLATORS: read aloud by screen readers when a practice task is completed.
+        "task.done": N_("Done."),
+    },
+    "study": {
+        # TRANSLATORS: the clock under the movement's animation; %(seconds)s is e.g. "1.25".
+        "clock": N_("t = %(seconds)s s"),
+        "action.save_sliders": N_("Saving your sliders"),
+        "action.submit": N_("Submitting"),
+        "submit.busy": N_("Submitting…"),
+        # TRANSLATORS: a line of the confirmation before submitting: "Via point 1: 90°, ...".
+        "summary.item": N_("Via point %(index)s: %(point)s"),
+    },
+    "guidance": {
+        "action.check_score": N_("Checking the score"),
+    },
+    "done": {
+        "copy.done": N_("Copied."),
+        "copy.failed": N_("Select the code and copy it with your keyboard."),
+    },
+}
+
+
+def script_messages(pages: Iterable[str], translations: NullTranslations) -> dict[str, str]:
+    """The common messages and those of ``pages`` (keys of SCRIPT_MESSAGES), translated."""
+    chosen = {**COMMON}
+    for page in pages:
+        chosen.update(SCRIPT_MESSAGES[page])
+    return {key: translations.gettext(message) for key, message in chosen.items()}
