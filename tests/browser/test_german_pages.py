@@ -71,7 +71,7 @@ def test_the_trial_page_speaks_german_from_its_scripts(
 
     page.goto(server.base_url + "/study")
     expect(page.locator("#phase-label")).to_have_text("Phase 1 von 6")
-    expect(page.get_by_role("button", name="Bewegung noch einmal abspielen")).to_be_enabled()
+    expect(page.get_by_role("button", name="Bewegung erneut abspielen")).to_be_enabled()
     expect(page.locator("#target-clock")).to_have_text(re.compile(r"^t = \d+,\d\d s$"))
 
     page.focus("#q-1")
