@@ -130,7 +130,10 @@ def templates_in(language: str) -> Jinja2Templates:
         autoescape=jinja2.select_autoescape(),
         extensions=["jinja2.ext.i18n"],
     )
-    environment.install_gettext_translations(translations(language), newstyle=True)
+    # Added to the environment by jinja2.ext.i18n, so type checkers cannot see it.
+    environment.install_gettext_translations(  # type: ignore[attr-defined]
+        translations(language), newstyle=True
+    )
     environment.filters["decimal"] = decimal_formatter(language)
     return Jinja2Templates(env=environment)
 
