@@ -92,6 +92,17 @@ def test_https_answers_ask_browsers_to_stay_on_https(web_app) -> None:
         assert "strict-transport-security" not in plain.get("/").headers
 
 
+# The <script type>s a browser runs; any other type (application/json: the participant
+# pages' messages) is a data block, never executed, so script-src does not concern it.
+SCRIPT_TYPES = frozenset(
+    {"", "module", "text/javascript", "application/javascript", "text/ecmascript"}
+)
+
+
+def _runs(script_type: str | None) -> bool:
+    return script_type is None or script_type.strip().lower() in SCRIPT_TYPES
+
+
 class _PageAudit(HTMLParser):
     """Collects what a strict policy blocks: inline scripts and styles, handlers, foreign
     script and style sources."""
@@ -112,7 +123,7 @@ class _PageAudit(HTMLParser):
                 self.problems.append(f"<{tag} {name}=javascript:...>")
         if tag == "style":
             self.problems.append("<style> element")
-        if tag == "script":
+        if tag == "script" and _runs(attributes.get("type")):
             self._in_script = True
             self._check_own(tag, attributes.get("src"))
         if tag == "link" and attributes.get("rel") == "stylesheet":
@@ -155,6 +166,11 @@ def test_the_audit_finds_what_the_policy_would_block() -> None:
         "<a href=javascript:...>",
     ]
     assert audit('<script type="module" src="/static/js/api.js"></script>') == []
+    assert audit('<script type="application/json" id="messages">{"a": "b"}</script>') == []
+    assert audit('<script type="text/javascript">alert(1)</script>') == [
+        "<script> without a source: inline",
+        "inline script body",
+    ]
 
 
 @pytest.fixture
