@@ -207,7 +207,8 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "text",
             "",
             "consent, consent_repeated (a consent request sent again after its answer was "
-            "lost: the same participant, a new token), page_view, focus, blur, trial_shown, "
+            "lost: the same participant, a new token), page_view (payload: page, language "
+            "shown, client_time), focus, blur, trial_shown, "
             "slider_move, score_check (payload: points and score), submission, completed, "
             "slot_released, slot_reclaimed",
         ),
