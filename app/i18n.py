@@ -48,18 +48,29 @@ def available_languages() -> tuple[str, ...]:
 def translations(language: str) -> NullTranslations:
     """The compiled catalog of ``language`` (English: the msgids themselves).
 
-    ValueError for a language without a catalog or a catalog Babel cannot read.
+    ValueError for a language without a catalog, or a catalog that cannot be used.
     """
     if language == SOURCE_LANGUAGE:
         return NullTranslations()
     if language not in available_languages():
         raise ValueError(f"no catalog for language {language!r} in {LOCALE_DIR}")
-    path = catalog_path(language)
+    return compile_catalog(catalog_path(language), language)
+
+
+def compile_catalog(path: Path, language: str) -> Translations:
+    """Read the ``.po`` file at ``path`` and compile it in memory.
+
+    ValueError, naming the file and the message, for a file Babel cannot read or a
+    translation whose placeholders differ from its msgid's (it would break the page that
+    shows it: ``%(velocity)s`` misspelt cannot be filled in).
+    """
     with path.open("rb") as source:
         try:
             catalog = read_po(source, locale=language, domain=DOMAIN, abort_invalid=True)
         except Exception as exc:  # Babel raises PoFileError or a ValueError of its own
             raise ValueError(f"{path}: not a readable message catalog: {exc}") from None
+    for message, errors in catalog.check():
+        raise ValueError(f"{path}: the translation of {message.id!r}: {errors[0]}")
     compiled = io.BytesIO()
     write_mo(compiled, catalog, use_fuzzy=False)
     compiled.seek(0)

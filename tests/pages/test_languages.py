@@ -7,6 +7,7 @@ key and line. The paper's study stays English for everyone.
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 
 import pytest
@@ -17,7 +18,7 @@ from study_client import BASE_URL, app_on
 
 from app.config import Settings
 from app.design import DesignError, default_design, parse_design
-from app.i18n import negotiate_language
+from app.i18n import compile_catalog, negotiate_language
 
 GERMAN_HEADING = "Bringen Sie einem Roboter eine Bewegung bei"
 ENGLISH_HEADING = "Teach a robot a movement"
@@ -124,3 +125,42 @@ def test_an_unknown_language_is_refused_with_its_key_and_line(study: str, messag
 def test_the_languages_of_a_study_file_are_read() -> None:
     design = parse_design('language = "de"\nlanguages = ["de", "en"]\n')
     assert (design.language, design.languages) == ("de", ("de", "en"))
+
+
+def a_catalog(folder: Path, msgid: str, msgstr: str) -> Path:
+    path = folder / "messages.po"
+    path.write_text(
+        'msgid ""\nmsgstr ""\n"Content-Type: text/plain; charset=utf-8\\n"\n\n'
+        f"#, python-format\nmsgid {json.dumps(msgid)}\nmsgstr {json.dumps(msgstr)}\n",
+        encoding="utf-8",
+    )
+    return path
+
+
+def test_a_catalog_compiles_in_memory(tmp_path: Path) -> None:
+    path = a_catalog(tmp_path, "%(velocity)s clockwise", "%(velocity)s im Uhrzeigersinn")
+    german = compile_catalog(path, "de")
+    assert german.gettext("%(velocity)s clockwise") == "%(velocity)s im Uhrzeigersinn"
+
+
+@pytest.mark.parametrize(
+    ("msgstr", "complaint"),
+    [
+        ("%(velocty)s im Uhrzeigersinn", "velocty"),
+        ("%(velocity)d im Uhrzeigersinn", "incompatible format"),
+    ],
+)
+def test_a_translation_that_breaks_its_placeholders_is_refused(
+    tmp_path: Path, msgstr: str, complaint: str
+) -> None:
+    path = a_catalog(tmp_path, "%(velocity)s clockwise", msgstr)
+    with pytest.raises(ValueError, match=complaint) as refused:
+        compile_catalog(path, "de")
+    assert "'%(velocity)s clockwise'" in str(refused.value)
+
+
+def test_a_catalog_babel_cannot_read_is_refused(tmp_path: Path) -> None:
+    path = tmp_path / "messages.po"
+    path.write_text('msgid "Angle"\n', encoding="utf-8")  # its msgstr is missing
+    with pytest.raises(ValueError, match="not a readable message catalog"):
+        compile_catalog(path, "de")
