@@ -19,7 +19,7 @@ from pathlib import Path
 from typing import Annotated
 
 from fastapi import APIRouter, Depends, Request
-from fastapi.responses import HTMLResponse, RedirectResponse, Response
+from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
 from app.db import SessionDep
@@ -28,7 +28,12 @@ from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
 from app.schemas import ParticipantState
 from app.services.errors import NotAuthenticated
 
-TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
+REPO_ROOT = Path(__file__).resolve().parents[2]
+TEMPLATES = Jinja2Templates(directory=REPO_ROOT / "templates")
+# The pages link static/favicon.svg; browsers and tools that ask for the classic address
+# anyway get the same icon there rather than a 404 in every console.
+FAVICON = REPO_ROOT / "static" / "favicon.ico"
+FAVICON_CACHE = {"Cache-Control": "public, max-age=86400"}
 
 # Query parameters that carry the recruiter's participant id, in order of preference
 # (Prolific's, then a generic one); every other parameter is kept as recruiter context.
@@ -191,3 +196,9 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
         completion_code=state.completion_code,
         phases_total=state.phases_total,
     )
+
+
+@router.get("/favicon.ico", name="favicon")
+def favicon() -> FileResponse:
+    """The site's icon, for clients that ask for /favicon.ico whatever the page links."""
+    return FileResponse(FAVICON, media_type="image/x-icon", headers=FAVICON_CACHE)

@@ -142,3 +142,15 @@ def test_the_trial_page_follows_the_study_file(
     assert "Via point 3" in page
     velocity_sliders = re.findall(r'data-coordinate="qd"\s+min="([^"]+)" max="([^"]+)"', page)
     assert velocity_sliders == [("-4.0", "4.0")] * 3
+
+
+def test_the_site_icon_is_served_where_pages_and_browsers_ask_for_it(client: TestClient) -> None:
+    linked = re.search(r'<link rel="icon" href="([^"]+)"', get(client, "/").text)
+    assert linked, "the page links no icon"
+    svg = client.get(linked.group(1))
+    assert svg.status_code == 200
+    assert svg.headers["content-type"].startswith("image/svg+xml")
+    classic = client.get("/favicon.ico")
+    assert classic.status_code == 200
+    assert classic.headers["content-type"] == "image/x-icon"
+    assert classic.content.startswith(b"\x00\x00\x01\x00")  # an ICO file's header
