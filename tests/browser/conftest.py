@@ -3,24 +3,21 @@
 ``live_server`` runs ``teachlab serve`` (migrations, then uvicorn) in a subprocess on a
 free loopback port, with a temporary SQLite database and a known admin token, once per
 test session. ``browser`` is Debian's chromium driven by Playwright; ``page`` is a fresh
-page in its own context (own cookies), so each test starts as a new visitor. Screenshots
-go to ``test-artifacts/`` at the repository root.
+page in its own context (own cookies), so each test starts as a new visitor. Every page
+opened through ``visitors`` is watched (page_watch.py): a console error or warning, an
+uncaught script error or a failed request of the site fails the test, unless the test
+names that request with ``@pytest.mark.expected_failure``. Screenshots go to
+``test-artifacts/`` at the repository root.
 """
 
 from __future__ import annotations
 
-import os
-import secrets
-import socket
-import subprocess
-import sys
-import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import httpx
 import pytest
-from live_site import LiveServer
+from live_site import LiveServer, serving
+from page_watch import PageWatch
 from playwright.sync_api import (
     Browser,
     BrowserContext,
@@ -41,67 +38,14 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--no-first-run",
 ]
-SERVER_START_SECONDS = 60.0
 LAPTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
-def _wait_until_serving(process: subprocess.Popen[bytes], base_url: str, log: Path) -> None:
-    deadline = time.monotonic() + SERVER_START_SECONDS
-    while time.monotonic() < deadline:
-        if process.poll() is not None:
-            pytest.fail(f"teachlab serve exited with {process.returncode}:\n{log.read_text()}")
-        try:
-            httpx.get(base_url + "/", timeout=1.0)
-            return
-        except httpx.TransportError:
-            time.sleep(0.1)
-    pytest.fail(
-        f"teachlab serve did not answer within {SERVER_START_SECONDS} s:\n{log.read_text()}"
-    )
-
-
 @pytest.fixture(scope="session")
 def live_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    folder = tmp_path_factory.mktemp("live-server")
-    database_path = folder / "study.db"
-    port = _free_port()
-    admin_token = secrets.token_urlsafe(32)
-    env = {
-        "TEACHLAB_DATABASE_URL": f"sqlite:///{database_path}",
-        "TEACHLAB_ADMIN_TOKEN": admin_token,
-        "TEACHLAB_HOST": "127.0.0.1",
-        "TEACHLAB_PORT": str(port),
-        "TEACHLAB_LOG_LEVEL": "warning",
-    }
-    # The server's settings come from env alone: drop any TEACHLAB_* of the developer's shell.
-    inherited = {key: value for key, value in os.environ.items() if not key.startswith("TEACHLAB_")}
-    log = folder / "server.log"
-    with log.open("wb") as output:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app", "serve"],
-            cwd=folder,
-            env={**inherited, **env},
-            stdout=output,
-            stderr=subprocess.STDOUT,
-        )
-    base_url = f"http://127.0.0.1:{port}"
-    try:
-        _wait_until_serving(process, base_url, log)
-        yield LiveServer(base_url, env, database_path, admin_token)
-    finally:
-        process.terminate()
-        try:
-            process.wait(timeout=10)
-        except subprocess.TimeoutExpired:
-            process.kill()
-            process.wait()
+    with serving(tmp_path_factory.mktemp("live-server")) as server:
+        yield server
 
 
 # Module scope: Playwright's sync API keeps an event loop running in the main thread while
@@ -122,25 +66,27 @@ def browser(playwright: Playwright) -> Iterator[Browser]:
 
 
 @pytest.fixture
-def visitors(browser: Browser) -> Iterator[Callable[..., Page]]:
+def visitors(browser: Browser, request: pytest.FixtureRequest) -> Iterator[Callable[..., Page]]:
     """Opens pages, each in a fresh context (own cookies: a new visitor), of a given size.
 
-    An uncaught script error on any of them fails the test.
+    A console error or warning, an uncaught script error or a failed request on any of
+    them fails the test, unless the test's ``expected_failure`` markers name it.
     """
     contexts: list[BrowserContext] = []
-    script_errors: list[str] = []
+    watch = PageWatch(request.node)
 
     def open_page(viewport: ViewportSize = LAPTOP) -> Page:
-        context = browser.new_context(viewport=viewport)
+        context = watch.watch(browser.new_context(viewport=viewport))
         contexts.append(context)
-        new_page = context.new_page()
-        new_page.on("pageerror", lambda error: script_errors.append(str(error)))
-        return new_page
+        return context.new_page()
 
     yield open_page
-    for context in contexts:
-        context.close()
-    assert not script_errors, f"uncaught script errors: {script_errors}"
+    # Judged before closing: closing cuts off what the pages still had under way (a poll).
+    try:
+        watch.check()
+    finally:
+        for context in contexts:
+            context.close()
 
 
 @pytest.fixture

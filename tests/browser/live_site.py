@@ -6,9 +6,22 @@ conftest.py pytest put on the path first.
 
 from __future__ import annotations
 
+import os
+import secrets
+import socket
 import sqlite3
+import subprocess
+import sys
+import time
+from collections.abc import Iterator
+from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+
+import httpx
+import pytest
+
+SERVER_START_SECONDS = 60.0
 
 
 @dataclass(frozen=True)
@@ -28,3 +41,64 @@ class LiveServer:
         with sqlite3.connect(f"file:{self.database_path}?mode=ro", uri=True) as connection:
             connection.row_factory = sqlite3.Row
             return connection.execute(sql, params).fetchall()
+
+
+def _free_port() -> int:
+    with socket.socket() as probe:
+        probe.bind(("127.0.0.1", 0))
+        return probe.getsockname()[1]
+
+
+def _wait_until_serving(process: subprocess.Popen[bytes], base_url: str, log: Path) -> None:
+    deadline = time.monotonic() + SERVER_START_SECONDS
+    while time.monotonic() < deadline:
+        if process.poll() is not None:
+            pytest.fail(f"teachlab serve exited with {process.returncode}:\n{log.read_text()}")
+        try:
+            httpx.get(base_url + "/", timeout=1.0)
+            return
+        except httpx.TransportError:
+            time.sleep(0.1)
+    pytest.fail(
+        f"teachlab serve did not answer within {SERVER_START_SECONDS} s:\n{log.read_text()}"
+    )
+
+
+@contextmanager
+def serving(folder: Path, **settings: str) -> Iterator[LiveServer]:
+    """``teachlab serve`` (migrations, then uvicorn) in a subprocess on a free loopback port,
+    with a new SQLite database in ``folder``, a known admin token and ``settings`` (more
+    ``TEACHLAB_*`` variables, e.g. the study file); stopped on exit."""
+    database_path = folder / "study.db"
+    port = _free_port()
+    admin_token = secrets.token_urlsafe(32)
+    env = {
+        "TEACHLAB_DATABASE_URL": f"sqlite:///{database_path}",
+        "TEACHLAB_ADMIN_TOKEN": admin_token,
+        "TEACHLAB_HOST": "127.0.0.1",
+        "TEACHLAB_PORT": str(port),
+        "TEACHLAB_LOG_LEVEL": "warning",
+        **settings,
+    }
+    # The server's settings come from env alone: drop any TEACHLAB_* of the developer's shell.
+    inherited = {key: value for key, value in os.environ.items() if not key.startswith("TEACHLAB_")}
+    log = folder / "server.log"
+    with log.open("wb") as output:
+        process = subprocess.Popen(
+            [sys.executable, "-m", "app", "serve"],
+            cwd=folder,
+            env={**inherited, **env},
+            stdout=output,
+            stderr=subprocess.STDOUT,
+        )
+    base_url = f"http://127.0.0.1:{port}"
+    try:
+        _wait_until_serving(process, base_url, log)
+        yield LiveServer(base_url, env, database_path, admin_token)
+    finally:
+        process.terminate()
+        try:
+            process.wait(timeout=10)
+        except subprocess.TimeoutExpired:
+            process.kill()
+            process.wait()

@@ -76,6 +76,7 @@ def _sign_in(page: Page, server: LiveServer, shots: Path) -> None:
     expect(page).to_have_url(server.url("/admin"))
 
 
+@pytest.mark.expected_failure("POST", "/admin/login", 401)  # a wrong token first
 def test_the_experimenter_watches_the_study_live_and_downloads_it(
     page: Page, live_server: LiveServer, artifacts_dir: Path
 ) -> None:

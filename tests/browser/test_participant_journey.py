@@ -299,6 +299,10 @@ def switch_away_and_back(page: Page) -> None:
     )
 
 
+# What the browser says of a request whose answer lose_first_answer cut off.
+LOST_ANSWER = "net::ERR_CONNECTION_RESET"
+
+
 def lose_first_answer(route: Route) -> None:
     """The request reaches the server, but its answer never reaches the page."""
     route.fetch()
@@ -359,6 +363,7 @@ def teach_phase(
 
 
 @pytest.mark.parametrize(("group", "viewport"), [("target", LAPTOP), ("control", PHONE)])
+@pytest.mark.expected_failure("POST", "/api/participants/me/demonstrations", LOST_ANSWER)
 def test_a_participant_takes_part_from_consent_to_completion(
     group: str,
     viewport: ViewportSize,
@@ -414,6 +419,7 @@ def test_a_participant_takes_part_from_consent_to_completion(
     assert blocked == [], "the pages need inline script or style"
 
 
+@pytest.mark.expected_failure("POST", "/api/participants", LOST_ANSWER)
 def test_a_consent_whose_answer_is_lost_starts_the_same_participant_on_retry(
     live_server: LiveServer, page: Page
 ) -> None:

@@ -4,7 +4,8 @@ Chromium reports everything the policy blocks as a ``securitypolicyviolation`` e
 script installed before each page records them. Each page of the participant and of the
 experimenter, and the API docs (Swagger UI), is opened and given time to run its scripts
 (drawing, polling); none may report a violation. A blocked inline script, injected on
-purpose, shows the recorder works.
+purpose, shows the recorder works. Every page is also watched for console errors and
+warnings and failed requests (tests/page_watch.py), Swagger UI's too.
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ from urllib.parse import urlsplit
 
 import httpx
 import pytest
+from page_watch import PageWatch
 from playwright.sync_api import Page, expect, sync_playwright
 from serving import ServerRun, serving_study
 
@@ -51,18 +53,23 @@ def _cookie(server: ServerRun, name: str, value: str) -> dict[str, str]:
 
 
 @pytest.fixture
-def page(server: ServerRun) -> Iterator[Page]:
-    """A page of the experimenter's signed-in browser (violations recorded)."""
+def page(server: ServerRun, request: pytest.FixtureRequest) -> Iterator[Page]:
+    """A page of the experimenter's signed-in browser (violations recorded, console and
+    requests watched)."""
     if not Path(CHROMIUM).exists():
         pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium)")
     session = AdminToken(ADMIN_TOKEN, "environment").issue_session()
+    watch = PageWatch(request.node)
     with sync_playwright() as driver:
         browser = driver.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        context = browser.new_context()
+        context = watch.watch(browser.new_context())
         context.add_cookies([_cookie(server, ADMIN_COOKIE, session)])
         context.add_init_script(RECORD_VIOLATIONS)
         yield context.new_page()
-        browser.close()
+        try:
+            watch.check()
+        finally:
+            browser.close()
 
 
 def _violations(page: Page) -> list[str]:
@@ -82,6 +89,7 @@ def test_every_page_runs_without_a_policy_violation(page: Page, server: ServerRu
         assert _violations(page) == [], path
 
 
+@pytest.mark.expected_console("error", "violates the following Content Security Policy")
 def test_the_recorder_sees_what_the_policy_blocks(page: Page, server: ServerRun) -> None:
     page.goto(server.base_url + "/")
     page.evaluate(

@@ -13,6 +13,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from page_watch import PageWatch
 from playwright.sync_api import Page, expect, sync_playwright
 from serving import ServerRun, serving_study
 
@@ -35,13 +36,18 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerRun]:
 
 
 @pytest.fixture
-def page() -> Iterator[Page]:
+def page(request: pytest.FixtureRequest) -> Iterator[Page]:
+    """A new visitor's page, watched for console problems and failed requests."""
     if not Path(CHROMIUM).exists():
         pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium)")
+    watch = PageWatch(request.node)
     with sync_playwright() as driver:
         browser = driver.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        yield browser.new_context().new_page()
-        browser.close()
+        yield watch.watch(browser.new_context()).new_page()
+        try:
+            watch.check()
+        finally:
+            browser.close()
 
 
 def _submit(page: Page, token: str) -> int:
@@ -52,6 +58,9 @@ def _submit(page: Page, token: str) -> int:
     return navigation.value.status
 
 
+# Wrong tokens up to the allowance, then the right one too late: both refused on purpose.
+@pytest.mark.expected_failure("POST", "/admin/login", 401)
+@pytest.mark.expected_failure("POST", "/admin/login", 429)
 def test_a_limited_sign_in_shows_the_form_and_how_long_to_wait(
     page: Page, server: ServerRun
 ) -> None:
