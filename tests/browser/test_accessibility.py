@@ -1,0 +1,330 @@
+"""Every page a participant or the experimenter sees passes axe-core's WCAG 2 A and AA rules.
+
+axe-core (bundled by axe-playwright-python) runs in Chromium on each page, in each state a
+person meets it, for every study file shipped in studies/: the consent page (and its
+message when the box is not ticked), each step of the instructions, a trial that is not
+guided (and its confirmation dialog), a guided trial with its score shown, the completion
+page; the experimenter's sign-in form (and its refusal), dashboard, a participant's page
+and the analysis page. Each is checked at laptop and at phone size, and no rule of the tags
+WCAG_TAGS may be violated. Screenshots of every check go to
+test-artifacts/accessibility/<study>/.
+
+The API documentation (/docs) is left out: it is Swagger UI, third-party markup and style
+sheets that teachlab serves but does not write.
+"""
+
+from __future__ import annotations
+
+import math
+import re
+from collections.abc import Callable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import httpx
+import pytest
+from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from live_site import LiveServer, serving
+from playwright.sync_api import Page, ViewportSize, expect
+
+from app.design import StudyDesign, default_design, load_design
+from app.routes.api import PARTICIPANT_COOKIE
+
+pytestmark = pytest.mark.browser
+
+STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
+STUDY_FILES = sorted(STUDIES_DIR.glob("*.toml"))
+WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
+AXE_OPTIONS = {"runOnly": {"type": "tag", "values": WCAG_TAGS}, "resultTypes": ["violations"]}
+VIEWPORTS: dict[str, ViewportSize] = {
+    "laptop": {"width": 1280, "height": 800},
+    "phone": {"width": 390, "height": 844},
+}
+# Completed participants of each group, so that every chart and table has data to show.
+COMPLETED_PER_GROUP = 1
+# The machine is shared: allow for slow answers rather than fail on a busy moment.
+LIVE_UPDATE_MS = 20_000
+
+
+@dataclass(frozen=True)
+class StudySite:
+    """A server running one study file's design."""
+
+    name: str
+    design: StudyDesign
+    server: LiveServer
+
+
+@pytest.fixture(scope="module", params=STUDY_FILES, ids=lambda path: path.stem)
+def site(
+    request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
+) -> Iterator[StudySite]:
+    """The study file's site: the session's server when the file is the built-in design
+    (studies/paper.toml), else a server of its own for this module."""
+    study_file: Path = request.param
+    design = load_design(study_file)
+    if design == default_design():
+        yield StudySite(study_file.stem, design, request.getfixturevalue("live_server"))
+        return
+    folder = tmp_path_factory.mktemp(f"study-{study_file.stem}")
+    with serving(folder, TEACHLAB_STUDY_FILE=str(study_file)) as server:
+        yield StudySite(study_file.stem, design, server)
+
+
+# --- participants made through the API --------------------------------------------------------
+
+
+@dataclass
+class ApiParticipant:
+    """A participant driven through the study's API, as the pilot's bots are."""
+
+    id: int
+    group: str
+    token: str
+    client: httpx.Client
+
+    def state(self) -> dict[str, Any]:
+        response = self.client.get("/api/participants/me")
+        assert response.status_code == 200, response.text
+        return response.json()
+
+    def submit(self, phase: int, design: StudyDesign) -> None:
+        body = {"phase": phase, "points": _points(design, phase)}
+        response = self.client.post("/api/participants/me/demonstrations", json=body)
+        assert response.status_code == 201, response.text
+
+    def check_score(self, design: StudyDesign) -> None:
+        points = _points(design, self.state()["phase"])
+        response = self.client.post("/api/participants/me/score", json={"points": points})
+        assert response.status_code == 200, response.text
+
+    def advance_until(self, design: StudyDesign, *, guided: bool) -> bool:
+        """Submit phases until the current trial is (or is not) guided; False if none is."""
+        state = self.state()
+        while not state["completed"]:
+            if state["guided"] == guided:
+                return True
+            self.submit(state["phase"], design)
+            state = self.state()
+        return False
+
+    def complete(self, design: StudyDesign) -> None:
+        state = self.state()
+        while not state["completed"]:
+            self.submit(state["phase"], design)
+            state = self.state()
+
+
+def _points(design: StudyDesign, phase: int) -> list[dict[str, float]]:
+    """Via points inside the box, different from each other, spread wider in later phases
+    (so that the analysis has changes to draw)."""
+    n = design.points_per_trial
+    spread = min(1.0, 0.3 + 0.12 * phase)
+    return [
+        {
+            "q": spread * (math.pi * (i + 1) / (n + 1) - math.pi / 2),
+            "qd": design.v_max * (0.5 - i / n) * 0.8,
+        }
+        for i in range(n)
+    ]
+
+
+def _enrol(server: LiveServer, external_id: str) -> ApiParticipant:
+    client = httpx.Client(base_url=server.base_url, timeout=30.0)
+    response = client.post("/api/participants", json={"external_id": external_id, "consent": True})
+    assert response.status_code == 201, response.text
+    token = response.json()["token"]
+    client.headers["Authorization"] = f"Bearer {token}"
+    client.cookies.clear()
+    (row,) = server.query('SELECT id, "group" FROM participant WHERE external_id = ?', external_id)
+    return ApiParticipant(row["id"], row["group"], token, client)
+
+
+@dataclass
+class Cast:
+    """The participants whose pages are checked, and the finished ones behind the charts."""
+
+    unguided: ApiParticipant
+    guided: ApiParticipant | None
+    finished: list[ApiParticipant] = field(default_factory=list)
+
+
+def _someone_at(site: StudySite, name: str, *, guided: bool) -> ApiParticipant | None:
+    """A new participant whose current trial is (or is not) guided; None if the design has
+    no such trial. Groups come in permuted blocks, so two blocks hold every group."""
+    if guided and not any(phase.guided_groups for phase in site.design.phases):
+        return None
+    for attempt in range(2 * site.design.block_size):
+        participant = _enrol(site.server, f"a11y-{site.name}-{name}-{attempt}")
+        if participant.advance_until(site.design, guided=guided):
+            return participant
+        participant.client.close()
+    pytest.fail(f"no participant reached a trial with guided={guided}")
+
+
+@pytest.fixture(scope="module")
+def cast(site: StudySite) -> Iterator[Cast]:
+    unguided = _someone_at(site, "unguided", guided=False)
+    assert unguided is not None
+    guided = _someone_at(site, "guided", guided=True)
+    if guided is not None:
+        guided.check_score(site.design)  # a score check for the experimenter's page to list
+    cast = Cast(unguided, guided)
+    started: list[ApiParticipant] = []  # the rest only started: their group had enough
+    done: dict[str, int] = dict.fromkeys(site.design.groups, 0)
+    while min(done.values()) < COMPLETED_PER_GROUP:
+        participant = _enrol(site.server, f"a11y-{site.name}-more-{len(started)}")
+        started.append(participant)
+        if done[participant.group] < COMPLETED_PER_GROUP:
+            participant.complete(site.design)
+            done[participant.group] += 1
+            cast.finished.append(participant)
+    yield cast
+    for participant in [unguided, *([guided] if guided else []), *started]:
+        participant.client.close()
+
+
+# --- checking a page --------------------------------------------------------------------------
+
+
+def _run_axe(page: Page) -> AxeResults:
+    """axe-core's verdict on the page as it is now; the script is added once per document
+    (the package's own runner adds its half megabyte again on every run)."""
+    if not page.evaluate("typeof window.axe === 'object'"):
+        page.evaluate(AXE_SCRIPT)
+    return AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+
+
+@dataclass
+class Checker:
+    """Runs axe on a page at every viewport, saving a screenshot of each; collects what fails."""
+
+    folder: Path
+    failures: list[str] = field(default_factory=list)
+
+    def check(self, page: Page, name: str) -> None:
+        start = page.viewport_size
+        for size, viewport in VIEWPORTS.items():
+            page.set_viewport_size(viewport)
+            results = _run_axe(page)
+            page.screenshot(path=self.folder / f"{name}-{size}.png", full_page=True)
+            if results.violations_count:
+                self.failures.append(f"{name} at {size} size: {results.generate_report()}")
+        if start is not None:
+            page.set_viewport_size(start)
+
+    def assert_clean(self) -> None:
+        assert not self.failures, "\n\n".join(self.failures)
+
+
+@pytest.fixture
+def checker(site: StudySite, artifacts_dir: Path) -> Checker:
+    folder = artifacts_dir / "accessibility" / site.name
+    folder.mkdir(parents=True, exist_ok=True)
+    return Checker(folder)
+
+
+def _as_participant(visitors: Callable[..., Page], site: StudySite, who: ApiParticipant) -> Page:
+    page = visitors()
+    page.context.add_cookies(
+        [{"name": PARTICIPANT_COOKIE, "value": who.token, "url": site.server.base_url}]
+    )
+    return page
+
+
+def _set_slider(page: Page, selector: str, value: float) -> None:
+    """Put a range input at ``value`` as a drag would (its input event included)."""
+    page.eval_on_selector(
+        selector,
+        "(slider, value) => { slider.value = String(value);"
+        " slider.dispatchEvent(new Event('input', { bubbles: true })); }",
+        value,
+    )
+
+
+# --- the participant's pages ------------------------------------------------------------------
+
+
+def test_the_participant_pages_pass_the_wcag_rules(
+    site: StudySite, cast: Cast, visitors: Callable[..., Page], checker: Checker
+) -> None:
+    server = site.server
+    page = visitors()
+    page.goto(server.url(f"/?PROLIFIC_PID=a11y-{site.name}-consent"))
+    page.get_by_role("button", name="Start the study").click()
+    expect(page.locator("#consent-error")).to_be_visible()  # the box is not ticked yet
+    checker.check(page, "01-consent")
+
+    page.get_by_label("I have read the information above").check()
+    page.get_by_role("button", name="Start the study").click()
+    page.wait_for_url(server.url("/instructions"))
+    step = page.locator("[data-step]:not([hidden])")
+    expect(step.get_by_role("button", name="Replay")).to_be_enabled()
+    checker.check(page, "02-instructions-robot")
+    step.get_by_role("button", name="Next").click()
+    _set_slider(page, "#q-1", 90)
+    _set_slider(page, "#qd-1", -2)
+    expect(page.locator("#task-velocity")).to_have_class("task is-done")  # Next is enabled
+    checker.check(page, "03-instructions-via-point")
+    step.get_by_role("button", name="Next").click()
+    checker.check(page, "04-instructions-task")
+
+    trial = _as_participant(visitors, site, cast.unguided)
+    trial.goto(server.url("/study"))
+    expect(trial.get_by_role("button", name="Replay the movement")).to_be_enabled()
+    checker.check(trial, "05-trial")
+    trial.get_by_role("button", name="Submit my via points").click()
+    expect(trial.locator("#confirm-dialog")).to_be_visible()
+    checker.check(trial, "06-trial-confirm")
+    trial.keyboard.press("Escape")
+
+    if cast.guided is not None:
+        guided = _as_participant(visitors, site, cast.guided)
+        guided.goto(server.url("/study"))
+        guided.get_by_role("button", name="Check score").click()
+        score = guided.locator("#score-value")
+        expect(score).to_have_text(re.compile(r"\d"), timeout=LIVE_UPDATE_MS)
+        checker.check(guided, "07-trial-guided-score")
+
+    if site.design.completion_url is None:  # else the recruiter's site thanks them
+        done = _as_participant(visitors, site, cast.finished[0])
+        done.goto(server.url("/done"))
+        expect(done.locator("#completion-code")).to_be_visible()
+        checker.check(done, "08-done")
+    checker.assert_clean()
+
+
+# --- the experimenter's pages -----------------------------------------------------------------
+
+
+@pytest.mark.expected_failure("POST", "/admin/login", 401)  # the refusal is checked too
+def test_the_experimenter_pages_pass_the_wcag_rules(
+    site: StudySite, cast: Cast, visitors: Callable[..., Page], checker: Checker
+) -> None:
+    server = site.server
+    page = visitors()
+    page.goto(server.url("/admin/login"))
+    page.fill("#token", "not-the-token")
+    page.click("button[type=submit]")
+    expect(page.get_by_role("alert")).to_be_visible()
+    checker.check(page, "21-sign-in")
+    page.fill("#token", server.admin_token)
+    page.click("button[type=submit]")
+    page.wait_for_url(server.url("/admin"))
+
+    expect(page.locator("#live-status")).to_contain_text("Live", timeout=LIVE_UPDATE_MS)
+    expect(page.locator("#chart-e_rmse .mark").first).to_be_visible(timeout=LIVE_UPDATE_MS)
+    checker.check(page, "22-dashboard")
+
+    shown = cast.guided or cast.unguided
+    page.goto(server.url(f"/admin/participants/{shown.id}"))
+    expect(page.get_by_role("heading", name=f"Participant #{shown.id}")).to_be_visible()
+    checker.check(page, "23-participant")
+
+    page.goto(server.url("/admin/analysis"))
+    expect(page.locator("#comparison-chart .mark").first).to_be_visible(timeout=LIVE_UPDATE_MS)
+    page.locator("img.figure").wait_for()
+    page.wait_for_function("document.querySelector('img.figure').complete")
+    checker.check(page, "24-analysis")
+    checker.assert_clean()
