@@ -12,6 +12,7 @@ from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
+from page_watch import PageWatch
 from playwright.sync_api import Page, Response, expect, sync_playwright
 from serving import ServerRun, serving_study
 
@@ -31,13 +32,18 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[ServerRun]:
 
 
 @pytest.fixture
-def page() -> Iterator[Page]:
+def page(request: pytest.FixtureRequest) -> Iterator[Page]:
+    """A new visitor's page, watched for console problems and failed requests."""
     if not Path(CHROMIUM).exists():
         pytest.fail(f"{CHROMIUM} is missing: install Debian's chromium (apt-get install chromium)")
+    watch = PageWatch(request.node)
     with sync_playwright() as driver:
         browser = driver.chromium.launch(executable_path=CHROMIUM, args=["--no-sandbox"])
-        yield browser.new_context().new_page()
-        browser.close()
+        yield watch.watch(browser.new_context()).new_page()
+        try:
+            watch.check()
+        finally:
+            browser.close()
 
 
 def test_moving_the_sliders_eagerly_sends_few_requests(page: Page, server: ServerRun) -> None:
