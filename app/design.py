@@ -13,13 +13,15 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated
+from typing import Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
+    BeforeValidator,
     ConfigDict,
     Field,
     ValidationError,
+    ValidationInfo,
     field_validator,
     model_validator,
 )
@@ -50,6 +52,143 @@ class PhaseDesign(BaseModel):
     guided_groups: tuple[GroupName, ...] = ()
 
 
+# Where a participant's visit ends: the study done, consent declined, or a return visit too late
+# (closed). Each may send the participant back to the recruiter with that outcome's code.
+Outcome = Literal["completed", "declined", "closed"]
+# Prolific's completion link; its completion codes belong to the study, one per outcome.
+PROLIFIC_COMPLETION_URL = "https://app.prolific.com/submissions/complete?cc={code}"
+# A recruiter's completion code goes into a URL as it is: letters, digits, '-' and '_' only.
+RECRUITER_CODE = re.compile(r"^[A-Za-z0-9_-]{4,64}$")
+HTTP_URL = re.compile(r"^https?://[^\s/?#]+\S*$")
+PARTICIPANT_CODE_FIELD = "{completion_code}"
+
+
+class RecruiterCode(BaseModel):
+    """A completion code of the recruiter's, put into ``[completion] url`` at ``{code}``."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    code: str
+
+
+def _outcome_link(value: Any) -> Any:
+    """An outcome's link as written: a URL, or ``{code = "..."}``; refused with a reason."""
+    if isinstance(value, str):
+        if not HTTP_URL.match(value):
+            raise ValueError(f"must be an http:// or https:// URL, got {value!r}")
+        return value
+    if isinstance(value, dict):
+        if set(value) != {"code"}:
+            raise ValueError(f'a code is written {{code = "..."}}, got keys {sorted(value)}')
+        code = value["code"]
+        if not isinstance(code, str) or not RECRUITER_CODE.match(code):
+            raise ValueError(
+                "code must be the recruiter's completion code: 4 to 64 letters, digits, "
+                f"'-' or '_' (e.g. I2PWSFRG), got {code!r}"
+            )
+        return RecruiterCode(code=code)
+    raise ValueError(f'must be a URL or {{code = "..."}}, got {value!r}')
+
+
+OutcomeLink = Annotated[str | RecruiterCode, BeforeValidator(_outcome_link)]
+
+
+class CompletionLinks(BaseModel):
+    """The ``[completion]`` table: where the participant goes at each outcome.
+
+    An outcome is a whole URL or a code; a code is put into ``url`` (Prolific's link by
+    default). ``{completion_code}`` in a link is replaced by the participant's own code
+    (for recruiters that verify codes themselves); a participant who declines consent has
+    none, so the declined link cannot ask for it.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    url: str = PROLIFIC_COMPLETION_URL
+    completed: OutcomeLink | None = None
+    declined: OutcomeLink | None = None
+    closed: OutcomeLink | None = None
+
+    @field_validator("url")
+    @classmethod
+    def _code_url(cls, value: str) -> str:
+        if not HTTP_URL.match(value) or "{code}" not in value:
+            raise ValueError(
+                f"must be an http:// or https:// URL with {{code}} where a code goes, got {value!r}"
+            )
+        return value
+
+    @model_validator(mode="after")
+    def _declined_has_no_participant_code(self) -> CompletionLinks:
+        if isinstance(self.declined, str) and PARTICIPANT_CODE_FIELD in self.declined:
+            raise _InvalidAt(
+                ("completion", "declined"),
+                f"a participant who declines consent has no {PARTICIPANT_CODE_FIELD}: "
+                "use the recruiter's code for that outcome",
+            )
+        return self
+
+    def template(self, outcome: Outcome) -> str | None:
+        """The outcome's link, ``{completion_code}`` still in it; None when it has none."""
+        link: str | RecruiterCode | None = getattr(self, outcome)
+        if isinstance(link, RecruiterCode):
+            return self.url.replace("{code}", link.code)
+        return link
+
+
+VIDEO_TYPES = {".mp4": "video/mp4", ".webm": "video/webm"}
+LANGUAGE_TAG = r"^[a-z]{2,3}(-[A-Za-z0-9]{2,8})*$"
+
+
+def _file_beside_study(value: Any, info: ValidationInfo) -> Any:
+    """A path relative to the study file's folder (the context's ``base_dir``), resolved."""
+    if not isinstance(value, str) or not value:
+        raise ValueError(f"must be a file name (a string), got {value!r}")
+    base_dir = (info.context or {}).get("base_dir") or Path.cwd()
+    path = (Path(base_dir) / value).resolve()
+    if not path.is_file():
+        raise ValueError(f"{value!r} is not a file (looked for {path})")
+    return path
+
+
+class InstructionVideo(BaseModel):
+    """The ``[instruction_video]`` table: a video shown before the walk-through.
+
+    Captions are required: WCAG 2.2 success criterion 1.2.2 (level A) asks for them on every
+    prerecorded video with sound, and teachlab cannot tell whether a file has sound; a
+    silent video ships a caption file that says so.
+    """
+
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    file: Annotated[Path, BeforeValidator(_file_beside_study)]
+    captions: Annotated[Path, BeforeValidator(_file_beside_study)]
+    captions_language: str = Field(default="en", pattern=LANGUAGE_TAG)
+    captions_label: str = Field(default="English", min_length=1, max_length=64)
+
+    @field_validator("file")
+    @classmethod
+    def _playable(cls, path: Path) -> Path:
+        if path.suffix.lower() not in VIDEO_TYPES:
+            raise ValueError(f"must be an MP4 or WebM file (.mp4, .webm), got {path.name!r}")
+        return path
+
+    @field_validator("captions")
+    @classmethod
+    def _webvtt(cls, path: Path) -> Path:
+        with path.open("rb") as captions:
+            start = captions.read(9).removeprefix(b"\xef\xbb\xbf")
+        if path.suffix.lower() != ".vtt" or not start.startswith(b"WEBVTT"):
+            raise ValueError(
+                f"must be a WebVTT file (.vtt, starting with WEBVTT), got {path.name!r}"
+            )
+        return path
+
+    @property
+    def media_type(self) -> str:
+        return VIDEO_TYPES[self.file.suffix.lower()]
+
+
 def _paper_phases() -> tuple[PhaseDesign, ...]:
     # SPEC section 4: S1, S2 alternate; only the target group is guided, in P3.
     skills = ("S1", "S2", "S1", "S2", "S1", "S2")
@@ -75,8 +214,9 @@ class StudyDesign(BaseModel):
     completion_url: str | None = Field(
         default=None,
         pattern=r"^https?://",
-        description="Where a finished participant is sent, e.g. Prolific's completion link; "
-        "'{completion_code}' in it is replaced by the participant's code.",
+        description="Where a finished participant is sent (the older, single-outcome form of "
+        "[completion] completed); '{completion_code}' in it is replaced by the participant's "
+        "code.",
     )
     require_external_id: bool = Field(
         default=False,
@@ -89,6 +229,8 @@ class StudyDesign(BaseModel):
         description="A regular expression the whole recruiter id must match, e.g. "
         "'^[0-9a-f]{24}$' for Prolific's ids; another id is refused.",
     )
+    completion: CompletionLinks = Field(default_factory=CompletionLinks)
+    instruction_video: InstructionVideo | None = None
 
     @field_validator("external_id_pattern")
     @classmethod
@@ -128,6 +270,11 @@ class StudyDesign(BaseModel):
 
     @model_validator(mode="after")
     def _check_consistency(self) -> StudyDesign:
+        if self.completion_url is not None and self.completion.completed is not None:
+            raise _InvalidAt(
+                ("completion", "completed"),
+                "set either completion_url or [completion] completed, not both",
+            )
         if self.languages and self.language not in self.languages:
             raise _InvalidAt(
                 ("languages",),
@@ -202,10 +349,21 @@ class StudyDesign(BaseModel):
             )
         return None
 
+    def outcome_template(self, outcome: Outcome) -> str | None:
+        """Where ``outcome`` sends the participant, ``{completion_code}`` still in it."""
+        if outcome == "completed" and self.completion_url is not None:
+            return self.completion_url
+        return self.completion.template(outcome)
+
+    def outcome_link(self, outcome: Outcome, completion_code: str | None = None) -> str | None:
+        """The recruiter's link for ``outcome``, with the participant's code filled in."""
+        template = self.outcome_template(outcome)
+        if template is None or completion_code is None:
+            return template
+        return template.replace(PARTICIPANT_CODE_FIELD, completion_code)
+
     def completion_link(self, completion_code: str) -> str | None:
-        if self.completion_url is None:
-            return None
-        return self.completion_url.replace("{completion_code}", completion_code)
+        return self.outcome_link("completed", completion_code)
 
 
 def _require_catalog(language: str) -> None:
@@ -243,9 +401,9 @@ _KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
 def _line_of(text: str, loc: tuple[int | str, ...]) -> int | None:
     """The 1-based line of the key at ``loc`` (a pydantic error location) in TOML ``text``.
 
-    tomllib keeps no positions, so this follows the two shapes a study file uses: top-level
-    ``key = value`` lines and ``[[phases]]`` tables; anything else falls back to the line
-    of the enclosing top-level key.
+    tomllib keeps no positions, so this follows the shapes a study file uses: top-level
+    ``key = value`` lines, ``[[phases]]`` tables and plain tables such as ``[completion]``;
+    anything else falls back to the line of the enclosing key or table.
     """
     if not loc:
         return None
@@ -278,6 +436,8 @@ def _line_of(text: str, loc: tuple[int | str, ...]) -> int | None:
             return in_table[str(loc[2])]
         headers = [line for name, line in tables if name == top]
         return headers[loc[1]]
+    if len(loc) >= 2 and str(loc[1]) in key_lines.get((top, 0), {}):
+        return key_lines[(top, 0)][str(loc[1])]
     if top_level_line is not None:
         return top_level_line
     return next((line for name, line in tables if name == top), None)
@@ -290,14 +450,20 @@ def _describe(loc: tuple[int | str, ...]) -> str:
     return text
 
 
-def parse_design(text: str, source: str = "<study file>") -> StudyDesign:
-    """Validate the TOML ``text`` of a study file; DesignError names the key and line."""
+def parse_design(
+    text: str, source: str = "<study file>", base_dir: Path | None = None
+) -> StudyDesign:
+    """Validate the TOML ``text`` of a study file; DesignError names the key and line.
+
+    Files the study names (the instruction video) are looked for in ``base_dir``, the study
+    file's folder (the working directory when None).
+    """
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise DesignError(f"{source}: not valid TOML: {exc}") from None
     try:
-        design = StudyDesign.model_validate(data)
+        design = StudyDesign.model_validate(data, context={"base_dir": base_dir})
     except ValidationError as exc:
         error = exc.errors()[0]
         cause = error.get("ctx", {}).get("error")
@@ -317,7 +483,7 @@ def load_design(path: Path | str) -> StudyDesign:
         text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise DesignError(f"cannot read study file {path}: {exc.strerror}") from None
-    return parse_design(text, source=str(path))
+    return parse_design(text, source=str(path), base_dir=path.parent)
 
 
 def design_from_settings(study_file: Path | None) -> StudyDesign:

@@ -20,7 +20,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from app.config import Settings, get_settings
 from app.db import create_db_engine
 from app.design import design_from_settings
-from app.routes import admin, api, docs, health, pages
+from app.routes import admin, api, docs, health, media, pages
 from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
 from app.services.admin_auth import install_log_redaction
@@ -202,6 +202,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     _document_common_answers(app)
     app.include_router(api.router)
     app.include_router(pages.router)
+    app.include_router(media.router)
     app.include_router(admin.router)
     app.include_router(health.router)
     docs.install_api_docs(app)

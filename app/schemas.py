@@ -11,7 +11,7 @@ from __future__ import annotations
 import json
 from typing import Annotated, Any, Literal
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator
+from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
 
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 PhaseNumber = Annotated[int, Field(strict=True, ge=1, le=1000)]
@@ -116,7 +116,11 @@ class DraftRequest(_Body):
     points: Points
 
 
-ClientEventKind = Literal["page_view", "focus", "blur", "trial_shown", "slider_move"]
+ClientEventKind = Literal[
+    "page_view", "focus", "blur", "trial_shown", "slider_move", "video_progress"
+]
+# What a video_progress event must say: how much of the video was played, and up to where.
+VIDEO_PROGRESS_SECONDS = ("watched_seconds", "position_seconds")
 
 
 class ClientEvent(_Body):
@@ -133,6 +137,19 @@ class ClientEvent(_Body):
         except ValueError:
             raise ValueError("detail must not contain NaN or infinite numbers") from None
         return value
+
+    @model_validator(mode="after")
+    def _video_progress_says_how_much(self) -> ClientEvent:
+        if self.kind != "video_progress":
+            return self
+        detail = self.detail or {}
+        for key in VIDEO_PROGRESS_SECONDS:
+            seconds = detail.get(key)
+            if isinstance(seconds, bool) or not isinstance(seconds, int | float) or seconds < 0:
+                raise ValueError(
+                    f"a video_progress event's detail needs {key}, seconds >= 0, got {seconds!r}"
+                )
+        return self
 
 
 class Trajectory(BaseModel):

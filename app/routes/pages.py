@@ -6,8 +6,9 @@ do the rest through that API. Whether a trial is guided is decided here, on the 
 trial that is not guided is rendered without the score panel and without its script, so
 neither its page nor its data mention the score.
 
-Every page needs the participant's cookie except the consent page; without one a page
-sends the visitor to the consent page, and with one the consent page sends them on to
+Every page needs the participant's cookie except the consent page and the page for declining
+consent (no participant is made without consent); without one a page sends the visitor to
+the consent page, and with one the consent page sends them on to
 where they are in the study (the instructions until they first move a slider of phase 1).
 
 Every page is in the study's language, or in the one the participant's browser asks for
@@ -189,7 +190,17 @@ def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> R
         recruiter=params,
         phases_total=design.phases_total,
         points_per_trial=design.points_per_trial,
+        can_decline=design.outcome_link("declined") is not None,
     )
+
+
+@router.get("/declined", name="declined_page")
+def declined_page(request: Request, design: DesignDep) -> Response:
+    """Not taking part: back to the recruiter with the declined outcome's code, if any."""
+    declined_link = design.outcome_link("declined")
+    if declined_link is not None:
+        return RedirectResponse(declined_link, status_code=303, headers=NO_STORE)
+    return _render(request, "declined.html")
 
 
 @router.get("/instructions", name="instructions_page")
@@ -212,6 +223,7 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
         phase=state.phase,
         phases_total=design.phases_total,
         points_per_trial=design.points_per_trial,
+        video=design.instruction_video,
     )
 
 

@@ -1,7 +1,8 @@
-// The walk-through: the robot moving, then a via point set by the participant (the step is
-// done when the sliders show what it asks), then the task of each phase.
+// The walk-through: the study's video if it has one, the robot moving, then a via point set
+// by the participant (the step is done when the sliders show what it asks), then the task of
+// each phase.
 
-import { logPageActivity } from "./api.js";
+import { logEvent, logPageActivity } from "./api.js";
 import { t } from "./messages.js";
 import { playMovement } from "./pendulum.js";
 import { ViaPointControls, drawViaPoints } from "./viapoints.js";
@@ -21,12 +22,15 @@ function showStep(index) {
   steps.forEach((step, i) => {
     step.hidden = i !== index;
   });
+  // A video left playing in a hidden step would go on talking.
+  if (video && !steps[index].contains(video)) video.pause();
   // Keyboard and screen-reader users continue at the new step's title.
   const title = steps[index].querySelector("h1");
   title.tabIndex = -1;
   title.focus();
   // A canvas in a hidden step has no size, so a step draws itself when it is shown.
   if (steps[index].contains(practiceCanvas)) drawPractice();
+  if (steps[index].contains(introCanvas)) startIntro();
 }
 
 steps.forEach((step, index) => {
@@ -34,14 +38,57 @@ steps.forEach((step, index) => {
   step.querySelector("[data-back]")?.addEventListener("click", () => showStep(index - 1));
 });
 
-// --- step 1: the robot moving ---------------------------------------------------------------
+// --- the video (when the study has one) ----------------------------------------------------
 
-playMovement(document.getElementById("intro-canvas"), root.querySelector("[data-replay]"), {
-  skill: root.dataset.skill,
-  vMax,
-}).catch(() => {}); // already shown to the participant by playMovement
+const video = document.getElementById("instruction-video");
 
-// --- step 2: a via point --------------------------------------------------------------------
+// Seconds of the video played (each part counted once, however often it was replayed).
+function secondsWatched() {
+  let seconds = 0;
+  for (let i = 0; i < video.played.length; i += 1) seconds += video.played.end(i) - video.played.start(i);
+  return seconds;
+}
+
+// How much was played is logged whenever playing stops, and when the page is hidden while
+// it plays (a participant may close the tab there).
+function logVideoProgress(reason) {
+  if (video.played.length === 0) return;
+  logEvent("video_progress", null, {
+    reason,
+    watched_seconds: Number(secondsWatched().toFixed(2)),
+    position_seconds: Number(video.currentTime.toFixed(2)),
+    duration_seconds: Number.isFinite(video.duration) ? Number(video.duration.toFixed(2)) : null,
+  });
+}
+
+if (video) {
+  video.addEventListener("pause", () => {
+    if (!video.ended) logVideoProgress("pause");
+  });
+  video.addEventListener("ended", () => logVideoProgress("ended"));
+  document.addEventListener("visibilitychange", () => {
+    if (document.visibilityState === "hidden" && !video.paused) logVideoProgress("hidden");
+  });
+}
+
+// --- the robot moving -----------------------------------------------------------------------
+
+const introCanvas = document.getElementById("intro-canvas");
+let introStarted = false;
+
+// Started when its step is first shown: behind the video it would play unseen.
+function startIntro() {
+  if (introStarted) return;
+  introStarted = true;
+  playMovement(introCanvas, root.querySelector("[data-replay]"), {
+    skill: root.dataset.skill,
+    vMax,
+  }).catch(() => {}); // already shown to the participant by playMovement
+}
+
+if (!introCanvas.closest("[data-step]").hidden) startIntro();
+
+// --- a via point ----------------------------------------------------------------------------
 
 const practiceCanvas = document.getElementById("practice-canvas");
 const controls = new ViaPointControls(document.getElementById("practice-points"));
