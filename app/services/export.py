@@ -675,7 +675,15 @@ def _design_section(design: StudyDesign) -> list[str]:
         f"qd in [-{design.v_max:g}, {design.v_max:g}] rad/s (V = {design.v_max:g}).",
         f"- Noise of the teacher's actions: eps ~ Normal(0, sigma = {design.sigma:g}).",
         f"- Inactivity timeout: {design.inactivity_timeout_minutes:g} minutes.",
-        f"- Completion link: {design.completion_url or 'none'}.",
+        f"- Completion link: {design.outcome_template('completed') or 'none'}.",
+        *(
+            f"- Link when {outcome}: {link}."
+            for outcome, link in (
+                ("consent is declined", design.outcome_template("declined")),
+                ("a return visit is too late", design.outcome_template("closed")),
+            )
+            if link is not None
+        ),
         "- Learner: ridge regression theta~ = (Phi Phi^T + lambda I)^-1 Phi u on the features "
         "phi(x) = (sin q, qd); rollouts of 3 s from (pi/2, 0) at 10 kHz (RK4).",
         "",
