@@ -200,7 +200,7 @@ def declined_page(request: Request, design: DesignDep) -> Response:
     declined_link = design.outcome_link("declined")
     if declined_link is not None:
         return RedirectResponse(declined_link, status_code=303, headers=NO_STORE)
-    return _render(request, "declined.html")
+    return _render(request, design, "declined.html", [])
 
 
 @router.get("/instructions", name="instructions_page")

@@ -219,3 +219,17 @@ def test_how_much_of_the_video_was_played_is_logged(
     with db() as session:
         events = session.scalars(select(Event).where(Event.kind == "video_progress")).all()
     assert [event.payload for event in events] == [{**detail, "duration_seconds": 2.0}]
+
+
+def test_the_video_step_and_the_decline_link_speak_the_studys_language(
+    settings: Settings, engine: Engine, db: sessionmaker[Session], tmp_path: Path
+) -> None:
+    (tmp_path / "media").mkdir()
+    shutil.copy(MEDIA / "instructions.webm", tmp_path / "media" / "intro.webm")
+    shutil.copy(MEDIA / "instructions.vtt", tmp_path / "media" / "intro.vtt")
+    study = 'language = "de"\n' + OUTCOMES_STUDY + VIDEO_STUDY
+    for client in _client_for(study, settings, engine, tmp_path):
+        assert "Ich möchte nicht teilnehmen" in client.get("/").text
+        page = client.get("/instructions", headers=enrol(client, db).headers).text
+    assert "Sehen Sie sich die Einführung an" in page
+    assert "Watch the introduction" not in page
