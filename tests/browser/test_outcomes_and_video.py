@@ -8,19 +8,14 @@ test sees the browser's navigation to it, which is where the participant was sen
 from __future__ import annotations
 
 import json
-import os
-import secrets
 import shutil
-import socket
-import subprocess
-import sys
 import time
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
-import httpx
 import pytest
-from live_site import LiveServer
+from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from live_site import LiveServer, serving
 from playwright.sync_api import Page, Request, expect
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -39,7 +34,10 @@ captions = "intro.vtt"
 """
 PHASES = 6
 POINTS = [{"q": 1.2, "qd": -0.5}, {"q": -0.3, "qd": 2.5}]
-START_SECONDS = 60.0
+AXE_OPTIONS = {
+    "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
+    "resultTypes": ["violations"],
+}
 RECORD_POLICY_VIOLATIONS = """
 window.__violations = [];
 document.addEventListener("securitypolicyviolation", (event) => {
@@ -48,51 +46,14 @@ document.addEventListener("securitypolicyviolation", (event) => {
 """
 
 
-def _free_port() -> int:
-    with socket.socket() as probe:
-        probe.bind(("127.0.0.1", 0))
-        return probe.getsockname()[1]
-
-
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     folder = tmp_path_factory.mktemp("outcomes-server")
     shutil.copy(MEDIA / "instructions.webm", folder / "intro.webm")
     shutil.copy(MEDIA / "instructions.vtt", folder / "intro.vtt")
     (folder / "study.toml").write_text(STUDY, encoding="utf-8")
-    port = _free_port()
-    env = {
-        "TEACHLAB_DATABASE_URL": f"sqlite:///{folder / 'study.db'}",
-        "TEACHLAB_ADMIN_TOKEN": secrets.token_urlsafe(32),
-        "TEACHLAB_STUDY_FILE": str(folder / "study.toml"),
-        "TEACHLAB_PORT": str(port),
-        "TEACHLAB_LOG_LEVEL": "warning",
-    }
-    inherited = {key: value for key, value in os.environ.items() if not key.startswith("TEACHLAB_")}
-    log = folder / "server.log"
-    with log.open("wb") as output:
-        process = subprocess.Popen(
-            [sys.executable, "-m", "app", "serve"],
-            cwd=folder,
-            env={**inherited, **env},
-            stdout=output,
-            stderr=subprocess.STDOUT,
-        )
-    base_url = f"http://127.0.0.1:{port}"
-    try:
-        deadline = time.monotonic() + START_SECONDS
-        while True:
-            assert process.poll() is None, f"the server exited:\n{log.read_text()}"
-            assert time.monotonic() < deadline, f"the server did not start:\n{log.read_text()}"
-            try:
-                httpx.get(base_url + "/healthz", timeout=1.0)
-                break
-            except httpx.TransportError:
-                time.sleep(0.1)
-        yield LiveServer(base_url, env, folder / "study.db", env["TEACHLAB_ADMIN_TOKEN"])
-    finally:
-        process.terminate()
-        process.wait(timeout=10)
+    with serving(folder, TEACHLAB_STUDY_FILE=str(folder / "study.toml")) as running:
+        yield running
 
 
 def _visitor(visitors: Callable[..., Page]) -> Page:
@@ -157,6 +118,9 @@ def test_the_instruction_video_plays_with_captions_and_is_logged(
     expect(step.get_by_role("heading", name="Watch the introduction")).to_be_visible()
     video = page.locator("#instruction-video")
     expect(video).to_be_visible()
+    page.evaluate(AXE_SCRIPT)
+    axe = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+    assert axe.violations_count == 0, axe.generate_report()
     # The captions are loaded and shown: both cues of the test file.
     page.wait_for_function(
         "() => { const t = document.querySelector('#instruction-video').textTracks[0];"
