@@ -264,6 +264,48 @@ def _run_backup(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_restore(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "restore",
+        help="check a backup and bring it up as the live SQLite database",
+        description="Check a backup (SQLite's integrity check, its schema version, and "
+        "teachlab verify: every submission recomputes and the event chain is whole), then "
+        "rename it over the live database in one atomic step. The replaced database is kept "
+        "beside it as NAME.before-restore-TIME. Stop the server first: a database another "
+        "process has open is refused.",
+    )
+    p.add_argument(
+        "--from", dest="source", type=Path, required=True, metavar="FILE", help="the backup"
+    )
+    p.add_argument(
+        "--force",
+        action="store_true",
+        help="replace the database even though another process seems to have it open",
+    )
+    _add_database_option(p)
+    p.set_defaults(run=_run_restore)
+
+
+def _run_restore(args: argparse.Namespace) -> int:
+    from app.services.restore import RestoreRefused, restore_sqlite
+
+    try:
+        result = restore_sqlite(args.source, _database_url(args), force=args.force)
+    except RestoreRefused as exc:
+        raise CommandError(f"{exc}; the live database is unchanged") from None
+    except OSError as exc:
+        raise CommandError(f"cannot restore {args.source}: {exc}") from None
+    report = result.report
+    print(
+        f"restored {result.backup} as {result.database}: {report.submissions} submissions "
+        f"recomputed, {report.events} events checked (chain head {report.chain_head}), "
+        f"schema {result.backup_revision}"
+    )
+    if result.replaced_kept_as is not None:
+        print(f"the database it replaced is kept as {result.replaced_kept_as}")
+    return 0
+
+
 def _add_verify(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "verify",
@@ -637,6 +679,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], None]] = [
     _add_migrate,
     _add_serve,
     _add_backup,
+    _add_restore,
     _add_verify,
     _add_export,
     _add_analyse,

@@ -7,6 +7,7 @@ paper's own study design.
 
 from functools import lru_cache
 from pathlib import Path
+from typing import Literal
 
 from pydantic import Field, SecretStr
 from pydantic_settings import BaseSettings, SettingsConfigDict
@@ -61,6 +62,18 @@ class Settings(BaseSettings):
         default=4096,
         ge=256,
         description="Largest detail of a client event, as compact JSON (UTF-8 bytes).",
+    )
+    sqlite_busy_timeout_seconds: float = Field(
+        default=30.0,
+        gt=0,
+        le=3600,
+        description="How long a SQLite write waits for a lock another process holds before "
+        "the request is answered 503.",
+    )
+    sqlite_synchronous: Literal["FULL", "NORMAL"] = Field(
+        default="FULL",
+        description="FULL: a commit is on the disk before it is acknowledged. NORMAL may lose "
+        "the last acknowledged submissions on a power cut; it is there to measure the cost.",
     )
     log_level: str = "info"
 

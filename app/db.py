@@ -1,7 +1,10 @@
 """The database engine, the declarative base and the per-request session.
 
 SQLite is the default: a single file in WAL mode (readers never wait for the writer) with
-foreign keys enforced and a busy timeout. Every SQLite transaction begins with
+foreign keys enforced, a busy timeout and ``synchronous=FULL``: every COMMIT waits until
+the write-ahead log is on the disk, so a submission the participant was told is saved
+survives a power cut or an operating-system crash (under NORMAL the last commits before
+one may roll back). Every SQLite transaction begins with
 ``BEGIN IMMEDIATE`` (except on :func:`reading` engines): it takes the write lock at once,
 so two processes that read and then write (an assignment, a submission, an event appended
 to the hash chain) queue on the busy timeout instead of failing with "database is locked"
@@ -27,6 +30,12 @@ from sqlalchemy.types import TypeDecorator
 
 SQLITE_BUSY_TIMEOUT_SECONDS = 30.0
 SQLITE_POOL_SIZE = 40
+SQLITE_SYNCHRONOUS_MODES = ("FULL", "NORMAL")
+# A PostgreSQL server that does not answer (a dropped packet, a host gone) fails a request
+# after this long instead of leaving it hanging; a refused connection fails at once.
+POSTGRES_CONNECT_TIMEOUT_SECONDS = 5
+# How long a request waits for a free pooled connection before it is answered 503.
+POSTGRES_POOL_TIMEOUT_SECONDS = 10.0
 
 NAMING_CONVENTION = {
     "ix": "ix_%(column_0_label)s",
@@ -73,7 +82,7 @@ class Base(DeclarativeBase):
     type_annotation_map = {datetime: UTCDateTime()}  # noqa: RUF012 (SQLAlchemy reads it)
 
 
-def _configure_sqlite(engine: Engine) -> None:
+def _configure_sqlite(engine: Engine, busy_timeout_seconds: float, synchronous: str) -> None:
     @event.listens_for(engine, "connect")
     def _on_connect(dbapi_connection: sqlite3.Connection, _record: Any) -> None:
         # Hand transaction control to SQLAlchemy (pysqlite would BEGIN lazily and deferred).
@@ -81,8 +90,9 @@ def _configure_sqlite(engine: Engine) -> None:
         cursor = dbapi_connection.cursor()
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute("PRAGMA foreign_keys=ON")
-        cursor.execute(f"PRAGMA busy_timeout={int(SQLITE_BUSY_TIMEOUT_SECONDS * 1000)}")
-        cursor.execute("PRAGMA synchronous=NORMAL")
+        cursor.execute(f"PRAGMA busy_timeout={int(busy_timeout_seconds * 1000)}")
+        # A per-connection setting: every pooled connection gets it here, at its opening.
+        cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.close()
 
     # One writing transaction at a time within this process. Threads that want the write
@@ -97,7 +107,7 @@ def _configure_sqlite(engine: Engine) -> None:
     def _on_begin(connection: Any) -> None:
         mode = connection.get_execution_options().get(_SQLITE_BEGIN_OPTION, "IMMEDIATE")
         if mode == "IMMEDIATE" and not connection.info.get(_HOLDS_WRITER):
-            if not writer.acquire(timeout=SQLITE_BUSY_TIMEOUT_SECONDS):
+            if not writer.acquire(timeout=busy_timeout_seconds):
                 raise sqlite3.OperationalError("database is locked")
             connection.info[_HOLDS_WRITER] = True
         connection.exec_driver_sql(f"BEGIN {mode}")
@@ -134,8 +144,22 @@ def begin_reading(session: Session) -> None:
     session.connection(execution_options=_READING)
 
 
-def create_db_engine(url: str) -> Engine:
-    """An engine for ``url``; SQLite files get WAL, foreign keys, busy timeout, BEGIN IMMEDIATE."""
+def create_db_engine(
+    url: str,
+    *,
+    busy_timeout_seconds: float = SQLITE_BUSY_TIMEOUT_SECONDS,
+    synchronous: str = "FULL",
+) -> Engine:
+    """An engine for ``url``.
+
+    SQLite files get WAL, foreign keys, ``busy_timeout_seconds``, ``synchronous`` (FULL
+    unless a benchmark asks for NORMAL) and BEGIN IMMEDIATE; PostgreSQL gets a connect
+    and a pool timeout, so that a database that went away fails requests quickly.
+    """
+    if synchronous not in SQLITE_SYNCHRONOUS_MODES:
+        raise ValueError(
+            f"synchronous must be one of {SQLITE_SYNCHRONOUS_MODES}, not {synchronous!r}"
+        )
     if url.startswith("sqlite"):
         in_memory = make_url(url).database in (None, "", ":memory:")
         # A file gets a connection per request thread (the server's threadpool has 40),
@@ -143,12 +167,22 @@ def create_db_engine(url: str) -> Engine:
         pool = {} if in_memory else {"pool_size": SQLITE_POOL_SIZE, "max_overflow": 0}
         engine = create_engine(
             url,
-            connect_args={"check_same_thread": False, "timeout": SQLITE_BUSY_TIMEOUT_SECONDS},
+            connect_args={"check_same_thread": False, "timeout": busy_timeout_seconds},
             **pool,
         )
-        _configure_sqlite(engine)
+        _configure_sqlite(engine, busy_timeout_seconds, synchronous)
         return engine
-    return create_engine(url, pool_pre_ping=True)
+    connect_args = (
+        {"connect_timeout": POSTGRES_CONNECT_TIMEOUT_SECONDS}
+        if url.startswith("postgresql")
+        else {}
+    )
+    return create_engine(
+        url,
+        pool_pre_ping=True,
+        pool_timeout=POSTGRES_POOL_TIMEOUT_SECONDS,
+        connect_args=connect_args,
+    )
 
 
 def lock_for_update(session: Session, key: int) -> None:

@@ -1,7 +1,8 @@
 """The web application: routers, static files, the body size limit and error handlers.
 
 Bad input never answers 500: validation errors are 422 with a message that names the
-field, an oversized body is 413, and every HTTP error has a JSON ``detail``.
+field, an oversized body is 413, and every HTTP error has a JSON ``detail``. A database
+that cannot serve (gone, locked, full) is 503 with ``Retry-After``, never a 500.
 """
 
 from __future__ import annotations
@@ -25,6 +26,12 @@ from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
 from app.services.admin_auth import install_log_redaction
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated, NotFound, ServiceError
+from app.services.health import (
+    DATABASE_FAULTS,
+    RETRY_AFTER_SECONDS,
+    DatabaseFaults,
+    database_fault,
+)
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
@@ -97,6 +104,57 @@ def _replay(messages: list[Message], then: Receive) -> Receive:
     return receive
 
 
+# Requests that always read the database (every one checks a token): their success shows
+# that it works again. A static file or the consent page would show nothing.
+_DATABASE_PATHS = ("/api/participants", "/api/admin")
+_WRITING_METHODS = frozenset({"POST", "PUT", "PATCH", "DELETE"})
+
+
+class DatabaseRecovery:
+    """Tell :class:`DatabaseFaults` that the database works, from the requests that show it.
+
+    While a fault is recorded, a study request that succeeds ends it: a read ends a
+    database that did not answer, a write (2xx to a POST or PUT) any fault.
+    """
+
+    def __init__(self, app: ASGIApp, faults: DatabaseFaults) -> None:
+        self.app = app
+        self.faults = faults
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if (
+            scope["type"] != "http"
+            or self.faults.current is None
+            or not scope["path"].startswith(_DATABASE_PATHS)
+        ):
+            await self.app(scope, receive, send)
+            return
+        answered: list[int] = []
+
+        async def send_noting_status(message: Message) -> None:
+            if message["type"] == "http.response.start":
+                answered.append(message["status"])
+            await send(message)
+
+        await self.app(scope, receive, send_noting_status)
+        if answered and answered[0] < 500:
+            wrote = scope["method"] in _WRITING_METHODS and 200 <= answered[0] < 300
+            self.faults.worked(wrote=wrote)
+
+
+async def _database_fault(request: Request, exc: Exception) -> JSONResponse:
+    """503 with ``Retry-After`` for a database that cannot serve; the fault is logged once."""
+    fault = database_fault(exc)
+    if fault is None:
+        raise exc  # a bug (a constraint, a bad query): the server error it is
+    request.app.state.database_faults.failed(fault)
+    return JSONResponse(
+        status_code=503,
+        content={"detail": fault.detail},
+        headers={"Retry-After": str(RETRY_AFTER_SECONDS)},
+    )
+
+
 def _field_name(loc: Sequence[Any]) -> str:
     """``("body", "points", 0, "qd")`` -> ``points[0].qd`` (the request part is dropped)."""
     parts = list(loc)
@@ -139,6 +197,11 @@ _BODY_ANSWERS = (
     ("400", "The body is not JSON text (it cannot even be decoded)."),
     ("413", "The body is larger than TEACHLAB_MAX_BODY_BYTES."),
 )
+_UNAVAILABLE_ANSWER = (
+    "503",
+    "The database cannot serve now (gone, locked or full); nothing was saved. Try again "
+    "after Retry-After seconds.",
+)
 _CROSS_SITE_ANSWER = (
     "403",
     "A state change with the study's cookie from another site's page (Origin or "
@@ -168,6 +231,7 @@ def _document_common_answers(app: FastAPI) -> None:
                     answers = list(_BODY_ANSWERS) if "requestBody" in operation else []
                     if method in _STATE_CHANGING:
                         answers.append(_CROSS_SITE_ANSWER)
+                    answers.append(_UNAVAILABLE_ANSWER)
                     for status, description in answers:
                         operation["responses"].setdefault(status, _error_answer(description))
         return app.openapi_schema  # type: ignore[return-value]
@@ -194,9 +258,17 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     )
     app.state.settings = settings
     app.state.design = design_from_settings(settings.study_file)
-    app.state.engine = create_db_engine(settings.database_url)
+    app.state.engine = create_db_engine(
+        settings.database_url,
+        busy_timeout_seconds=settings.sqlite_busy_timeout_seconds,
+        synchronous=settings.sqlite_synchronous,
+    )
     app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
     app.add_exception_handler(ServiceError, _service_error)  # type: ignore[arg-type]
+    app.state.database_faults = DatabaseFaults()
+    for fault_type in DATABASE_FAULTS:
+        app.add_exception_handler(fault_type, _database_fault)
+    app.add_middleware(DatabaseRecovery, faults=app.state.database_faults)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     install_security(app, settings)
     _document_common_answers(app)

@@ -31,6 +31,12 @@ COMMON = {
     # TRANSLATORS: the status banner: %(action)s is what was being done ("Submitting"),
     # %(reason)s an error message ("The server could not be reached. ...").
     "status.failed": N_("%(action)s failed: %(reason)s"),
+    # TRANSLATORS: shown (and read once by screen readers) while the page resends by itself
+    # what the server could not store because its database is briefly unavailable.
+    "status.unavailable": N_(
+        "The study is briefly unavailable. Everything you entered is kept on this page, "
+        "and it is sent by itself as soon as the study is back."
+    ),
     "action.load_movement": N_("Loading the movement"),
     "unit.degrees": N_("%(angle)s°"),
     "unit.velocity": N_("%(velocity)s rad/s"),

@@ -14,6 +14,7 @@ nothing about time.
     .venv/bin/python bench/load.py                       # SQLite, 1 worker
     .venv/bin/python bench/load.py --postgres URL --workers 2
     .venv/bin/python bench/load.py --think 0             # every request at once
+    .venv/bin/python bench/load.py --synchronous NORMAL  # the cost of durable commits
 
 ``--think`` is the mean pause [s] before each action of a participant (exponential). The
 default, 3 s, takes a participant through the whole study in about two minutes, several
@@ -191,9 +192,16 @@ def main(argv: list[str] | None = None) -> int:
         help="a PostgreSQL server to create the database on (e.g. TEACHLAB_TEST_POSTGRES_URL)",
     )
     parser.add_argument("--workers", type=int, default=1, help="teachlab serve --workers")
+    parser.add_argument(
+        "--synchronous",
+        choices=("FULL", "NORMAL"),
+        default="FULL",
+        help="SQLite's synchronous setting (TEACHLAB_SQLITE_SYNCHRONOUS); FULL is the "
+        "server's, NORMAL is there to measure what durable commits cost",
+    )
     args = parser.parse_args(argv)
 
-    backend = "PostgreSQL" if args.postgres else "SQLite"
+    backend = "PostgreSQL" if args.postgres else f"SQLite synchronous={args.synchronous}"
     print(
         f"{args.participants} participants at once, think {args.think} s, {backend}, "
         f"{args.workers} worker(s), {os.cpu_count()} cores"
@@ -212,6 +220,7 @@ def main(argv: list[str] | None = None) -> int:
                 # Every participant consents from 127.0.0.1 in the same second: the enrolment
                 # limit makes room for them; the other limits stay at their defaults.
                 "TEACHLAB_ENROLMENTS_PER_MINUTE": str(2 * args.participants),
+                "TEACHLAB_SQLITE_SYNCHRONOUS": args.synchronous,
             },
         )
         with server:

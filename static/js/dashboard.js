@@ -19,11 +19,26 @@ function timeOf(iso) {
   return iso ? iso.replace("T", " ").replace(/\.\d+/, "").replace("+00:00", "").replace("Z", "") : "–";
 }
 
+const databaseBanner = document.getElementById("database-banner");
+const databaseBannerDetail = document.getElementById("database-banner-detail");
+
+// A 503 from the dashboard's own poll: the server is up but its database is not.
+class DatabaseFailing extends Error {}
+
+function showDatabaseBanner(detail) {
+  databaseBannerDetail.textContent = detail;
+  databaseBanner.hidden = false;
+}
+
 async function getJSON(url) {
   const response = await fetch(url, { credentials: "same-origin", headers: { Accept: "application/json" } });
   if (response.status === 401) {
     window.location.assign(`/admin/login?next=${encodeURIComponent("/admin")}`);
     throw new Error("signed out");
+  }
+  if (response.status === 503) {
+    const body = await response.json().catch(() => null);
+    throw new DatabaseFailing(body && typeof body.detail === "string" ? body.detail : "");
   }
   if (!response.ok) throw new Error(`${url}: HTTP ${response.status}`);
   return response.json();
@@ -141,11 +156,15 @@ async function refresh() {
       showResults(await getJSON(root.dataset.resultsUrl));
       submissionsShown = submitted;
     }
+    databaseBanner.hidden = true;
     live.classList.remove("stale");
     live.textContent = `Live · updated ${new Date().toISOString().slice(11, 19)} UTC`;
   } catch (error) {
+    if (error instanceof DatabaseFailing) showDatabaseBanner(error.message);
     live.classList.add("stale");
-    live.textContent = `Not updating (${error.message}); retrying`;
+    live.textContent = error instanceof DatabaseFailing
+      ? "Not updating: the database is failing; retrying"
+      : `Not updating (${error.message}); retrying`;
   }
   window.setTimeout(refresh, refreshMs);
 }

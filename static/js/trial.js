@@ -68,6 +68,10 @@ playMovement(document.getElementById("target-canvas"), document.getElementById("
 // --- keeping the sliders on the server ------------------------------------------------------
 
 let draftTimer = null;
+// One save at a time: moves made while one is under way (or waiting for the server to come
+// back) are saved by one more request when it ends, not by a queue of retrying copies.
+let draftSaving = false;
+let draftMovedSince = false;
 
 function draftBody() {
   return { phase, points: controls.points() };
@@ -75,13 +79,22 @@ function draftBody() {
 
 function saveDraft() {
   draftTimer = null;
+  if (draftSaving) {
+    draftMovedSince = true;
+    return;
+  }
+  draftSaving = true;
+  draftMovedSince = false;
   // The retry reads the sliders again, so it saves what they show when it runs.
-  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_sliders")).catch(
-    (error) => {
+  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_sliders"))
+    .catch((error) => {
       if (error instanceof ApiError && error.status === 409) goToCurrentPhase();
       else showStatus(error.message);
-    },
-  );
+    })
+    .finally(() => {
+      draftSaving = false;
+      if (draftMovedSince) saveDraft();
+    });
 }
 
 // Leaving the page within the delay still saves the last move.
