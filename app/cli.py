@@ -188,6 +188,7 @@ def _run_serve(args: argparse.Namespace) -> int:
     from app.main import create_app
 
     settings = get_settings()
+    _log_to_stderr(settings.log_level)
     try:
         app = create_app(settings)
     except DesignError as exc:
@@ -207,6 +208,19 @@ def _run_serve(args: argparse.Namespace) -> int:
         # Each worker process builds its own app (and engine) from the same environment.
         uvicorn.run("app.main:create_app", factory=True, workers=args.workers, **options)
     return 0
+
+
+def _log_to_stderr(level: str) -> None:
+    """teachlab's own log lines (a database fault and its end) beside uvicorn's."""
+    import logging
+
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
+    app_logger = logging.getLogger("app")
+    app_logger.addHandler(handler)
+    numeric = logging.getLevelName(level.upper())  # uvicorn's "trace" is not Python's
+    app_logger.setLevel(numeric if isinstance(numeric, int) else logging.DEBUG)
+    app_logger.propagate = False
 
 
 def _announce_admin_token(settings: Settings, host: str, port: int) -> None:

@@ -7,8 +7,9 @@ timed under the name of its endpoint (:class:`RequestLog`) and checked against t
 statuses the API promises; anything else is recorded as an error.
 
 A participant can be told to ride out a server that goes away (``retry_seconds``): a
-request that fails in transport (refused, reset, cut off mid-response) is sent again,
-unchanged, until the server is back, as a browser's retry would. Whether its first copy
+request that fails in transport (refused, reset, cut off mid-response) or that the
+server answers 503 (its database is failing) is sent again, unchanged, until the server
+is back, as a browser's retry would (after the 503's ``Retry-After``). Whether its first copy
 reached the database is unknown to the client, which is what the server's idempotent
 submission is for; :class:`ParticipantRecord` keeps what the client was told, to check
 the database against.
@@ -55,6 +56,8 @@ class RequestLog:
     seconds: dict[str, list[float]] = field(default_factory=lambda: defaultdict(list))
     errors: list[str] = field(default_factory=list)
     retries: int = 0
+    #: 503 answers that were retried (the database was failing).
+    unavailable: int = 0
 
     @property
     def requests(self) -> int:
@@ -245,6 +248,10 @@ class ScriptedParticipant:
                 await asyncio.sleep(RETRY_PAUSE_SECONDS)
                 continue
             self.log.seconds[endpoint].append(time.perf_counter() - started)
+            if response.status_code == 503 and time.monotonic() < deadline:
+                self.log.unavailable += 1
+                await asyncio.sleep(float(response.headers.get("Retry-After", RETRY_PAUSE_SECONDS)))
+                continue
             if response.status_code not in expected:
                 message = f"{method} {path}: {response.status_code} {response.text[:200]}"
                 self.log.errors.append(message)
