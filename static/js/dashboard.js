@@ -146,8 +146,19 @@ function showResults(results) {
 // Results change only when a submission arrives, so they are fetched again only then.
 let submissionsShown = null;
 
+// /healthz is 503 while the database fails, reads included or not (a locked or full
+// database still answers the dashboard's reads): the banner follows it.
+async function checkDatabase() {
+  const response = await fetch(root.dataset.healthUrl, { headers: { Accept: "application/json" } });
+  if (response.status === 503) {
+    const body = await response.json().catch(() => null);
+    throw new DatabaseFailing(body && typeof body.detail === "string" ? body.detail : "");
+  }
+}
+
 async function refresh() {
   try {
+    await checkDatabase();
     const progress = await getJSON(root.dataset.progressUrl);
     showProgress(progress);
     const submitted = progress.phases.reduce(
