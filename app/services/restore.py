@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import shutil
 import sqlite3
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -88,11 +89,14 @@ def looks_open_elsewhere(database: Path) -> bool:
     """
     if not database.exists():
         return False
-    connection = sqlite3.connect(f"file:{database}?mode=rw", uri=True)
     try:
-        connection.execute("SELECT count(*) FROM sqlite_master").fetchone()
-    finally:
-        connection.close()
+        connection = sqlite3.connect(f"file:{database}?mode=rw", uri=True)
+        try:
+            connection.execute("SELECT count(*) FROM sqlite_master").fetchone()
+        finally:
+            connection.close()
+    except sqlite3.DatabaseError:
+        return False  # not a database SQLite can open: nobody is serving from it
     return Path(f"{database}-wal").exists()
 
 
@@ -195,7 +199,10 @@ def restore_sqlite(backup: Path, database_url: str, *, force: bool = False) -> R
         if target.exists():
             stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%SZ")
             kept = target.with_name(f"{target.name}.before-restore-{stamp}")
-            os.link(target, kept)  # the old database stays whole under another name
+            try:
+                os.link(target, kept)  # the old database stays whole under another name
+            except OSError:  # a file system without hard links
+                shutil.copy2(target, kept)
         # A write-ahead log left by the old database would be replayed into the new one.
         for suffix in _SIDE_FILES:
             Path(f"{target}{suffix}").unlink(missing_ok=True)

@@ -167,6 +167,7 @@ def test_a_file_locked_by_another_process_answers_503_then_recovers(
         )
     health = server.get("/healthz")
     assert health.status_code == 503 and "locked" in health.json()["detail"]
+    assert int(health.headers["Retry-After"]) > 0
     # Reads go on while the lock is held: the participant's state and sliders are there.
     state = server.get("/api/participants/me", headers=headers)
     assert state.status_code == 200 and state.json()["draft"] == ORDINARY
