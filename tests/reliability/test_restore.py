@@ -13,13 +13,16 @@ from pathlib import Path
 import httpx
 import numpy as np
 import pytest
+from fastapi.testclient import TestClient
 from sqlalchemy import Engine, text
 from study_client import Enrolled
 
 from app.bots.live_server import LiveServer
 from app.bots.scripted import RequestLog, ScriptedParticipant
 from app.cli import main
+from app.config import Settings
 from app.db import MIGRATIONS_DIR
+from app.main import create_app
 from app.services.integrity import backup_sqlite
 
 PARTICIPANTS = 3
@@ -59,11 +62,10 @@ async def _run_with_a_backup(server: LiveServer, backup: Path) -> set[tuple[str,
     return acknowledged
 
 
-def _exported(server: LiveServer, admin_token: str) -> set[tuple[str, int]]:
+def _exported(client: TestClient, admin_token: str) -> set[tuple[str, int]]:
     headers = {"Authorization": f"Bearer {admin_token}"}
-    with httpx.Client(base_url=server.base_url, headers=headers, timeout=60.0) as client:
-        people = client.get("/api/admin/export/participants.json")
-        submissions = client.get("/api/admin/export/submissions.json")
+    people = client.get("/api/admin/export/participants.json", headers=headers)
+    submissions = client.get("/api/admin/export/submissions.json", headers=headers)
     assert people.status_code == submissions.status_code == 200
     external = {row["participant_id"]: row["external_id"] for row in people.json()}
     return {(external[row["participant_id"]], row["phase"]) for row in submissions.json()}
@@ -74,25 +76,28 @@ def test_the_restore_drill_brings_back_every_acknowledged_submission(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     admin_token = secrets.token_urlsafe(32)
-    env = {"TEACHLAB_ADMIN_TOKEN": admin_token}
     (tmp_path / "live").mkdir()
     (tmp_path / "fresh").mkdir()
     backup = tmp_path / "backup.db"
-    with LiveServer(
-        f"sqlite:///{tmp_path / 'live' / 'study.db'}", tmp_path / "live", env=env
-    ) as live:
+    live_url = f"sqlite:///{tmp_path / 'live' / 'study.db'}"
+    with LiveServer(live_url, tmp_path / "live", env={"TEACHLAB_ADMIN_TOKEN": admin_token}) as live:
         acknowledged = asyncio.run(_run_with_a_backup(live, backup))
     assert 0 < len(acknowledged) < PARTICIPANTS * PHASES  # the backup came mid-run
 
     fresh_url = f"sqlite:///{tmp_path / 'fresh' / 'study.db'}"
     assert main(["restore", "--from", str(backup), "--db", fresh_url]) == 0
     assert "restored" in capsys.readouterr().out
-    with LiveServer(fresh_url, tmp_path / "fresh", env=env) as restored:
-        exported = _exported(restored, admin_token)
-        # A server has it open: replacing it under the server would lose what it writes.
-        assert main(["restore", "--from", str(backup), "--db", fresh_url]) == 1
-        error = capsys.readouterr().err
-        assert "open in another process" in error and "unchanged" in error
+    # The fresh server, in this process (its start is what teachlab serve does, less uvicorn).
+    restored = create_app(Settings(database_url=fresh_url, admin_token=admin_token))
+    try:
+        with TestClient(restored) as client:
+            exported = _exported(client, admin_token)
+            # A server has it open: replacing it under the server would lose what it writes.
+            assert main(["restore", "--from", str(backup), "--db", fresh_url]) == 1
+            error = capsys.readouterr().err
+            assert "open in another process" in error and "unchanged" in error
+    finally:
+        restored.state.engine.dispose()
     assert acknowledged <= exported
     assert main(["verify", "--db", fresh_url]) == 0
     assert "intact" in capsys.readouterr().out
