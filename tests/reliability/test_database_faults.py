@@ -51,6 +51,8 @@ def server(sqlite_url: str) -> Iterator[TestClient]:
         database_url=sqlite_url,
         admin_token="test-admin-token-0123456789abcdef",
         sqlite_busy_timeout_seconds=BUSY_TIMEOUT_SECONDS,
+        # The full disk is filled with events, more than a participant may send a minute.
+        events_per_minute=100_000,
     )
     application = create_app(settings)
     with TestClient(application, base_url=BASE_URL) as client:
