@@ -4,7 +4,7 @@ A server of its own with a short busy timeout; the test locks its SQLite file fr
 process (another process than the server's), so every write answers 503. The page must
 say calmly that it is retrying, keep the sliders as they are, and submit by itself once
 the lock is gone; the dashboard shows a banner meanwhile. The 503s are the point of this
-test: its pages' failed requests are expected.
+test: its pages' failed requests are expected, each named by a marker.
 """
 
 from __future__ import annotations
@@ -64,6 +64,12 @@ def _sliders(page: Page) -> list[str]:
     return [page.input_value(f"#{name}") for name in ("q-1", "qd-1", "q-2", "qd-2")]
 
 
+# The database's 503s are what this test is about: the writes of the page while the file
+# is locked, and the dashboard's health poll.
+@pytest.mark.expected_failure("PUT", "/api/participants/me/draft", 503)
+@pytest.mark.expected_failure("POST", "/api/participants/me/events", 503)
+@pytest.mark.expected_failure("POST", "/api/participants/me/demonstrations", 503)
+@pytest.mark.expected_failure("GET", "/healthz", 503)
 def test_the_page_retries_keeps_the_sliders_and_submits_when_the_database_is_back(
     failing_server: LiveServer, visitors: Callable[..., Page]
 ) -> None:
