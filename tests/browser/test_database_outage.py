@@ -86,6 +86,8 @@ def test_the_page_retries_keeps_the_sliders_and_submits_when_the_database_is_bac
     dashboard.wait_for_url(f"{server.base_url}/admin")
     banner = dashboard.locator("#database-banner")
     expect(banner).to_be_hidden()
+    # Its first poll (progress and results) is done before the database is locked.
+    expect(dashboard.locator("#live-status")).to_contain_text("updated")
 
     database = server.env["TEACHLAB_DATABASE_URL"].removeprefix("sqlite:///")
     lock = sqlite3.connect(database, isolation_level=None)
