@@ -69,13 +69,28 @@ def _write_outputs(out: Path, write: Callable[[], Iterable[Path]]) -> int:
 def _add_study(sub: argparse._SubParsersAction) -> None:
     p = sub.add_parser(
         "study",
-        help="reproduce the paper's simulation study (tables, CSV, figure)",
+        help="reproduce the paper's simulation study (tables, CSV, figure), or a robot's",
         description="Reproduce the figure 'Error in behaviour reproduced by the learner and "
-        "learnt model': E_RMSE and E_l2 against the angle w between the feature vectors.",
+        "learnt model': E_RMSE and E_l2 against the angle w between the feature vectors. "
+        "With --robot arm: the index against E_RMSE over random demonstration sets "
+        "(SPEC section 6).",
     )
-    p.add_argument("--trials", type=_positive_int, default=500, help="trials per (skill, sigma, w)")
+    p.add_argument(
+        "--robot", default="pendulum", help="the learner robot: pendulum (the paper's) or arm"
+    )
+    p.add_argument(
+        "--trials", type=_positive_int, default=None, help="pendulum: trials per (skill, sigma, w)"
+    )
+    p.add_argument(
+        "--sets",
+        type=_positive_int,
+        default=None,
+        help="other robots: random demonstration sets (default 10000)",
+    )
     p.add_argument("--seed", type=int, default=0, help="seed of the noise draws")
-    p.add_argument("--skills", nargs="+", default=["S1", "S2"], metavar="SKILL")
+    p.add_argument(
+        "--skills", nargs="+", default=None, metavar="SKILL", help="default S1 S2 or A1 A2"
+    )
     p.add_argument(
         "--sigmas", nargs="+", type=_non_negative_float, default=[0.05, 0.1, 0.15], metavar="SIGMA"
     )
@@ -84,36 +99,87 @@ def _add_study(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(run=_run_study)
 
 
+@contextmanager
+def _progress_bar(total: int, enabled: bool) -> Iterator[Callable[[int], None] | None]:
+    if not enabled:
+        yield None
+        return
+    from tqdm import tqdm
+
+    bar = tqdm(total=total, unit="rollout", desc="study", file=sys.stderr)
+    try:
+        yield bar.update
+    finally:
+        bar.close()
+
+
 def _run_study(args: argparse.Namespace) -> int:
+    from app.teaching.robots import get_robot
     from app.teaching.skills import get_skill
+
+    try:
+        robot = get_robot(args.robot)
+    except KeyError as exc:
+        raise CommandError(str(exc.args[0])) from None
+    if robot.name != "pendulum":
+        return _run_index_study(args)
+    if args.sets is not None:
+        raise CommandError("--sets applies to --robot arm (and other robots), not the pendulum")
     from app.teaching.study import StudyConfig, run_study, write_study_outputs
 
     try:
-        skills = [get_skill(name) for name in args.skills]
+        skills = [get_skill(name) for name in args.skills or ["S1", "S2"]]
     except KeyError as exc:
         raise CommandError(str(exc.args[0])) from None
     try:
         config = StudyConfig(
-            skills=tuple(skills), sigmas=tuple(args.sigmas), trials=args.trials, seed=args.seed
+            skills=tuple(skills),
+            sigmas=tuple(args.sigmas),
+            trials=500 if args.trials is None else args.trials,
+            seed=args.seed,
+        )
+        for skill in skills:
+            if skill.robot != "pendulum":
+                raise ValueError(f"skill {skill.name} is of the {skill.robot}, not the pendulum")
+    except ValueError as exc:
+        raise CommandError(str(exc)) from None
+    with _progress_bar(config.n_rollouts, not args.no_progress) as progress:
+        result = run_study(config, progress=progress)
+    return _write_outputs(args.out, lambda: write_study_outputs(result, args.out))
+
+
+def _run_index_study(args: argparse.Namespace) -> int:
+    from app.teaching.index_study import (
+        IndexStudyConfig,
+        run_index_study,
+        write_index_study_outputs,
+    )
+    from app.teaching.skills import SKILLS, get_skill
+
+    if args.trials is not None:
+        raise CommandError("--trials applies to the pendulum; use --sets for the arm")
+    names = args.skills or [name for name, skill in SKILLS.items() if skill.robot == args.robot]
+    try:
+        skills = [get_skill(name) for name in names]
+    except KeyError as exc:
+        raise CommandError(str(exc.args[0])) from None
+    try:
+        for skill in skills:
+            if skill.robot != args.robot:
+                raise ValueError(
+                    f"skill {skill.name} is of the {skill.robot}, not the {args.robot}"
+                )
+        config = IndexStudyConfig(
+            skills=tuple(skills),
+            sigmas=tuple(args.sigmas),
+            n_sets=10_000 if args.sets is None else args.sets,
+            seed=args.seed,
         )
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    progress = None
-    bar = None
-    if not args.no_progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=config.n_rollouts, unit="rollout", desc="study", file=sys.stderr)
-
-        def progress(done: int) -> None:
-            bar.update(done)
-
-    try:
-        result = run_study(config, progress=progress)
-    finally:
-        if bar is not None:
-            bar.close()
-    return _write_outputs(args.out, lambda: write_study_outputs(result, args.out))
+    with _progress_bar(config.n_rollouts, not args.no_progress) as progress:
+        result = run_index_study(config, progress=progress)
+    return _write_outputs(args.out, lambda: write_index_study_outputs(result, args.out))
 
 
 # --- migrate and serve ---------------------------------------------------------------------

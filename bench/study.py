@@ -7,9 +7,14 @@ Prints, each pair measured in the same run:
 3. the whole default study (54,000 learnt rollouts): wall seconds and peak memory
    (goal < 45 s and < 1 GB on the 2-core machine);
 4. the sanity numbers of the closing note: mean E_l2 and median E_RMSE at w = pi/36 and
-   pi/2 for S1 with sigma = 0.1, and whether each curve falls as w rises.
+   pi/2 for S1 with sigma = 0.1, and whether each curve falls as w rises;
+5. the two-link arm (issue 10): one 10 s rollout of the compiled kernel against a
+   plain-numpy RK4 of the same equations (goal >= 20x), the server CPU of one arm
+   submission (goal <= 5 ms), and the arm's study of 10,000 random sets x 2 skills x
+   3 sigmas in wall seconds and peak memory (goal < 60 s and < 1 GB on 2 cores) with
+   Spearman's rho of the index against E_RMSE per skill and sigma.
 
-Run: .venv/bin/python bench/study.py [--trials 500]
+Run: .venv/bin/python bench/study.py [--trials 500] [--arm-sets 10000] [--only pendulum|arm]
 """
 
 from __future__ import annotations
@@ -25,7 +30,20 @@ from typing import TypeVar
 import numpy as np
 from scipy.stats import spearmanr
 
-from app.teaching import DIVERGENCE_BOUND, S1, batch_rmse, simulate_rollout, target_rollout
+from app.teaching import (
+    A1,
+    A2,
+    DIVERGENCE_BOUND,
+    S1,
+    batch_rmse,
+    evaluate_demonstration,
+    get_robot,
+    machine_teacher_optimum,
+    simulate_rollout,
+    target_rollout,
+)
+from app.teaching.index_study import IndexStudyConfig, run_index_study
+from app.teaching.robots import inverse_kinematics
 from app.teaching.study import StudyConfig, StudyResult, run_study
 
 DT = 1e-4
@@ -142,10 +160,112 @@ def report_sanity(result: StudyResult) -> None:
             )
 
 
+def numpy_arm_final_state(
+    theta: np.ndarray, joints: np.ndarray, dt: float, steps: int
+) -> np.ndarray:
+    """The arm's closed loop M(q) qdd = J^T Theta (p, pd, 1) as a plain-numpy RK4 loop (one
+    state vector, numpy's sin/cos and 2 x 2 solve), held when it leaves the bound."""
+
+    def f(x: np.ndarray) -> np.ndarray:
+        a, b = x[0], x[0] + x[1]
+        sa, ca, sb, cb = np.sin(a), np.cos(a), np.sin(b), np.cos(b)
+        p = np.array([ca + cb, sa + sb])
+        J = np.array([[-sa - sb, -sb], [ca + cb, cb]])
+        force = theta @ np.concatenate((p, J @ x[2:], [1.0]))
+        c2 = np.cos(x[1])
+        M = np.array([[3.0 + 2.0 * c2, 1.0 + c2], [1.0 + c2, 1.0]])
+        return np.concatenate((x[2:], np.linalg.solve(M, J.T @ force)))
+
+    x = np.array(joints, dtype=float)
+    for _ in range(steps):
+        k1 = f(x)
+        k2 = f(x + dt / 2 * k1)
+        k3 = f(x + dt / 2 * k2)
+        k4 = f(x + dt * k3)
+        nxt = x + dt / 6 * (k1 + 2 * k2 + 2 * k3 + k4)
+        if np.any(np.abs(nxt) > DIVERGENCE_BOUND):
+            break
+        x = nxt
+    return x
+
+
+def bench_arm_rollout() -> None:
+    arm = get_robot("arm")
+    theta = A2.theta_star_matrix
+    arm.simulate(theta)  # compile or load the cached kernel
+    core_s, rollout = best_of(5, lambda: arm.simulate(theta))
+    start = inverse_kinematics(A2.x0)
+    numpy_s, final = best_of(1, lambda: numpy_arm_final_state(theta, start, arm.dt, 10_000))
+    assert rollout.robot_states is not None
+    agreement = np.max(np.abs(rollout.robot_states[-1] - final))
+    print(
+        f"arm, one 10 s rollout: core {core_s * 1e3:.2f} ms, plain numpy {numpy_s:.2f} s, "
+        f"ratio {numpy_s / core_s:.0f}x (goal >= 20x); final joint state abs. diff {agreement:.1e}"
+    )
+
+
+def bench_arm_submission() -> None:
+    """CPU of one arm submission as the server computes it (target rollout and optimum
+    cached, as they are after the first request of a study)."""
+    arm = get_robot("arm")
+    domain = arm.domain()
+    machine_teacher_optimum("arm", domain, 5)
+    rng = np.random.default_rng(1)
+    sets = [arm.sample_domain(rng, 5, domain) for _ in range(50)]
+    noise = [rng.normal(0.0, 0.1, size=(5, 2)) for _ in range(50)]
+    evaluate_demonstration(A1, sets[0], noise[0])
+    start = time.process_time()
+    for points, eps in zip(sets, noise, strict=True):
+        evaluate_demonstration(A1, points, eps)
+    per_call = (time.process_time() - start) / len(sets)
+    print(
+        f"arm, one submission (evaluate_demonstration): {per_call * 1e3:.2f} ms CPU (goal <= 5 ms)"
+    )
+
+
+def bench_arm_study(n_sets: int) -> None:
+    config = IndexStudyConfig(skills=(A1, A2), n_sets=n_sets)
+    # The optimum's search is once per study; time it apart from the rollouts.
+    start = time.perf_counter()
+    machine_teacher_optimum("arm", config.study_domain, config.n_points)
+    search_s = time.perf_counter() - start
+    # Compile (or load) the batch kernel before the clock starts.
+    run_index_study(IndexStudyConfig(skills=(A1,), sigmas=(0.1,), n_sets=2, optimum_draws=1))
+    load_before = os.getloadavg()[0]
+    start, cpu_start = time.perf_counter(), time.process_time()
+    result = run_index_study(config)
+    wall, cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+    cores = os.cpu_count() or 1
+    print(
+        f"arm study ({n_sets:,} sets x 2 skills x 3 sigmas, {config.n_rollouts:,} learnt "
+        f"rollouts): {wall:.1f} s wall (goal < 60 s), peak memory of the process "
+        f"{peak_mb:.0f} MB (goal < 1 GB); optimum search {search_s:.1f} s (once per study)"
+    )
+    print(
+        f"  CPU {cpu:.1f} s over {cores} cores (= {cpu / cores:.1f} s wall if idle); "
+        f"load average {load_before:.1f} before, {os.getloadavg()[0]:.1f} after"
+    )
+    for cell in result.cells:
+        print(
+            f"  {cell.skill}, sigma = {cell.sigma}: Spearman rho (index, E_RMSE) = "
+            f"{cell.spearman_rho:.3f}, median E_RMSE {np.median(cell.e_rmse):.4f}, machine "
+            f"teacher's {np.median(cell.optimum_e_rmse):.4f}, diverged {int(cell.diverged.sum())}"
+        )
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--trials", type=int, default=500)
+    parser.add_argument("--arm-sets", type=int, default=10_000)
+    parser.add_argument("--only", choices=["pendulum", "arm"], default=None)
     args = parser.parse_args()
+    if args.only != "pendulum":
+        bench_arm_rollout()
+        bench_arm_submission()
+        bench_arm_study(args.arm_sets)
+    if args.only == "arm":
+        return
     bench_single_rollout()
     bench_batch()
     config = StudyConfig(trials=args.trials)

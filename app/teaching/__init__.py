@@ -1,4 +1,5 @@
-"""The science core: the pendulum learner robot and its machine teacher.
+"""The science core: the learner robots (the pendulum, the two-link arm) and their machine
+teacher.
 
 Pure numpy/scipy (and numba for the rollouts); nothing here knows about HTTP or the
 database, so a researcher can use it from a notebook::
@@ -9,7 +10,7 @@ database, so a researcher can use it from a notebook::
 
 from app.teaching.demonstration import DemonstrationResult, evaluate_demonstration, teacher_actions
 from app.teaching.features import FeatureMap, PendulumFeatures
-from app.teaching.learner import RidgeLearner
+from app.teaching.learner import NotFittedError, RidgeLearner
 from app.teaching.metrics import l2_error, rmse_error
 from app.teaching.pendulum import (
     DIVERGENCE_BOUND,
@@ -21,24 +22,36 @@ from app.teaching.pendulum import (
     target_rollout,
 )
 from app.teaching.quality import (
+    MachineTeacherOptimum,
     OptimalDemonstrations,
     abs_det_phibar,
     expected_teaching_risk,
+    machine_teacher_optimum,
     optimal_demonstrations,
+    phibar_volume,
+    teaching_index,
     teaching_score,
 )
-from app.teaching.skills import S1, S2, SKILLS, Skill, get_skill, register_skill
+from app.teaching.robots import ROBOTS, Domain, Robot, get_robot
+from app.teaching.skills import A1, A2, S1, S2, SKILLS, Skill, get_skill, register_skill
 
 __all__ = [
+    "A1",
+    "A2",
     "DIVERGENCE_BOUND",
+    "ROBOTS",
     "S1",
     "S2",
     "SKILLS",
     "DemonstrationResult",
+    "Domain",
     "FeatureMap",
+    "MachineTeacherOptimum",
+    "NotFittedError",
     "OptimalDemonstrations",
     "PendulumFeatures",
     "RidgeLearner",
+    "Robot",
     "Rollout",
     "Skill",
     "abs_det_phibar",
@@ -46,14 +59,18 @@ __all__ = [
     "downsample_rollout",
     "evaluate_demonstration",
     "expected_teaching_risk",
+    "get_robot",
     "get_skill",
     "l2_error",
+    "machine_teacher_optimum",
     "optimal_demonstrations",
+    "phibar_volume",
     "register_skill",
     "rmse_error",
     "rollout_rmse",
     "simulate_rollout",
     "target_rollout",
     "teacher_actions",
+    "teaching_index",
     "teaching_score",
 ]

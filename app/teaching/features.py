@@ -92,4 +92,7 @@ class PendulumFeatures:
         if not (np.isfinite(v_max) and v_max > 0):
             raise ValueError(f"v_max must be a finite number > 0, got {v_max}")
         states = as_states(X)
-        return np.column_stack((np.sin(states[:, 0]), states[:, 1] / v_max)) / np.sqrt(2.0)
+        phibar: NDArray[np.float64] = np.column_stack(
+            (np.sin(states[:, 0]), states[:, 1] / v_max)
+        ) / np.sqrt(2.0)
+        return phibar

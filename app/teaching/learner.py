@@ -6,6 +6,13 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 
+class NotFittedError(ValueError, AttributeError):
+    """A learner was asked for what it learns before :meth:`RidgeLearner.fit`.
+
+    A ValueError and an AttributeError, like scikit-learn's ``NotFittedError``.
+    """
+
+
 class RidgeLearner:
     """Ridge regression theta~ = (Phi Phi^T + lambda I)^-1 Phi u (eq. LipSolve).
 
@@ -20,8 +27,16 @@ class RidgeLearner:
     Attributes
     ----------
     coef_ : ndarray, shape (s,) or (m, s)
-        The learnt theta~; one row per column of ``u`` when ``u`` has m columns.
+        The learnt theta~; one row per column of ``u`` when ``u`` has m columns. For a
+        robot with m outputs (the arm's force, m = 2) ``u`` holds one column per output
+        and ``coef_`` is Theta~ of shape (outputs, s): each row is the ridge solution of
+        its output, Theta~ = U Phi^T (Phi Phi^T + lambda I)^-1 (SPEC section 6).
+    n_features_in_ : int
+        s, the number of features seen by :meth:`fit`.
     """
+
+    coef_: NDArray[np.float64]
+    n_features_in_: int
 
     def __init__(self, lam: float = 1e-6) -> None:
         self.lam = lam
@@ -59,13 +74,31 @@ class RidgeLearner:
                 "Phi Phi^T + lambda I is singular: the states do not span the features"
             ) from None
         self.coef_ = solution.T
+        self.n_features_in_ = features.shape[1]
         return self
 
     def predict(self, F: ArrayLike) -> NDArray[np.float64]:
         """Return the learnt actions F @ theta~ (shape (N,) or (N, m))."""
         if not hasattr(self, "coef_"):
-            raise ValueError("this RidgeLearner is not fitted yet; call fit first")
+            raise NotFittedError("this RidgeLearner is not fitted yet; call fit first")
         features = np.asarray(F, dtype=float)
         if features.ndim != 2 or features.shape[1] != self.coef_.shape[-1]:
             raise ValueError(f"F must have shape (N, {self.coef_.shape[-1]}), got {features.shape}")
         return features @ self.coef_.T
+
+
+def ridge_stack(F: NDArray[np.float64], U: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
+    """Ridge regression of many demonstrations at once: Theta~_j for each set j.
+
+    ``F`` (M, N, s) holds the feature rows of M demonstration sets and ``U`` (M, N, m)
+    their actions; returns Theta~ of shape (M, m, s), each the solution
+    (F_j^T F_j + lambda I)^-1 F_j^T U_j of :meth:`RidgeLearner.fit` (a study fits
+    thousands of sets, so one batched solve instead of a Python loop).
+    """
+    if F.ndim != 3 or U.ndim != 3 or F.shape[:2] != U.shape[:2]:
+        raise ValueError(f"F must be (M, N, s) and U (M, N, m), got {F.shape} and {U.shape}")
+    if not (np.isfinite(lam) and lam >= 0):
+        raise ValueError(f"lam must be a finite number >= 0, got {lam}")
+    transposed = np.swapaxes(F, 1, 2)
+    gram = transposed @ F + lam * np.eye(F.shape[2])
+    return np.swapaxes(np.linalg.solve(gram, transposed @ U), 1, 2)

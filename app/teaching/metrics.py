@@ -15,8 +15,9 @@ def rmse_error(target_states: ArrayLike, learnt_states: ArrayLike) -> float:
 
     Parameters
     ----------
-    target_states, learnt_states : array_like, shape (S+1, 2)
-        Both rollouts, from the same start state, on the same time grid.
+    target_states, learnt_states : array_like, shape (S+1, n)
+        Both rollouts, from the same start state, on the same time grid: (q, qd) for the
+        pendulum, the task-space states (px, py, pxd, pyd) for the arm.
 
     Raises
     ------
@@ -34,7 +35,8 @@ def rmse_error(target_states: ArrayLike, learnt_states: ArrayLike) -> float:
 
 
 def l2_error(theta: ArrayLike, theta_star: ArrayLike) -> float:
-    """Model error E_l2 = ||theta~ - theta*|| of eq. l2norm (Euclidean norm)."""
+    """Model error E_l2 = ||theta~ - theta*|| of eq. l2norm: the Euclidean norm of the
+    difference, the Frobenius norm for a Theta of shape (outputs, s) (the arm)."""
     learnt = np.asarray(theta, dtype=float)
     target = np.asarray(theta_star, dtype=float)
     if learnt.shape != target.shape:

@@ -18,12 +18,16 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import TYPE_CHECKING
 
 import numba
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.teaching.skills import Skill
+if TYPE_CHECKING:
+    # Only for annotations: the skills validate themselves against the robots, whose
+    # modules import this one.
+    from app.teaching.skills import Skill
 
 DIVERGENCE_BOUND = 1e6
 """|q| and |qd| beyond this mark a rollout as diverged (SPEC section 1)."""
@@ -42,15 +46,20 @@ class Rollout:
     Attributes
     ----------
     times : ndarray, shape (S+1,)
-    states : ndarray, shape (S+1, 2)
-        Rows (q, qd); row 0 is the start state.
+    states : ndarray, shape (S+1, n)
+        Via-point states: rows (q, qd) for the pendulum, (px, py, pxd, pyd) for the arm;
+        row 0 is the start state.
     diverged : bool
         True when the divergence rule held the state (see the module docstring).
+    robot_states : ndarray, shape (S+1, n), optional
+        The robot's own integration state when it differs from the via-point state of
+        ``states`` (the arm's joint angles and velocities); None for the pendulum.
     """
 
     times: NDArray[np.float64]
     states: NDArray[np.float64]
     diverged: bool
+    robot_states: NDArray[np.float64] | None = None
 
 
 # sin for the kernels. libm's sin is a scalar call that blocks SIMD and is most of an RK4
@@ -74,7 +83,8 @@ def _sin(x: float) -> float:
     for coefficient in _SIN_TAYLOR:
         poly = poly * r2 + coefficient
     half = 0.5 * n
-    return r * poly * (1.0 - 4.0 * (half - math.floor(half)))
+    value: float = r * poly * (1.0 - 4.0 * (half - math.floor(half)))
+    return value
 
 
 @numba.njit(cache=True, inline="always")
@@ -246,18 +256,24 @@ def simulate_rollout(
     n = _n_steps(duration, dt)
     states = np.empty((n + 1, 2))
     diverged = _rollout_kernel(float(k), float(d), q0, v0, float(dt), states)
-    return Rollout(times=np.arange(n + 1) * dt, states=states, diverged=bool(diverged))
+    times = np.asarray(np.arange(n + 1) * dt, dtype=np.float64)
+    return Rollout(times=times, states=states, diverged=bool(diverged))
 
 
 @lru_cache(maxsize=32)
 def target_rollout(skill: Skill) -> Rollout:
     """The rollout of ``skill``'s own controller theta* from its start state, computed once.
 
+    A skill of another robot (the arm) is rolled out by that robot, with its own step.
     The arrays are read-only because every caller shares them.
     """
-    rollout = simulate_rollout(skill.theta_star, skill.x0, skill.duration)
-    rollout.times.flags.writeable = False
-    rollout.states.flags.writeable = False
+    if skill.robot == "pendulum":
+        rollout = simulate_rollout(skill.theta_star, skill.x0, skill.duration)
+    else:
+        rollout = skill.robot_model.simulate(skill.theta_star_matrix, skill.x0, skill.duration)
+    for array in (rollout.times, rollout.states, rollout.robot_states):
+        if array is not None:
+            array.flags.writeable = False
     return rollout
 
 

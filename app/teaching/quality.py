@@ -5,11 +5,14 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from functools import lru_cache
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from app.teaching.features import FeatureMap, PendulumFeatures, as_states
+from app.teaching.robots.base import Domain, Robot
+from app.teaching.robots.registry import get_robot
 
 _NORM_SLACK = 1e-9
 """Rounding allowance on ||phibar|| <= 1 for points on the box's edge."""
@@ -41,8 +44,10 @@ def _log_abs_det(phibar: NDArray[np.float64]) -> NDArray[np.float64]:
     n_points, n_features = phibar.shape[-2:]
     singular_values = np.linalg.svd(phibar, compute_uv=False)
     with np.errstate(divide="ignore"):
-        log_volume = np.sum(np.log(singular_values), axis=-1)
-    return log_volume + 0.5 * n_features * math.log(n_features / n_points)
+        log_volume: NDArray[np.float64] = np.sum(np.log(singular_values), axis=-1) + (
+            0.5 * n_features * math.log(n_features / n_points)
+        )
+    return log_volume
 
 
 def abs_det_phibar(
@@ -210,7 +215,7 @@ def _search_optimum(
         return value if np.ndim(flat) == 2 else float(value[0])
 
     # Imported here: scipy.optimize is slow to import and only this search needs it.
-    from scipy.optimize import differential_evolution
+    from scipy.optimize import differential_evolution  # type: ignore[import-untyped, unused-ignore]
 
     bounds = [q_range, (-v_max, v_max)] * n_points
     result = differential_evolution(
@@ -223,3 +228,151 @@ def _search_optimum(
         updating="deferred",
     )
     return np.asarray(result.x, dtype=float).reshape(n_points, 2)
+
+
+# --- the index for any robot (SPEC section 6) ------------------------------------------------
+
+MULTISTART_STARTS = 32
+"""Random starts of the local search for the machine teacher's optimum."""
+
+
+@dataclass(frozen=True)
+class MachineTeacherOptimum:
+    """The machine teacher's best N via points in a domain, for one robot.
+
+    Attributes
+    ----------
+    robot : str
+    domain : Domain
+    points : ndarray, shape (N, n), read-only
+        Via-point states, rows in the robot's coordinates.
+    volume : float
+        sqrt(det((s/N) Phibar* Phibar*^T)) of these points, in (0, 1]; the index divides by it.
+    """
+
+    robot: str
+    domain: Domain
+    points: NDArray[np.float64]
+    volume: float
+
+
+def phibar_volume(robot: Robot, points: ArrayLike, domain: Domain) -> float:
+    """sqrt(det((s/N) Phibar Phibar^T)) of via points inside ``domain``, in [0, 1].
+
+    For the pendulum this is :func:`abs_det_phibar`; fewer than s points give 0.
+
+    Raises
+    ------
+    ValueError
+        If a point lies outside ``domain`` (the message says which and why).
+    """
+    states = robot.validate_points(points, domain)
+    if states.shape[0] == 0:
+        raise ValueError("a demonstration needs at least one point")
+    phibar = robot.normalised_features(states, domain)
+    if phibar.shape[0] < phibar.shape[1]:
+        return 0.0
+    return min(1.0, math.exp(float(_log_abs_det(phibar))))
+
+
+@lru_cache(maxsize=64)
+def machine_teacher_optimum(
+    robot_name: str, domain: Domain, n_points: int
+) -> MachineTeacherOptimum:
+    """The N points of ``domain`` that maximise sqrt(det((s/N) Phibar Phibar^T)), computed
+    once per (robot, domain, N) and cached, so a server searches once per study.
+
+    The robot's closed form when it has one (the pendulum's default box), else a seeded
+    multistart local search (:data:`MULTISTART_STARTS` L-BFGS-B runs over the unit cube
+    that the robot maps onto its domain), so the result is reproducible.
+
+    Raises
+    ------
+    ValueError
+        For N < s (N points cannot identify Theta) or a domain of other coordinates.
+    """
+    robot = get_robot(robot_name)
+    if domain.names != robot.coordinate_names:
+        raise ValueError(
+            f"the {robot.name}'s domain must give {', '.join(robot.coordinate_names)}, "
+            f"got {', '.join(domain.names)}"
+        )
+    if n_points < robot.n_features:
+        raise ValueError(
+            f"the {robot.name} needs at least s = {robot.n_features} via points to identify "
+            f"Theta, got {n_points}"
+        )
+    closed_form = robot.closed_form_optimum(domain, n_points)
+    if closed_form is None:
+        points = _multistart_optimum(robot, domain, n_points)
+        volume = math.exp(float(_log_abs_det(robot.normalised_features(points, domain))))
+    else:
+        points, volume = closed_form
+    points = np.array(points, dtype=float)
+    points.flags.writeable = False
+    return MachineTeacherOptimum(robot.name, domain, points, min(1.0, volume))
+
+
+def teaching_index(robot: Robot, points: ArrayLike, domain: Domain) -> float:
+    """The index for any robot and N >= s (SPEC section 6), in [0, 100]:
+
+    100 sqrt(det((s/N) Phibar Phibar^T)) / sqrt(det((s/N) Phibar* Phibar*^T))
+
+    with Phibar* the machine teacher's optimum of N points in ``domain``. For the
+    pendulum's default box and N = 2 the optimum's value is 1, so this is the paper's
+    score. A set the numeric search did not find, if better, is capped at 100.
+
+    Raises
+    ------
+    ValueError
+        For a point outside ``domain`` or N < s.
+    """
+    states = robot.validate_points(points, domain)
+    optimum = machine_teacher_optimum(robot.name, domain, states.shape[0])
+    return min(100.0, 100.0 * phibar_volume(robot, states, domain) / optimum.volume)
+
+
+def _multistart_optimum(robot: Robot, domain: Domain, n_points: int) -> NDArray[np.float64]:
+    # Imported here: scipy.optimize is slow to import and only this search needs it.
+    # scipy ships no type hints (unless scipy-stubs is installed).
+    from scipy.optimize import minimize  # type: ignore[import-untyped, unused-ignore]
+
+    n_coordinates = len(robot.coordinates)
+    step = 1e-6
+
+    def objective(flat: NDArray[np.float64]) -> tuple[float, NDArray[np.float64]]:
+        # -log sqrt(det(Phibar^T Phibar)) and its gradient: d/dPhibar = -Phibar G^-1. Each
+        # point's features depend on that point only, so the chain rule needs one central
+        # difference per coordinate for all points at once; the 2n + 1 variants of the set
+        # go through the robot's maps in one call.
+        u = np.clip(flat, 0.0, 1.0).reshape(n_points, n_coordinates)
+        variants = np.repeat(u[None], 2 * n_coordinates + 1, axis=0)
+        for k in range(n_coordinates):
+            variants[2 * k + 1, :, k] = np.minimum(u[:, k] + step, 1.0)
+            variants[2 * k + 2, :, k] = np.maximum(u[:, k] - step, 0.0)
+        flat_variants = variants.reshape(-1, n_coordinates)
+        phibars = robot.normalised_features(robot.from_unit_cube(flat_variants, domain), domain)
+        phibars = phibars.reshape(2 * n_coordinates + 1, n_points, -1)
+        phibar = phibars[0]
+        gram = phibar.T @ phibar
+        sign, log_det = np.linalg.slogdet(gram)
+        if sign <= 0 or not math.isfinite(log_det):
+            # A finite penalty for singular sets keeps the search's arithmetic finite.
+            return 1e3, np.zeros_like(flat)
+        weight = -phibar @ np.linalg.inv(gram)
+        gradient = np.empty_like(u)
+        for k in range(n_coordinates):
+            spread = variants[2 * k + 1, :, k] - variants[2 * k + 2, :, k]
+            slope = (phibars[2 * k + 1] - phibars[2 * k + 2]) / spread[:, None]
+            gradient[:, k] = np.sum(weight * slope, axis=1)
+        return -0.5 * float(log_det), gradient.ravel()
+
+    rng = np.random.default_rng(np.random.SeedSequence([n_points, n_coordinates]))
+    best_u, best_value = None, math.inf
+    bounds = [(0.0, 1.0)] * (n_points * n_coordinates)
+    for start in rng.uniform(size=(MULTISTART_STARTS, n_points * n_coordinates)):
+        result = minimize(objective, start, jac=True, method="L-BFGS-B", bounds=bounds)
+        if result.fun < best_value:
+            best_u, best_value = result.x, float(result.fun)
+    assert best_u is not None  # MULTISTART_STARTS >= 1
+    return robot.from_unit_cube(np.clip(best_u, 0.0, 1.0).reshape(n_points, n_coordinates), domain)

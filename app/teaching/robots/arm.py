@@ -1,0 +1,460 @@
+"""The planar two-link arm of SPEC section 6 as a :class:`~app.teaching.robots.base.Robot`.
+
+Links l1 = l2 = 1 m with point masses m1 = m2 = 1 kg at their ends, joint angles
+q = (q1, q2). A via point is the end-effector's task-space state x = (px, py, pxd, pyd),
+the features are phi(x) = (px, py, pxd, pyd, 1) and the skill model is a force
+F = Theta phi(x) at the end-effector, Theta of shape 2 x 5. The robot compensates gravity
+and Coriolis, so the closed loop is M(q) qdd = J(q)^T F, integrated with classic RK4 in
+joint space:
+
+    p  = (l1 c1 + l2 c12, l1 s1 + l2 s12),  pd = J(q) qd,
+    J  = [[-l1 s1 - l2 s12, -l2 s12], [l1 c1 + l2 c12, l2 c12]],
+    M11 = m1 l1^2 + m2 (l1^2 + 2 l1 l2 c2 + l2^2), M12 = m2 (l1 l2 c2 + l2^2), M22 = m2 l2^2,
+
+where c1 = cos q1, s12 = sin(q1 + q2) and so on. det M = m1 m2 l1^2 l2^2 + m2^2 l1^2 l2^2
+sin^2 q2 > 0, so the joint-space loop has no singularity even where J has one.
+
+Divergence rule (SPEC section 1 on this robot): a step that takes any of |q1|, |q2|,
+|qd1|, |qd2| or the task-space state beyond 1e6 is not taken; the rollout is marked
+diverged and held at its last state inside the bound to the end.
+
+Like the pendulum's, the kernels share one inlined RK4 step: a serial one that records
+every state (for the server and the pages), a serial E_RMSE one (one submission) and a
+parallel E_RMSE one over blocks of controllers (the study), all with the same arithmetic.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Mapping
+from typing import Any
+
+import numba
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from app.teaching.pendulum import DIVERGENCE_BOUND, Rollout, _n_steps, _sin
+from app.teaching.robots.base import _EDGE_SLACK, Coordinate, Domain, Robot
+
+L1 = 1.0
+L2 = 1.0
+M1 = 1.0
+M2 = 1.0
+"""Link lengths [m] and point masses [kg] (SPEC section 6)."""
+
+REACH = L1 + L2
+"""The largest |p| the end-effector reaches."""
+
+DEFAULT_V_MAX = 1.5
+"""The domain's bound on pxd and pyd in m/s (SPEC section 6)."""
+
+START_POSITION = (0.2, 0.3)
+"""The end-effector's position at rest at t = 0 (SPEC section 6)."""
+
+_HALF_PI = 0.5 * math.pi
+_BLOCK = 64
+"""Rollouts per parallel task; the innermost loop runs across a block (SIMD-friendly)."""
+
+Theta = tuple[float, float, float, float, float, float, float, float, float, float]
+
+
+@numba.njit(cache=True, inline="always")
+def _evaluate(
+    q1: float, q2: float, w1: float, w2: float, t: Theta
+) -> tuple[float, float, float, float, float, float]:
+    # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and the joint
+    # accelerations qdd = M^-1 J^T F with F = Theta phi(x); t is Theta row by row.
+    s1 = _sin(q1)
+    c1 = _sin(q1 + _HALF_PI)
+    s2 = _sin(q2)
+    c2 = _sin(q2 + _HALF_PI)
+    s12 = s1 * c2 + c1 * s2
+    c12 = c1 * c2 - s1 * s2
+    j11 = -L1 * s1 - L2 * s12
+    j12 = -L2 * s12
+    j21 = L1 * c1 + L2 * c12
+    j22 = L2 * c12
+    px = L1 * c1 + L2 * c12
+    py = L1 * s1 + L2 * s12
+    vx = j11 * w1 + j12 * w2
+    vy = j21 * w1 + j22 * w2
+    fx = t[0] * px + t[1] * py + t[2] * vx + t[3] * vy + t[4]
+    fy = t[5] * px + t[6] * py + t[7] * vx + t[8] * vy + t[9]
+    tau1 = j11 * fx + j21 * fy
+    tau2 = j12 * fx + j22 * fy
+    m11 = M1 * L1 * L1 + M2 * (L1 * L1 + 2.0 * L1 * L2 * c2 + L2 * L2)
+    m12 = M2 * (L1 * L2 * c2 + L2 * L2)
+    m22 = M2 * L2 * L2
+    det = m11 * m22 - m12 * m12
+    a1 = (m22 * tau1 - m12 * tau2) / det
+    a2 = (m11 * tau2 - m12 * tau1) / det
+    return px, py, vx, vy, a1, a2
+
+
+@numba.njit(cache=True, inline="always")
+def _inside(values: tuple[float, float, float, float, float, float, float, float]) -> bool:
+    ok = True
+    for value in values:
+        ok = ok & (abs(value) <= DIVERGENCE_BOUND)
+    return ok
+
+
+@numba.njit(cache=True, inline="always")
+def _rk4_step(
+    q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
+) -> tuple[float, float, float, float]:
+    # One classic RK4 step of (q, qd)' = (qd, qdd) from a state whose accelerations (a1, a2)
+    # (stage k1) the caller already has; the test's numpy reference spells out the same.
+    h = 0.5 * dt
+    _, _, _, _, b1, b2 = _evaluate(q1 + h * w1, q2 + h * w2, w1 + h * a1, w2 + h * a2, t)
+    v1 = w1 + h * a1
+    v2 = w2 + h * a2
+    _, _, _, _, c1, c2 = _evaluate(q1 + h * v1, q2 + h * v2, w1 + h * b1, w2 + h * b2, t)
+    u1 = w1 + h * b1
+    u2 = w2 + h * b2
+    _, _, _, _, d1, d2 = _evaluate(q1 + dt * u1, q2 + dt * u2, w1 + dt * c1, w2 + dt * c2, t)
+    z1 = w1 + dt * c1
+    z2 = w2 + dt * c2
+    sixth = dt / 6.0
+    return (
+        q1 + sixth * (w1 + 2.0 * v1 + 2.0 * u1 + z1),
+        q2 + sixth * (w2 + 2.0 * v2 + 2.0 * u2 + z2),
+        w1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
+        w2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
+    )
+
+
+@numba.njit(cache=True, nogil=True)
+def _rollout_kernel(
+    t: Theta,
+    start: tuple[float, float, float, float],
+    dt: float,
+    joints: NDArray[np.float64],
+    task: NDArray[np.float64],
+) -> bool:
+    q1, q2, w1, w2 = start
+    px, py, vx, vy, a1, a2 = _evaluate(q1, q2, w1, w2, t)
+    joints[0, 0], joints[0, 1], joints[0, 2], joints[0, 3] = q1, q2, w1, w2
+    task[0, 0], task[0, 1], task[0, 2], task[0, 3] = px, py, vx, vy
+    for i in range(1, joints.shape[0]):
+        n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
+        npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+        if not _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
+            # From the held state the same step leaves the bound again: hold it to the end.
+            joints[i:, 0], joints[i:, 1], joints[i:, 2], joints[i:, 3] = q1, q2, w1, w2
+            task[i:, 0], task[i:, 1], task[i:, 2], task[i:, 3] = px, py, vx, vy
+            return True
+        q1, q2, w1, w2 = n1, n2, m1, m2
+        px, py, vx, vy, a1, a2 = npx, npy, nvx, nvy, na1, na2
+        joints[i, 0], joints[i, 1], joints[i, 2], joints[i, 3] = q1, q2, w1, w2
+        task[i, 0], task[i, 1], task[i, 2], task[i, 3] = px, py, vx, vy
+    return False
+
+
+@numba.njit(cache=True, nogil=True)
+def _rollout_rmse_kernel(
+    t: Theta,
+    start: tuple[float, float, float, float],
+    dt: float,
+    target: NDArray[np.float64],
+) -> tuple[float, bool]:
+    # The arithmetic of one lane of _batch_rmse_kernel, so both give the same E_RMSE.
+    n = target.shape[0] - 1
+    q1, q2, w1, w2 = start
+    px, py, vx, vy, a1, a2 = _evaluate(q1, q2, w1, w2, t)
+    acc = 0.0
+    diverged = False
+    for i in range(1, n + 1):
+        n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
+        npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+        if _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
+            q1, q2, w1, w2 = n1, n2, m1, m2
+            px, py, vx, vy, a1, a2 = npx, npy, nvx, nvy, na1, na2
+        else:
+            diverged = True
+        ex = px - target[i, 0]
+        ey = py - target[i, 1]
+        evx = vx - target[i, 2]
+        evy = vy - target[i, 3]
+        acc += math.sqrt(ex * ex + ey * ey + evx * evx + evy * evy)
+    return acc / n, diverged
+
+
+@numba.njit(cache=True, parallel=True)
+def _batch_rmse_kernel(
+    thetas: NDArray[np.float64],
+    start: tuple[float, float, float, float],
+    dt: float,
+    target: NDArray[np.float64],
+    rmse: NDArray[np.float64],
+    diverged: NDArray[np.bool_],
+) -> None:
+    # thetas is (10, M): entry k of Theta (row by row) for every controller. One array per
+    # quantity across a block (structure of arrays) lets the j loop run in SIMD lanes.
+    m = thetas.shape[1]
+    n = target.shape[0] - 1
+    for b in numba.prange((m + _BLOCK - 1) // _BLOCK):
+        lo = b * _BLOCK
+        width = min(m, lo + _BLOCK) - lo
+        hi = lo + width
+        t0, t1, t2, t3, t4 = (
+            thetas[0, lo:hi],
+            thetas[1, lo:hi],
+            thetas[2, lo:hi],
+            thetas[3, lo:hi],
+            thetas[4, lo:hi],
+        )
+        t5, t6, t7, t8, t9 = (
+            thetas[5, lo:hi],
+            thetas[6, lo:hi],
+            thetas[7, lo:hi],
+            thetas[8, lo:hi],
+            thetas[9, lo:hi],
+        )
+        q1 = np.full(width, start[0])
+        q2 = np.full(width, start[1])
+        w1 = np.full(width, start[2])
+        w2 = np.full(width, start[3])
+        px = np.empty(width)
+        py = np.empty(width)
+        vx = np.empty(width)
+        vy = np.empty(width)
+        a1 = np.empty(width)
+        a2 = np.empty(width)
+        acc = np.zeros(width)
+        out = np.zeros(width, dtype=np.bool_)
+        for j in range(width):
+            t = (t0[j], t1[j], t2[j], t3[j], t4[j], t5[j], t6[j], t7[j], t8[j], t9[j])
+            px[j], py[j], vx[j], vy[j], a1[j], a2[j] = _evaluate(q1[j], q2[j], w1[j], w2[j], t)
+        for i in range(1, n + 1):
+            tx = target[i, 0]
+            ty = target[i, 1]
+            tvx = target[i, 2]
+            tvy = target[i, 3]
+            for j in range(width):
+                t = (t0[j], t1[j], t2[j], t3[j], t4[j], t5[j], t6[j], t7[j], t8[j], t9[j])
+                n1, n2, m1, m2 = _rk4_step(q1[j], q2[j], w1[j], w2[j], a1[j], a2[j], dt, t)
+                npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+                if _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
+                    q1[j] = n1
+                    q2[j] = n2
+                    w1[j] = m1
+                    w2[j] = m2
+                    px[j] = npx
+                    py[j] = npy
+                    vx[j] = nvx
+                    vy[j] = nvy
+                    a1[j] = na1
+                    a2[j] = na2
+                else:
+                    out[j] = True
+                ex = px[j] - tx
+                ey = py[j] - ty
+                evx = vx[j] - tvx
+                evy = vy[j] - tvy
+                acc[j] += math.sqrt(ex * ex + ey * ey + evx * evx + evy * evy)
+        for j in range(width):
+            rmse[lo + j] = acc[j] / n
+            diverged[lo + j] = out[j]
+
+
+def _as_tuple(theta: NDArray[np.float64]) -> Theta:
+    a = [float(v) for v in theta.ravel()]
+    return (a[0], a[1], a[2], a[3], a[4], a[5], a[6], a[7], a[8], a[9])
+
+
+def forward_kinematics(joint_states: ArrayLike) -> NDArray[np.float64]:
+    """Task-space states (px, py, pxd, pyd) of joint states (q1, q2, qd1, qd2), rows to rows."""
+    arr = np.asarray(joint_states, dtype=float)
+    if arr.ndim != 2 or arr.shape[1] != 4:
+        raise ValueError(f"joint states must have shape (N, 4), got {arr.shape}")
+    q1, q2, w1, w2 = arr.T
+    s1, c1, s12, c12 = np.sin(q1), np.cos(q1), np.sin(q1 + q2), np.cos(q1 + q2)
+    px = L1 * c1 + L2 * c12
+    py = L1 * s1 + L2 * s12
+    vx = (-L1 * s1 - L2 * s12) * w1 - L2 * s12 * w2
+    vy = (L1 * c1 + L2 * c12) * w1 + L2 * c12 * w2
+    return np.column_stack((px, py, vx, vy))
+
+
+def inverse_kinematics(task_state: ArrayLike) -> NDArray[np.float64]:
+    """The joint state (q1, q2, qd1, qd2) of one task-space state, on the elbow branch
+    q2 in [0, pi] (SPEC section 6).
+
+    Raises
+    ------
+    ValueError
+        If the position is out of reach, or a velocity is asked for where J is singular.
+    """
+    px, py, vx, vy = (float(v) for v in np.asarray(task_state, dtype=float).reshape(4))
+    r2 = px * px + py * py
+    c2 = (r2 - L1 * L1 - L2 * L2) / (2.0 * L1 * L2)
+    if not -1.0 - 1e-12 <= c2 <= 1.0 + 1e-12:
+        raise ValueError(f"the position ({px:.6g}, {py:.6g}) is out of the arm's reach")
+    q2 = math.acos(min(1.0, max(-1.0, c2)))
+    q1 = math.atan2(py, px) - math.atan2(L2 * math.sin(q2), L1 + L2 * math.cos(q2))
+    s1, c1, s12, c12 = math.sin(q1), math.cos(q1), math.sin(q1 + q2), math.cos(q1 + q2)
+    jacobian = np.array([[-L1 * s1 - L2 * s12, -L2 * s12], [L1 * c1 + L2 * c12, L2 * c12]])
+    if vx == 0.0 and vy == 0.0:
+        return np.array([q1, q2, 0.0, 0.0])
+    if abs(np.linalg.det(jacobian)) < 1e-12:
+        raise ValueError("a velocity cannot be set where the arm is stretched out or folded")
+    w1, w2 = np.linalg.solve(jacobian, [vx, vy])
+    return np.array([q1, q2, float(w1), float(w2)])
+
+
+class TwoLinkArm(Robot):
+    """The planar two-link arm of SPEC section 6 (force control at the end-effector)."""
+
+    name = "arm"
+    coordinates = (
+        Coordinate("px", "m", "position x"),
+        Coordinate("py", "m", "position y"),
+        Coordinate("pxd", "m/s", "velocity x"),
+        Coordinate("pyd", "m/s", "velocity y"),
+    )
+    n_outputs = 2
+    n_features = 5
+    default_x0 = (*START_POSITION, 0.0, 0.0)
+    duration = 10.0
+    dt = 1e-3
+
+    def domain(self, v_max: float | None = None) -> Domain:
+        """px, py in [0, 2] with |p| <= 2; pxd, pyd in [-V, V], V = 1.5 m/s unless given."""
+        v = DEFAULT_V_MAX if v_max is None else float(v_max)
+        return Domain(
+            names=self.coordinate_names,
+            low=(0.0, 0.0, -v, -v),
+            high=(REACH, REACH, v, v),
+            max_reach=REACH,
+        )
+
+    @staticmethod
+    def _reach(domain: Domain) -> float:
+        return REACH if domain.max_reach is None else min(REACH, domain.max_reach)
+
+    def violation(self, point: ArrayLike, domain: Domain) -> str | None:
+        """The box's reason, or that |p| exceeds the reach (the domain's, at most l1 + l2)."""
+        row = self.as_states(point, rows=1)[0]
+        reason = domain.box_violation(row)
+        if reason is not None:
+            return reason
+        reach = self._reach(domain)
+        distance = math.hypot(row[0], row[1])
+        if distance > reach + _EDGE_SLACK:
+            return f"|p| = {distance:.6g} m is beyond the reachable {reach:.6g} m"
+        return None
+
+    def from_unit_cube(self, u: NDArray[np.float64], domain: Domain) -> NDArray[np.float64]:
+        """Onto the box cut by the disc |p| <= reach: px runs over the part of its interval
+        where some py is reachable, then py over what is reachable at that px."""
+        lo, hi = np.asarray(domain.low), np.asarray(domain.high)
+        reach = self._reach(domain)
+        nearest_y = 0.0 if lo[1] <= 0.0 <= hi[1] else min(lo[1] ** 2, hi[1] ** 2)
+        x_span = math.sqrt(max(reach**2 - nearest_y, 0.0))
+        x_lo, x_hi = max(lo[0], -x_span), min(hi[0], x_span)
+        px = x_lo + u[:, 0] * (x_hi - x_lo)
+        y_span = np.sqrt(np.maximum(reach**2 - px**2, 0.0))
+        y_lo, y_hi = np.maximum(lo[1], -y_span), np.minimum(hi[1], y_span)
+        py = y_lo + u[:, 1] * np.maximum(y_hi - y_lo, 0.0)
+        velocity = lo[2:] + u[:, 2:] * (hi[2:] - lo[2:])
+        return np.column_stack((px, py, velocity))
+
+    def features(self, X: ArrayLike) -> NDArray[np.float64]:
+        """phi(x) = (px, py, pxd, pyd, 1)."""
+        states = self.as_states(X)
+        return np.column_stack((states, np.ones(states.shape[0])))
+
+    def normalised_features(self, X: ArrayLike, domain: Domain) -> NDArray[np.float64]:
+        """phibar(x) = (px / R, py / R, pxd / Vx, pyd / Vy, 1) / sqrt(5): R the reach, V the
+        velocity bounds (2 and 1.5 by default), so the norm is <= 1 on the domain."""
+        states = self.as_states(X)
+        scale = np.array(
+            [
+                self._reach(domain),
+                self._reach(domain),
+                max(abs(domain.low[2]), abs(domain.high[2])),
+                max(abs(domain.low[3]), abs(domain.high[3])),
+            ]
+        )
+        return np.column_stack((states / scale, np.ones(states.shape[0]))) / math.sqrt(5.0)
+
+    def simulate(
+        self,
+        theta: ArrayLike,
+        x0: ArrayLike | None = None,
+        duration: float | None = None,
+        dt: float | None = None,
+    ) -> Rollout:
+        """The closed loop M(q) qdd = J^T Theta phi(x) from the task-space state ``x0``
+        (joint state on the elbow branch q2 in [0, pi]); ``states`` are task-space states,
+        ``robot_states`` the joint states (q1, q2, qd1, qd2)."""
+        t = _as_tuple(self.as_theta(theta))
+        step = self.dt if dt is None else float(dt)
+        n = _n_steps(self.duration if duration is None else duration, step)
+        start = self._start(self.default_x0 if x0 is None else x0)
+        joints = np.empty((n + 1, 4))
+        task = np.empty((n + 1, 4))
+        diverged = _rollout_kernel(t, start, step, joints, task)
+        times = np.asarray(np.arange(n + 1) * step, dtype=np.float64)
+        return Rollout(times=times, states=task, diverged=bool(diverged), robot_states=joints)
+
+    def to_robot_state(self, x: ArrayLike) -> NDArray[np.float64]:
+        """The joint state (q1, q2, qd1, qd2) on the elbow branch q2 in [0, pi]."""
+        return inverse_kinematics(super().to_robot_state(x))
+
+    def to_via_states(self, robot_states: ArrayLike) -> NDArray[np.float64]:
+        """Task-space states of joint states (forward kinematics)."""
+        return forward_kinematics(robot_states)
+
+    def _start(self, x0: ArrayLike) -> tuple[float, float, float, float]:
+        q1, q2, w1, w2 = (float(v) for v in self.to_robot_state(x0))
+        return (q1, q2, w1, w2)
+
+    def _target_start(self, target: Rollout) -> tuple[float, float, float, float]:
+        if target.times.size < 2:
+            raise ValueError("the target rollout needs at least one step")
+        if target.robot_states is not None:
+            q1, q2, w1, w2 = (float(v) for v in target.robot_states[0])
+            return (q1, q2, w1, w2)
+        return self._start(target.states[0])
+
+    def rollout_rmse(self, theta: ArrayLike, target: Rollout) -> tuple[float, bool]:
+        t = _as_tuple(self.as_theta(theta))
+        e_rmse, diverged = _rollout_rmse_kernel(
+            t,
+            self._target_start(target),
+            float(target.times[1] - target.times[0]),
+            np.ascontiguousarray(target.states),
+        )
+        return float(e_rmse), bool(diverged)
+
+    def batch_rmse(
+        self, thetas: ArrayLike, target: Rollout
+    ) -> tuple[NDArray[np.float64], NDArray[np.bool_]]:
+        arr = np.asarray(thetas, dtype=float)
+        if arr.ndim != 3 or arr.shape[1:] != self.theta_shape or not np.all(np.isfinite(arr)):
+            raise ValueError(f"thetas must be finite, of shape (M, 2, 5), got {arr.shape}")
+        rmse = np.empty(arr.shape[0])
+        diverged = np.empty(arr.shape[0], dtype=np.bool_)
+        _batch_rmse_kernel(
+            np.ascontiguousarray(arr.reshape(arr.shape[0], 10).T),
+            self._target_start(target),
+            float(target.times[1] - target.times[0]),
+            np.ascontiguousarray(target.states),
+            rmse,
+            diverged,
+        )
+        return rmse, diverged
+
+    def drawing(self) -> Mapping[str, Any]:
+        return {
+            "kind": "arm",
+            "link_lengths": [L1, L2],
+            "masses": [M1, M2],
+            "reach": REACH,
+            "coordinates": [
+                {"name": c.name, "unit": c.unit, "display_unit": c.unit, "display_scale": 1.0}
+                for c in self.coordinates
+            ],
+        }

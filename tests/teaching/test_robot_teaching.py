@@ -1,0 +1,148 @@
+"""Learner, index and demonstration evaluation for any robot (SPEC section 6), from the formulas."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from hypothesis.extra.numpy import arrays
+
+from app.teaching import (
+    A1,
+    A2,
+    S1,
+    NotFittedError,
+    RidgeLearner,
+    evaluate_demonstration,
+    get_robot,
+    machine_teacher_optimum,
+    phibar_volume,
+    teacher_actions,
+    teaching_index,
+    teaching_score,
+)
+from app.teaching.learner import ridge_stack
+
+ARM = get_robot("arm")
+PENDULUM = get_robot("pendulum")
+ARM_DOMAIN = ARM.domain()
+
+
+def _arm_points(seed: int, n: int = 5) -> np.ndarray:
+    return ARM.sample_domain(np.random.default_rng(seed), n, ARM_DOMAIN)
+
+
+def test_ridge_for_two_outputs_is_the_direct_solve_of_spec_section_6() -> None:
+    rng = np.random.default_rng(1)
+    Phi = ARM.features(_arm_points(1, 7)).T  # s x N
+    U = rng.normal(size=(2, 7))  # outputs x N
+    lam = 0.05
+    expected = U @ Phi.T @ np.linalg.inv(Phi @ Phi.T + lam * np.eye(5))
+    learner = RidgeLearner(lam=lam).fit(Phi.T, U.T)
+    np.testing.assert_allclose(learner.coef_, expected, rtol=1e-10)
+    assert learner.coef_.shape == (2, 5) and learner.n_features_in_ == 5
+    stacked = ridge_stack(np.stack([Phi.T, 2 * Phi.T]), np.stack([U.T, U.T]), lam)
+    np.testing.assert_allclose(stacked[0], expected, rtol=1e-10)
+    np.testing.assert_allclose(stacked[1], RidgeLearner(lam=lam).fit(2 * Phi.T, U.T).coef_)
+
+
+def test_an_unfitted_learner_says_so() -> None:
+    with pytest.raises(NotFittedError, match="not fitted"):
+        RidgeLearner().predict(np.ones((2, 5)))
+
+
+def test_e_l2_monte_carlo_matches_sigma2_trace_per_output() -> None:
+    # lambda -> 0 and N = s: E||row_k(Theta~) - row_k(Theta*)||^2 = sigma^2 tr((Phi Phi^T)^-1).
+    Phi = ARM.features(_arm_points(3)).T
+    sigma, draws = 0.1, 20_000
+    rng = np.random.default_rng(4)
+    actions, eps = teacher_actions(A2.theta_star_matrix, Phi.T, sigma, rng, n_draws=draws)
+    assert actions.shape == eps.shape == (5, 2, draws)
+    assert np.std(eps) == pytest.approx(sigma, rel=0.02)
+    F = np.broadcast_to(Phi.T, (draws, 5, 5))
+    thetas = ridge_stack(np.array(F), np.moveaxis(actions, -1, 0), 1e-12)
+    squared = np.sum((thetas - A2.theta_star_matrix) ** 2, axis=2)  # (draws, outputs)
+    expected = sigma**2 * np.trace(np.linalg.inv(Phi @ Phi.T))
+    np.testing.assert_allclose(squared.mean(axis=0), [expected, expected], rtol=0.05)
+
+
+def test_the_arm_optimum_reaches_the_spec_value_and_scores_100() -> None:
+    optimum = machine_teacher_optimum("arm", ARM_DOMAIN, 5)
+    assert optimum.volume >= 0.1727
+    assert np.all(ARM.contains(optimum.points, ARM_DOMAIN))
+    assert teaching_index(ARM, optimum.points, ARM_DOMAIN) == pytest.approx(100.0)
+    assert machine_teacher_optimum("arm", ARM_DOMAIN, 5) is optimum  # computed once
+
+
+@settings(max_examples=40, deadline=None)
+@given(arrays(np.float64, (5, 4), elements=st.floats(0.0, 1.0)))
+def test_the_arm_index_lies_in_0_100(u: np.ndarray) -> None:
+    points = ARM.from_unit_cube(u, ARM_DOMAIN)
+    index = teaching_index(ARM, points, ARM_DOMAIN)
+    assert 0.0 <= index <= 100.0
+    optimum = machine_teacher_optimum("arm", ARM_DOMAIN, 5)
+    expected = 100 * phibar_volume(ARM, points, ARM_DOMAIN) / optimum.volume
+    assert index == pytest.approx(min(100.0, expected))
+
+
+@settings(max_examples=60, deadline=None)
+@given(
+    st.lists(st.tuples(st.floats(-math.pi, math.pi), st.floats(-5.0, 5.0)), min_size=2, max_size=2)
+)
+def test_the_pendulum_index_is_the_papers_score(points: list[tuple[float, float]]) -> None:
+    domain = PENDULUM.domain()
+    assert machine_teacher_optimum("pendulum", domain, 2).volume == 1.0
+    assert teaching_index(PENDULUM, points, domain) == teaching_score(points)
+
+
+def test_n_below_s_cannot_identify_theta() -> None:
+    with pytest.raises(ValueError, match="at least s = 5 via points"):
+        machine_teacher_optimum("arm", ARM_DOMAIN, 4)
+
+
+def test_a_noiseless_optimal_arm_demonstration_reproduces_the_skill() -> None:
+    optimum = machine_teacher_optimum("arm", ARM_DOMAIN, 5)
+    result = evaluate_demonstration(A1, optimum.points, np.zeros((5, 2)))
+    assert result.theta_shape == (2, 5)
+    np.testing.assert_allclose(np.reshape(result.theta, (2, 5)), A1.theta_star_matrix, atol=1e-5)
+    assert result.score == pytest.approx(100.0)
+    assert result.e_rmse < 1e-5 and result.e_l2 < 1e-5 and not result.diverged
+
+
+def test_an_arm_demonstration_follows_the_formulas() -> None:
+    points = _arm_points(7)
+    eps = np.random.default_rng(8).normal(0.0, 0.1, size=(5, 2))
+    result = evaluate_demonstration(A2, points, eps)
+    Phi = np.vstack((points.T, np.ones(5)))
+    U = A2.theta_star_matrix @ Phi + eps.T
+    theta = U @ Phi.T @ np.linalg.inv(Phi @ Phi.T + 1e-6 * np.eye(5))
+    np.testing.assert_allclose(result.phi, Phi)
+    scale = np.array([2.0, 2.0, 1.5, 1.5, 1.0])[:, None]
+    phibar = Phi / scale / math.sqrt(5)
+    np.testing.assert_allclose(result.phibar, phibar)
+    assert result.abs_det_phibar == pytest.approx(abs(np.linalg.det(phibar)))
+    np.testing.assert_allclose(np.reshape(result.theta, (2, 5)), theta, rtol=1e-8, atol=1e-10)
+    assert result.e_l2 == pytest.approx(np.linalg.norm(theta - A2.theta_star_matrix), rel=1e-8)
+    target = ARM.simulate(A2.theta_star_matrix, A2.x0, 10.0).states
+    learnt = ARM.simulate(theta, A2.x0, 10.0).states
+    expected = np.mean(np.linalg.norm(learnt[1:] - target[1:], axis=1))
+    assert result.e_rmse == pytest.approx(expected, rel=1e-6)
+
+
+def test_an_arm_demonstration_outside_the_workspace_is_refused_with_the_reason() -> None:
+    points = _arm_points(9)
+    points[2, :2] = (1.8, 1.8)
+    with pytest.raises(ValueError, match=r"point 3 is outside the domain: .* beyond the reachable"):
+        evaluate_demonstration(A1, points, np.zeros((5, 2)))
+
+
+def test_the_pendulum_skills_evaluate_as_before() -> None:
+    # The generic robot path and the paper's path agree on a pendulum skill.
+    points = [(1.2, 3.0), (-0.4, -2.5)]
+    result = evaluate_demonstration(S1, points, [0.07, -0.12])
+    assert result.theta_shape == (2,)
+    e_rmse, _ = PENDULUM.rollout_rmse(result.theta, PENDULUM.simulate(S1.theta_star))
+    assert result.e_rmse == e_rmse
