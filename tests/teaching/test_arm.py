@@ -10,6 +10,7 @@ import pytest
 
 from app.teaching import A1, A2, Skill, get_robot, rmse_error, target_rollout
 from app.teaching.robots import forward_kinematics, inverse_kinematics
+from app.teaching.robots.arm import _sincos
 
 from .reference import arm_rk4_reference
 
@@ -142,3 +143,10 @@ def test_normalised_features_have_norm_at_most_one_on_the_domain() -> None:
     assert np.all(np.linalg.norm(phibar, axis=1) <= 1.0 + 1e-12)
     np.testing.assert_allclose(ARM.features(points)[:, :4], points)
     np.testing.assert_allclose(ARM.features(points)[:, 4], 1.0)
+
+
+def test_the_kernels_sincos_is_libms_to_rounding() -> None:
+    x = np.concatenate((np.linspace(-50.0, 50.0, 20_001), np.arange(-40, 41) * math.pi / 4))
+    sines, cosines = zip(*(_sincos(float(v)) for v in x), strict=True)
+    np.testing.assert_allclose(sines, np.sin(x), rtol=0, atol=4e-16)
+    np.testing.assert_allclose(cosines, np.cos(x), rtol=0, atol=4e-16)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 
 import numpy as np
@@ -20,6 +21,7 @@ from app.teaching import (
     get_robot,
     machine_teacher_optimum,
     phibar_volume,
+    simulate_rollout,
     teacher_actions,
     teaching_index,
     teaching_score,
@@ -146,3 +148,29 @@ def test_the_pendulum_skills_evaluate_as_before() -> None:
     assert result.theta_shape == (2,)
     e_rmse, _ = PENDULUM.rollout_rmse(result.theta, PENDULUM.simulate(S1.theta_star))
     assert result.e_rmse == e_rmse
+
+
+def test_each_robot_describes_itself_for_the_browser_as_json() -> None:
+    arm = json.loads(json.dumps(ARM.describe(ARM_DOMAIN)))
+    assert arm["robot"] == "arm" and arm["kind"] == "arm"
+    assert arm["link_lengths"] == [1.0, 1.0] and arm["max_reach"] == 2.0
+    assert [(c["name"], c["unit"], c["range"]) for c in arm["coordinates"]] == [
+        ("px", "m", [0.0, 2.0]),
+        ("py", "m", [0.0, 2.0]),
+        ("pxd", "m/s", [-1.5, 1.5]),
+        ("pyd", "m/s", [-1.5, 1.5]),
+    ]
+    pendulum = json.loads(json.dumps(PENDULUM.describe(PENDULUM.domain(4.0))))
+    assert (pendulum["n_outputs"], pendulum["n_features"], pendulum["dt"]) == (1, 2, 1e-4)
+    angle, velocity = pendulum["coordinates"]
+    assert angle["range"] == [-math.pi, math.pi] and angle["display_scale"] == 180 / math.pi
+    assert velocity["range"] == [-4.0, 4.0] and velocity["unit"] == "rad/s"
+
+
+def test_the_pendulum_robot_is_the_papers_pendulum() -> None:
+    rollout = PENDULUM.simulate(S1.theta_star, duration=0.5)
+    np.testing.assert_array_equal(
+        rollout.states, simulate_rollout(S1.theta_star, duration=0.5).states
+    )
+    assert "qd = 6 is outside [-5, 5]" in str(PENDULUM.violation((0.0, 6.0), PENDULUM.domain()))
+    assert PENDULUM.violation((3.0, -5.0), PENDULUM.domain()) is None

@@ -253,10 +253,30 @@ class Robot(ABC):
         """A JSON-able description of what the browser needs to draw the robot and its via
         points: its kind, body sizes, and every coordinate's unit and display scale."""
 
-    def describe_coordinates(self, domain: Domain) -> list[dict[str, Any]]:
-        """The coordinates as JSON-able rows (name, unit, label, range) for ``domain``."""
+    def describe(self, domain: Domain) -> dict[str, Any]:
+        """Everything a page needs to draw the robot and let a participant set its via points
+        in ``domain``, JSON-able: :meth:`drawing` with every coordinate's name, unit, label,
+        display unit and scale and range, and the rollouts' duration and step."""
+        body = dict(self.drawing())
+        display = {row["name"]: row for row in body.pop("coordinates", [])}
         bounds = domain.bounds()
-        return [
-            {"name": c.name, "unit": c.unit, "label": c.label, "range": list(bounds[c.name])}
+        coordinates = [
+            {
+                "name": c.name,
+                "unit": c.unit,
+                "label": c.label,
+                "range": list(bounds[c.name]),
+                **{k: v for k, v in display.get(c.name, {}).items() if k != "name"},
+            }
             for c in self.coordinates
         ]
+        return {
+            "robot": self.name,
+            "n_outputs": self.n_outputs,
+            "n_features": self.n_features,
+            "duration": self.duration,
+            "dt": self.dt,
+            "max_reach": domain.max_reach,
+            **body,
+            "coordinates": coordinates,
+        }
