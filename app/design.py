@@ -389,9 +389,16 @@ def _check_known_skills(design: StudyDesign) -> None:
 
     for name in design.skills:
         try:
-            get_skill(name)
+            skill = get_skill(name)
         except KeyError as exc:
             raise DesignError(f"skills: {exc.args[0]}") from None
+        # The protocol, the pages and the stored columns are the pendulum's until a study
+        # file can name its robot; a skill of another robot would be scored as a pendulum's.
+        if skill.robot != "pendulum":
+            raise DesignError(
+                f"skills: {name!r} is a skill of the {skill.robot}; a study teaches the "
+                "pendulum's skills (S1, S2)"
+            )
 
 
 _TABLE_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")

@@ -82,6 +82,13 @@ def test_a_toml_syntax_error_gives_its_line() -> None:
         parse_design("sigma = 0.1\nv_max = = 5\n")
 
 
+def test_a_skill_of_another_robot_is_refused() -> None:
+    # A1 is the arm's: scored as a pendulum's skill it would give meaningless numbers.
+    text = _paper_text().replace('skills = ["S1", "S2"]', 'skills = ["S1", "S2", "A1"]')
+    with pytest.raises(DesignError, match=r"skills: 'A1' is a skill of the arm"):
+        parse_design(text)
+
+
 def test_an_unknown_skill_in_the_skills_list_is_refused() -> None:
     text = _paper_text().replace('skills = ["S1", "S2"]', 'skills = ["S1", "S2", "S9"]')
     with pytest.raises(DesignError, match=r"skills: .*S9"):
