@@ -272,7 +272,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     install_security(app, settings)
     _document_common_answers(app)
-    app.include_router(api.router)
+    app.include_router(api.participant_router(app.state.design))
     app.include_router(pages.router)
     app.include_router(media.router)
     app.include_router(admin.router)

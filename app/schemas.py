@@ -1,22 +1,40 @@
 """Request and response bodies of the participant API.
 
 Numbers are strict: a string such as ``"1.5"`` is refused rather than converted, and NaN or
-infinity never gets in. Checks that depend on the study (the number of points, the box)
-are made by the services against the study design and reported the same way, as a 422
-naming the field.
+infinity never gets in. The bodies that carry via points or a phase depend on the study
+file (how many points, the box they lie in, how many phases), so they are built for the
+design when the app is made (:func:`request_bodies`): the OpenAPI schema then states
+exactly what the server accepts, and validating a body against it is the server's check.
 """
 
 from __future__ import annotations
 
 import json
-from typing import Annotated, Any, Literal
+from dataclasses import dataclass
+from typing import Annotated, Any, Literal, Self
 
-from pydantic import BaseModel, ConfigDict, Field, StrictBool, field_validator, model_validator
+from pydantic import (
+    BaseModel,
+    BeforeValidator,
+    ConfigDict,
+    Field,
+    StrictBool,
+    create_model,
+    field_validator,
+    model_validator,
+)
+
+from app.design import StudyDesign
 
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
-PhaseNumber = Annotated[int, Field(strict=True, ge=1, le=1000)]
-# A generous ceiling: the study file decides the exact number (points_per_trial).
-MAX_POINTS = 20
+
+
+def _whole_float_as_int(value: Any) -> Any:
+    # JSON Schema's "integer" counts 2.0 as an integer, so a client may send it; "2" and
+    # 1.5 stay refused by the strict check after this.
+    if isinstance(value, float) and value.is_integer():
+        return int(value)
+    return value
 
 
 class _Body(BaseModel):
@@ -28,9 +46,6 @@ class Point(_Body):
     qd: FiniteFloat = Field(description="angular velocity [rad/s]")
 
 
-Points = Annotated[list[Point], Field(min_length=1, max_length=MAX_POINTS)]
-
-
 class ParticipantCreate(_Body):
     external_id: str | None = Field(
         default=None,
@@ -38,7 +53,10 @@ class ParticipantCreate(_Body):
         max_length=128,
         description="The recruiter's participant id (e.g. PROLIFIC_PID); it can start once.",
     )
-    consent: StrictBool = Field(description="Must be true: no consent, no participation.")
+    consent: StrictBool = Field(
+        description="Must be true: no consent, no participation.",
+        json_schema_extra={"const": True},
+    )
     enrolment_key: str | None = Field(
         default=None,
         min_length=22,
@@ -92,64 +110,14 @@ class ParticipantState(BaseModel):
     )
 
 
-class ScoreRequest(_Body):
-    points: Points
-
-
 class ScoreResponse(BaseModel):
     score: float = Field(description="100 |det Phibar| of the points, in [0, 100].")
-
-
-class DemonstrationRequest(_Body):
-    phase: PhaseNumber
-    points: Points
 
 
 class DemonstrationOutcome(BaseModel):
     next_phase: int | None
     completed: bool
     completion_code: str | None
-
-
-class DraftRequest(_Body):
-    phase: PhaseNumber
-    points: Points
-
-
-ClientEventKind = Literal[
-    "page_view", "focus", "blur", "trial_shown", "slider_move", "video_progress"
-]
-# What a video_progress event must say: how much of the video was played, and up to where.
-VIDEO_PROGRESS_SECONDS = ("watched_seconds", "position_seconds")
-
-
-class ClientEvent(_Body):
-    kind: ClientEventKind
-    phase: PhaseNumber | None = None
-    detail: dict[str, Any] | None = Field(default=None, description="free-form context")
-
-    @field_validator("detail")
-    @classmethod
-    def _finite_json(cls, value: dict[str, Any] | None) -> dict[str, Any] | None:
-        # The event log hashes canonical JSON, which has no NaN or infinity.
-        try:
-            json.dumps(value, allow_nan=False)
-        except ValueError:
-            raise ValueError("detail must not contain NaN or infinite numbers") from None
-        return value
-
-    @model_validator(mode="after")
-    def _video_progress_says_how_much(self) -> ClientEvent:
-        if self.kind != "video_progress":
-            return self
-        detail = self.detail or {}
-        for key in VIDEO_PROGRESS_SECONDS:
-            seconds = detail.get(key)
-            if isinstance(seconds, bool) or not isinstance(seconds, int | float) or seconds < 0:
-                raise ValueError(
-                    f"a video_progress event's detail needs {key}, seconds >= 0, got {seconds!r}"
-                )
-        return self
 
 
 class Trajectory(BaseModel):
@@ -176,3 +144,150 @@ class ValidationProblem(BaseModel):
 
     detail: str = Field(description="Every problem in one line, each naming its field.")
     errors: list[FieldProblem]
+
+
+ClientEventKind = Literal[
+    "page_view", "focus", "blur", "trial_shown", "slider_move", "video_progress"
+]
+# What a video_progress event must say: how much of the video was played, and up to where.
+VIDEO_PROGRESS_SECONDS = ("watched_seconds", "position_seconds")
+# The same rule in the schema (JSON Schema's if/then), so that a client knows it too.
+_VIDEO_PROGRESS_SCHEMA = {
+    "if": {"properties": {"kind": {"const": "video_progress"}}, "required": ["kind"]},
+    "then": {
+        "required": ["detail"],
+        "properties": {
+            "detail": {
+                "type": "object",
+                "required": list(VIDEO_PROGRESS_SECONDS),
+                "properties": {
+                    key: {"type": "number", "minimum": 0} for key in VIDEO_PROGRESS_SECONDS
+                },
+            }
+        },
+    },
+}
+
+
+class _ClientEventBase(_Body):
+    model_config = ConfigDict(extra="forbid", json_schema_extra=_VIDEO_PROGRESS_SCHEMA)
+
+    kind: ClientEventKind
+    detail: dict[str, Any] | None = Field(
+        default=None,
+        description="free-form context, at most TEACHLAB_MAX_EVENT_DETAIL_BYTES (4096) bytes "
+        "as compact JSON (422 beyond)",
+    )
+
+    @field_validator("detail")
+    @classmethod
+    def _finite_json(cls, value: dict[str, Any] | None) -> dict[str, Any] | None:
+        # The event log hashes canonical JSON, which has no NaN or infinity.
+        try:
+            json.dumps(value, allow_nan=False)
+        except ValueError:
+            raise ValueError("detail must not contain NaN or infinite numbers") from None
+        return value
+
+    @model_validator(mode="after")
+    def _video_progress_says_how_much(self) -> Self:
+        if self.kind != "video_progress":
+            return self
+        detail = self.detail or {}
+        for key in VIDEO_PROGRESS_SECONDS:
+            seconds = detail.get(key)
+            if isinstance(seconds, bool) or not isinstance(seconds, int | float) or seconds < 0:
+                raise ValueError(
+                    f"a video_progress event's detail needs {key}, seconds >= 0, got {seconds!r}"
+                )
+        return self
+
+
+@dataclass(frozen=True)
+class RequestBodies:
+    """The participant API's request bodies for one study design."""
+
+    enrolment: type[ParticipantCreate]
+    point: type[BaseModel]
+    score: type[BaseModel]
+    demonstration: type[BaseModel]
+    draft: type[BaseModel]
+    client_event: type[BaseModel]
+
+
+def _bounded(low: float, high: float, description: str) -> Any:
+    return Annotated[
+        float, Field(strict=True, allow_inf_nan=False, ge=low, le=high, description=description)
+    ]
+
+
+def request_bodies(design: StudyDesign) -> RequestBodies:
+    """The bodies that carry via points or a phase, exact for ``design``.
+
+    Exactly ``points_per_trial`` points, each inside the box ``q in [-pi, pi]``,
+    ``qd in [-V, V]``, and a phase in ``1..phases_total``: a body outside them is a 422
+    naming the field, and the schema says so (minItems, maxItems, minimum, maximum).
+    """
+    (q_low, q_high), (qd_low, qd_high) = design.q_range, design.qd_range
+    point = create_model(
+        "ViaPoint",
+        __base__=_Body,
+        __doc__="A via point inside the study's box.",
+        q=(_bounded(q_low, q_high, "angle from the hanging rest position [rad]"), ...),
+        qd=(_bounded(qd_low, qd_high, "angular velocity [rad/s]"), ...),
+    )
+    count = design.points_per_trial
+    points = Annotated[
+        list[point],  # type: ignore[valid-type]
+        Field(min_length=count, max_length=count, description=f"exactly {count} via points"),
+    ]
+    phase = Annotated[
+        int,
+        Field(
+            strict=True,
+            ge=1,
+            le=design.phases_total,
+            description=f"the phase, 1..{design.phases_total}",
+        ),
+        # After the Field: pydantic would not write the bounds into the schema otherwise.
+        BeforeValidator(_whole_float_as_int),
+    ]
+    return RequestBodies(
+        enrolment=_enrolment_body(design),
+        point=point,
+        score=create_model("ScoreRequest", __base__=_Body, points=(points, ...)),
+        demonstration=create_model(
+            "DemonstrationRequest", __base__=_Body, phase=(phase, ...), points=(points, ...)
+        ),
+        draft=create_model(
+            "DraftRequest", __base__=_Body, phase=(phase, ...), points=(points, ...)
+        ),
+        client_event=create_model(
+            "ClientEvent", __base__=_ClientEventBase, phase=(phase | None, None)
+        ),
+    )
+
+
+def _enrolment_body(design: StudyDesign) -> type[ParticipantCreate]:
+    """:class:`ParticipantCreate` whose schema states the study's rules for recruiter ids.
+
+    The service checks them (``StudyDesign.external_id_problem``, with its message); the
+    schema says the same: the id required when ``require_external_id``, and matching the
+    whole of ``external_id_pattern``.
+    """
+
+    def state_recruiter_rules(schema: dict[str, Any]) -> None:
+        external_id = schema["properties"]["external_id"]
+        text = next(option for option in external_id.pop("anyOf") if option["type"] == "string")
+        if design.external_id_pattern is not None:
+            text["pattern"] = f"^(?:{design.external_id_pattern})$"
+        if design.require_external_id:
+            external_id.pop("default", None)
+            schema["required"] = [*schema.get("required", []), "external_id"]
+            external_id.update(text)
+        else:
+            external_id["anyOf"] = [text, {"type": "null"}]
+
+    # Named as its base, whose place it takes in the schema.
+    config = ConfigDict(extra="forbid", json_schema_extra=state_recruiter_rules)
+    return type("ParticipantCreate", (ParticipantCreate,), {"model_config": config})

@@ -1,84 +1,226 @@
-"""The API against its own OpenAPI schema: no 500, every answer as documented.
+"""The API against its own OpenAPI schema, for every study file in ``studies/``: no failure.
 
-Schemathesis generates requests for every operation of ``/openapi.json``, valid and
-invalid, and checks each answer: no server error, a status code and body the schema
-declares for the operation, the declared content type and headers. The participant and
-experimenter endpoints are called with a real token, so the generated requests get past
-the 401 to the validation and the protocol behind it. A bounded number of examples per
-operation keeps the run short.
+Schemathesis generates requests for every operation of ``/openapi.json`` (the explicit
+examples, the coverage of every bound and enum, then random valid and invalid data) and
+runs all of its checks on each answer: no server error; a status code, body, content type
+and headers the schema declares; every schema-valid request accepted (2xx, or a documented
+refusal the protocol gives at the moment: 401, 404, 409, 429); every schema-invalid one
+refused; a missing or wrong token refused with 401. So the schema states the contract
+exactly: a client generated from it sends nothing the server refuses as malformed.
 
-Each operation is its own test, on a fresh database. (Schemathesis's own pytest fixture
-loader does not run under this pytest, so the operations are listed from the schema and
-each one's Hypothesis strategy is driven here.)
+The stateful phase follows the schema's links: from an enrolment, with the token it
+returns, to the participant's own endpoints and from one submitted phase to the next, so
+it walks participants through the study as a client reading only the schema would.
+
+The participant and experimenter endpoints are called with a real token (a participant
+enrolled in a guided group and brought to their first guided phase, and the admin token),
+so the requests get past the 401 to the validation and the protocol behind it. Examples are
+bounded so that the run stays short.
 """
 
 from __future__ import annotations
+
+from collections.abc import Iterator
+from dataclasses import dataclass
+from itertools import count
+from pathlib import Path
+from typing import Any
 
 import hypothesis
 import pytest
 import schemathesis
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from hypothesis import HealthCheck, given
-from hypothesis import strategies as st
-from schemathesis import GenerationMode
-from schemathesis.specs.openapi.checks import positive_data_acceptance
-from sqlalchemy.orm import Session, sessionmaker
-from study_client import BASE_URL, enrol
+from hypothesis import HealthCheck
+from hypothesis.stateful import Bundle, initialize
+from schemathesis.generation.stateful.state_machine import StepInput, StepOutput
+from sqlalchemy.orm import sessionmaker
+from study_client import BASE_URL, ORDINARY, Enrolled, app_on, enrol_in_group, submit
 
+import app.models  # noqa: F401 (registers the tables)
 from app.config import Settings
+from app.db import Base, create_db_engine, reading
+from app.design import StudyDesign, load_design
 from app.main import create_app
 
-EXAMPLES_PER_OPERATION = 25
+STUDIES = Path(__file__).resolve().parents[1] / "studies"
+STUDY_FILES = sorted(STUDIES.glob("*.toml"))
+ADMIN_TOKEN = "schemathesis-admin-token-0123456789abcdef"
+ADMIN_HEADERS = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
+
+# Random examples per operation (the coverage phase adds its own, one per bound and enum).
+EXAMPLES_PER_OPERATION = 10
+# The figure takes a second or more to draw: a few requests show it answers as documented.
+FIGURE = "/api/admin/analysis/figure.png"
+FIGURE_EXAMPLES = 1
+# Scenarios of the stateful phase, and the most calls in one.
+SCENARIOS = 15
+STEPS_PER_SCENARIO = 8
+
+HYPOTHESIS = {
+    "deadline": None,
+    "database": None,
+    "derandomize": True,
+    "suppress_health_check": [
+        HealthCheck.too_slow,
+        HealthCheck.filter_too_much,
+        HealthCheck.function_scoped_fixture,
+    ],
+}
 
 
-def _operations() -> list[tuple[str, str]]:
-    """(method, path) of every operation the app documents."""
-    documented = create_app(Settings(database_url="sqlite://")).openapi()["paths"]
-    return [(method.upper(), path) for path, item in documented.items() for method in item]
+@dataclass(frozen=True)
+class Served:
+    """The app of one study file on a fresh database, and the tokens to call it with."""
+
+    app: FastAPI
+    participant: Enrolled
+    admin_headers: dict[str, str]
+
+    def headers_for(self, path: str) -> dict[str, str]:
+        if path.startswith("/api/admin"):
+            return self.admin_headers
+        if path.startswith("/api/participants/me"):
+            return self.participant.headers
+        return {}
 
 
-def _bearers(web_app: FastAPI, db: sessionmaker[Session], app_settings: Settings) -> dict:
-    """Bearer headers of an enrolled participant and of the experimenter."""
-    assert app_settings.admin_token is not None
+def _first_guided(design: StudyDesign) -> tuple[int, str] | None:
+    for number, phase in enumerate(design.phases, start=1):
+        if phase.guided_groups:
+            return number, phase.guided_groups[0]
+    return None
+
+
+def _points(design: StudyDesign) -> list[dict[str, float]]:
+    """``points_per_trial`` ordinary points inside the study's box."""
+    return [ORDINARY[i % len(ORDINARY)] for i in range(design.points_per_trial)]
+
+
+def _fresh_app(study_file: Path, database: Path) -> FastAPI:
+    """The app of ``study_file`` on a new SQLite database at ``database``."""
+    settings = Settings(
+        database_url=f"sqlite:///{database}",
+        study_file=study_file,
+        admin_token=ADMIN_TOKEN,
+        # Let the score checks through: a 429 is documented, but a 200 says more.
+        score_checks_per_minute=100_000,
+    )
+    engine = create_db_engine(settings.database_url)
+    Base.metadata.create_all(engine)
+    return app_on(settings, engine)
+
+
+@pytest.fixture
+def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
+    """The study's app with a participant of a guided group at their first guided phase."""
+    web_app = _fresh_app(request.param, tmp_path / "study.db")
+    design: StudyDesign = web_app.state.design
+    guided = _first_guided(design)
+    group, phase = (guided[1], guided[0]) if guided else (design.groups[0], 1)
     with TestClient(web_app, base_url=BASE_URL) as client:
-        participant = enrol(client, db)
-    return {
-        "participant": participant.headers,
-        "admin": {"Authorization": f"Bearer {app_settings.admin_token.get_secret_value()}"},
-    }
+        db = sessionmaker(reading(web_app.state.engine), expire_on_commit=False)
+        participant = enrol_in_group(client, db, group)
+        for earlier in range(1, phase):
+            submit(client, participant, earlier, _points(design))
+    yield Served(web_app, participant, ADMIN_HEADERS)
+    web_app.state.engine.dispose()
 
 
-@pytest.mark.parametrize(("method", "path"), _operations())
-def test_every_operation_answers_as_documented(
-    web_app: FastAPI,
-    db: sessionmaker[Session],
-    settings: Settings,
-    method: str,
-    path: str,
-) -> None:
-    operation = schemathesis.openapi.from_asgi("/openapi.json", web_app)[path][method]
-    bearer = _bearers(web_app, db, settings)[
-        "admin" if path.startswith("/api/admin") else "participant"
-    ]
-    cases = st.one_of(
-        operation.as_strategy(GenerationMode.POSITIVE),
-        operation.as_strategy(GenerationMode.NEGATIVE),
+def _schema_of(study_file: Path) -> Any:
+    documented = create_app(Settings(database_url="sqlite://", study_file=study_file))
+    return schemathesis.openapi.from_asgi("/openapi.json", documented)
+
+
+def _per_study(study_file: Path) -> Any:
+    return pytest.mark.parametrize("served", [study_file], indirect=True, ids=[study_file.stem])
+
+
+def _stateless_test(study_file: Path, schema: Any, examples: int) -> Any:
+    @_per_study(study_file)
+    @schema.parametrize()
+    @hypothesis.settings(max_examples=examples, **HYPOTHESIS)
+    def test(case: schemathesis.Case, served: Served) -> None:
+        case.call_and_validate(app=served.app, headers=served.headers_for(case.path))
+
+    return test
+
+
+def _stateful_test(study_file: Path) -> Any:
+    schema = _schema_of(study_file)
+    enrolments = schema["/api/participants"]["POST"].as_strategy()
+
+    def test(tmp_path: Path) -> None:
+        databases = count()
+
+        class Walk(schema.as_state_machine()):  # type: ignore[misc]
+            """Scenarios that start with an enrolment and follow the links from its answer.
+
+            Each scenario runs on a new database, so that the same requests get the same
+            answers (Hypothesis replays scenarios). schemathesis takes the body's
+            ``external_id`` for a reference to a resource nothing creates, so it would not
+            start a scenario with an enrolment by itself: ``enrol`` does. The participant
+            enrolled keeps their token: a request that does not carry one an enrolment gave
+            (schemathesis makes up Bearer values, whose 401 the stateless tests check) is
+            sent with it, or with the admin token on the experimenter's side.
+            """
+
+            def setup(self) -> None:
+                self.app = _fresh_app(study_file, tmp_path / f"walk-{next(databases)}.db")
+                self.issued: set[str] = set()
+                self.own: dict[str, str] = {}
+
+            def teardown(self) -> None:
+                self.app.state.engine.dispose()
+                super().teardown()
+
+            @initialize(target=Bundle("catch_all"), case=enrolments)
+            def enrol(self, case: schemathesis.Case) -> StepOutput:
+                # As schemathesis's own first steps do: record the case, then call.
+                first = StepInput.initial(case)
+                self.recorder.record_case(case=case)
+                self.control.record_step(first, self.recorder)
+                return self.step(first)
+
+            def get_call_kwargs(self, case: schemathesis.Case) -> dict[str, Any]:
+                sent = (case.headers or {}).get("Authorization", "")
+                if sent.removeprefix("Bearer ") in self.issued:
+                    return {"app": self.app}
+                if case.path.startswith("/api/participants/me"):
+                    return {"app": self.app, "headers": self.own}
+                if case.path.startswith("/api/admin"):
+                    return {"app": self.app, "headers": ADMIN_HEADERS}
+                return {"app": self.app}
+
+            def after_call(self, response: Any, case: schemathesis.Case) -> None:
+                super().after_call(response, case)
+                if case.path == "/api/participants" and response.status_code in (200, 201):
+                    token = response.json()["token"]
+                    self.issued.add(token)
+                    self.own = {"Authorization": f"Bearer {token}"}
+
+        Walk.run(
+            settings=hypothesis.settings(
+                max_examples=SCENARIOS, stateful_step_count=STEPS_PER_SCENARIO, **HYPOTHESIS
+            )
+        )
+
+    return test
+
+
+for _study_file in STUDY_FILES:
+    _schema = _schema_of(_study_file)
+    globals()[f"test_{_study_file.stem}_every_operation_answers_as_documented"] = _stateless_test(
+        _study_file, _schema.exclude(path=FIGURE), EXAMPLES_PER_OPERATION
     )
-
-    @given(case=cases)
-    @hypothesis.settings(
-        max_examples=EXAMPLES_PER_OPERATION,
-        deadline=None,
-        suppress_health_check=[HealthCheck.too_slow, HealthCheck.filter_too_much],
-        database=None,
+    globals()[f"test_{_study_file.stem}_the_figure_answers_as_documented"] = _stateless_test(
+        _study_file, _schema.include(path=FIGURE), FIGURE_EXAMPLES
     )
-    def answers_as_documented(case: schemathesis.Case) -> None:
-        # A request the schema allows may still be refused, as documented: the study file
-        # decides how many points a trial takes and the box they lie in (422 naming the
-        # field), and the protocol refuses another phase or a score outside a guided trial
-        # (409). So the one check that expects every schema-valid request to succeed does
-        # not apply; every other one does.
-        case.call_and_validate(headers=bearer, excluded_checks=[positive_data_acceptance])
+    globals()[f"test_{_study_file.stem}_participants_walk_the_links"] = _stateful_test(_study_file)
 
-    answers_as_documented()
+
+def test_every_study_file_is_covered() -> None:
+    assert STUDY_FILES, "studies/ holds the shipped study files"
+    for study_file in STUDY_FILES:
+        load_design(study_file)  # a broken file fails here, not as a missing test
+        assert f"test_{study_file.stem}_participants_walk_the_links" in globals()

@@ -17,9 +17,10 @@ from pathlib import Path
 from typing import Annotated, Any, Literal
 from urllib.parse import quote
 
-from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, status
+from fastapi import APIRouter, Depends, Form, HTTPException, Query, Request, Security, status
 from fastapi import Path as UrlPath
 from fastapi.responses import RedirectResponse, Response, StreamingResponse
+from fastapi.security import APIKeyCookie, HTTPBearer
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import StudyAnalysis
@@ -28,6 +29,8 @@ from app.config import Settings
 from app.db import SessionDep, utcnow
 from app.rate_limit import ClientRateLimit
 from app.routes.api import DesignDep
+from app.schemas import ErrorMessage
+from app.schemas_admin import Analysis, ParticipantDetail, Progress, Results
 from app.services import dashboard
 from app.services.admin_auth import (
     ADMIN_COOKIE,
@@ -36,7 +39,7 @@ from app.services.admin_auth import (
     load_admin_token,
 )
 from app.services.admin_sessions import end_session, session_ended
-from app.services.export import MEDIA_TYPES, UnknownTable, iter_table, iter_zip
+from app.services.export import MEDIA_TYPES, TABLES, UnknownTable, iter_table, iter_zip
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
 
@@ -50,9 +53,33 @@ PROLIFIC_QUERY = (
 
 AuthMethod = Literal["bearer", "cookie"]
 
-_UNAUTHORISED = {
-    401: {"description": "No admin token, or a wrong one (Bearer header or session cookie)."}
+
+def _refusal(description: str) -> dict[str, Any]:
+    return {"model": ErrorMessage, "description": description}
+
+
+_UNAUTHORISED: dict[int | str, dict[str, Any]] = {
+    401: _refusal("No admin token, or a wrong one (Bearer header or session cookie).")
 }
+# The two ways to send the admin token, named in the schema; reading them is
+# authentication()'s job (shared with the pages), so these declare and do not check.
+ADMIN_CREDENTIALS = [
+    Security(
+        HTTPBearer(
+            scheme_name="AdminToken",
+            description="TEACHLAB_ADMIN_TOKEN, or the generated teachlab-admin-token.",
+            auto_error=False,
+        )
+    ),
+    Security(
+        APIKeyCookie(
+            name=ADMIN_COOKIE,
+            scheme_name="AdminSession",
+            description="The session cookie that signing in at /admin/login sets (browsers).",
+            auto_error=False,
+        )
+    ),
+]
 
 
 def _settings(request: Request) -> Settings:
@@ -320,24 +347,28 @@ def participant_page(
 api = APIRouter(
     prefix="/api/admin",
     tags=["admin"],
-    dependencies=[Depends(require_admin_api), Depends(_no_store)],
+    dependencies=[*ADMIN_CREDENTIALS, Depends(require_admin_api), Depends(_no_store)],
     responses=_UNAUTHORISED,
 )
 
 
-@api.get("/progress")
+@api.get("/progress", response_model=Progress)
 def progress(session: SessionDep, design: DesignDep) -> dashboard.Progress:
     """Participants by group and phase: completed, active, dropped out, recent activity."""
     return dashboard.progress(session, design)
 
 
-@api.get("/results")
+@api.get("/results", response_model=Results)
 def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
     """|det Phibar| and E_RMSE so far: n, mean, sd per group and phase."""
     return dashboard.results(session, design)
 
 
-@api.get("/participants/{participant_id}", responses={404: {"description": "No such id."}})
+@api.get(
+    "/participants/{participant_id}",
+    response_model=ParticipantDetail,
+    responses={404: _refusal("No such id.")},
+)
 def participant(
     participant_id: ParticipantId, session: SessionDep, design: DesignDep
 ) -> dict[str, Any]:
@@ -358,10 +389,14 @@ def _analysis(session: SessionDep, design: DesignDep) -> StudyAnalysis:
 
 
 AnalysisDep = Annotated[StudyAnalysis, Depends(_analysis)]
-_NOTHING_YET = {409: {"description": "No submission yet, so nothing to analyse."}}
+# Any other name is a 404 (a table that does not exist), so it is not a pydantic Literal.
+TableName = Annotated[str, UrlPath(description="a table", json_schema_extra={"enum": list(TABLES)})]
+_NOTHING_YET = {409: _refusal("No submission yet, so nothing to analyse.")}
+_BINARY = {"schema": {"type": "string", "format": "binary"}}
+_TEXT = {"schema": {"type": "string"}}
 
 
-@api.get("/analysis", responses=_NOTHING_YET)
+@api.get("/analysis", response_model=Analysis, responses=_NOTHING_YET)
 def analysis(study: AnalysisDep) -> dict[str, Any]:
     """SPEC section 5 over the live data: per-phase summaries, baselines, comparisons."""
     return analysis_json(study)
@@ -370,7 +405,10 @@ def analysis(study: AnalysisDep) -> dict[str, Any]:
 @api.get(
     "/analysis/figure.png",
     response_class=Response,
-    responses={200: {"content": {"image/png": {}}}, **_NOTHING_YET},
+    responses={
+        200: {"description": "The figure.", "content": {"image/png": _BINARY}},
+        409: _refusal("No submission yet, or no comparison to plot (no guided phase)."),
+    },
 )
 def analysis_figure(study: AnalysisDep) -> Response:
     """The paper's figure (mean change +- sd per group, stars) as PNG."""
@@ -399,12 +437,15 @@ def _attachment(filename: str) -> dict[str, str]:
     "/export/{table}.{file_format}",
     response_class=StreamingResponse,
     responses={
-        200: {"content": {MEDIA_TYPES["csv"]: {}, MEDIA_TYPES["json"]: {}}},
-        404: {"description": "No such table."},
+        200: {
+            "description": "The table, streamed as an attachment.",
+            "content": {MEDIA_TYPES["csv"]: _TEXT, MEDIA_TYPES["json"]: {"schema": {}}},
+        },
+        404: _refusal("No such table."),
     },
 )
 def export_table(
-    request: Request, table: str, file_format: Literal["csv", "json"], design: DesignDep
+    request: Request, table: TableName, file_format: Literal["csv", "json"], design: DesignDep
 ) -> StreamingResponse:
     """One table (participants, submissions, events, summary) as CSV or JSON, streamed."""
     try:
@@ -419,7 +460,12 @@ def export_table(
 @api.get(
     "/export.zip",
     response_class=StreamingResponse,
-    responses={200: {"content": {MEDIA_TYPES["zip"]: {}}}},
+    responses={
+        200: {
+            "description": "Every table and codebook.md, streamed as an attachment.",
+            "content": {MEDIA_TYPES["zip"]: _BINARY},
+        }
+    },
 )
 def export_zip(request: Request, design: DesignDep) -> StreamingResponse:
     """Every table as CSV and JSON with codebook.md, in one zip, streamed."""

@@ -1,15 +1,25 @@
 """The participant's JSON API (issue 3's contract); thin: validate, call a service, answer.
 
+The routes are made for the study design (:func:`participant_router`) because their bodies
+are: the number of points, the box and the phases come from the study file, and the
+OpenAPI schema states them exactly (``app.schemas.request_bodies``). Each response the
+server can give is documented with its body, and links lead from the enrolment to the
+participant's own endpoints with the token it returns, so that a client (or schemathesis)
+can follow a participant through the study from the schema alone.
+
 Routes are plain ``def``: FastAPI runs them in its threadpool, so a submission's
 simulation never blocks the event loop.
 """
 
-from __future__ import annotations
+# No ``from __future__ import annotations`` here: the routes' body types are made at run
+# time (per design) and FastAPI must see them as types, not as names to look up.
 
 from functools import lru_cache
 from typing import Annotated, Any
 
-from fastapi import APIRouter, Depends, Query, Request, Response, status
+from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
+from fastapi import Path as UrlPath
+from fastapi.security import APIKeyCookie, HTTPBearer
 from sqlalchemy.orm import Session
 
 from app.db import SessionDep, begin_reading, utcnow
@@ -17,19 +27,15 @@ from app.design import StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
-    ClientEvent,
     DemonstrationOutcome,
-    DemonstrationRequest,
     Domain,
-    DraftRequest,
     ErrorMessage,
-    ParticipantCreate,
     ParticipantCreated,
     ParticipantState,
     Point,
-    ScoreRequest,
     ScoreResponse,
     Trajectory,
+    request_bodies,
 )
 from app.services.errors import NotFound
 from app.services.participants import (
@@ -48,9 +54,6 @@ PARTICIPANT_COOKIE = "teachlab_participant"
 # Long enough to come back to an unfinished study after closing the browser.
 COOKIE_MAX_AGE_SECONDS = 30 * 24 * 3600
 MAX_FPS = 240
-
-router = APIRouter(prefix="/api", tags=["participant"])
-
 
 # The dependencies here do no I/O, so they are async and run on the event loop: a plain
 # ``def`` dependency would cost every request a hop to the threadpool (see app.db).
@@ -86,77 +89,74 @@ async def participant_token_or_none(request: Request) -> str | None:
 TokenDep = Annotated[str, Depends(participant_token)]
 MaybeTokenDep = Annotated[str | None, Depends(participant_token_or_none)]
 
+# The two ways to send the token, named in the schema; reading them is _token_from's job
+# (shared with the pages and the rate limit), so these declare and do not check.
+PARTICIPANT_CREDENTIALS = [
+    Security(
+        HTTPBearer(
+            scheme_name="ParticipantToken",
+            description="The token from POST /api/participants.",
+            auto_error=False,
+        )
+    ),
+    Security(
+        APIKeyCookie(
+            name=PARTICIPANT_COOKIE,
+            scheme_name="ParticipantCookie",
+            description="The same token as the cookie the enrolment sets (browsers).",
+            auto_error=False,
+        )
+    ),
+]
+
 limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
 # Events and saved drafts share one allowance: both are what a page sends as it is used.
 limit_events = ClientRateLimit("events and saved drafts", "events_per_minute", _token_from)
 limit_enrolments = EnrolmentRateLimit()
 
 
-async def limit_enrolment(request: Request, body: ParticipantCreate) -> None:
-    """The enrolment limit, which needs the request's enrolment key (FastAPI parses the
-    body once for this dependency and the route, whose parameter has the same name)."""
-    limit_enrolments.check(request, body.enrolment_key)
+def _refusal(description: str) -> dict[str, Any]:
+    return {"model": ErrorMessage, "description": description}
 
 
 NEEDS_TOKEN: dict[int | str, dict[str, Any]] = {
-    401: {
-        "model": ErrorMessage,
-        "description": "no participant token, or a wrong one (Bearer header or cookie)",
-    }
+    401: _refusal("no participant token, or a wrong one (Bearer header or cookie)")
+}
+
+# OpenAPI links: the token and phase an answer gives, put where the next request needs
+# them. A client that follows them walks a participant through the study.
+_WITH_TOKEN = {"header.Authorization": "Bearer {$response.body#/token}"}
+_ENROLMENT_LINKS = {
+    "state": {"operationId": "my_state", "parameters": _WITH_TOKEN},
+    "draft": {
+        "operationId": "save_draft",
+        "parameters": _WITH_TOKEN,
+        "requestBody": {"phase": "$response.body#/phase"},
+    },
+    "event": {
+        "operationId": "log_event",
+        "parameters": _WITH_TOKEN,
+        "requestBody": {"phase": "$response.body#/phase"},
+    },
+    "score": {"operationId": "check_score", "parameters": _WITH_TOKEN},
+    "demonstration": {
+        "operationId": "submit_demonstration",
+        "parameters": _WITH_TOKEN,
+        "requestBody": {"phase": "$response.body#/phase"},
+    },
+}
+# The token stays the one the enrolment gave (a link cannot name the request's header).
+_NEXT_PHASE_LINKS = {
+    "state": {"operationId": "my_state"},
+    "next_phase": {
+        "operationId": "submit_demonstration",
+        "requestBody": {"phase": "$response.body#/next_phase"},
+    },
 }
 
 
-def _as_tuples(points: list[Point]) -> list[tuple[float, float]]:
+def _as_tuples(points: list[Any]) -> list[tuple[float, float]]:
     return [(point.q, point.qd) for point in points]
-
-
-@router.post(
-    "/participants",
-    status_code=status.HTTP_201_CREATED,
-    dependencies=[Depends(limit_enrolment)],
-    responses={
-        200: {
-            "model": ParticipantCreated,
-            "description": "a repeat (same enrolment_key) of a consent request whose answer "
-            "was lost: the same participant, with a new token",
-        },
-        409: {"description": "this recruiter id has already started"},
-        **RATE_LIMITED,
-    },
-)
-def enrol(
-    body: ParticipantCreate,
-    request: Request,
-    response: Response,
-    session: SessionDep,
-    design: DesignDep,
-) -> ParticipantCreated:
-    """Start the study after consent; the token comes back in the body and as a cookie."""
-    enrolment = create_participant(
-        session,
-        design,
-        assignment_seed=request.app.state.settings.assignment_seed,
-        external_id=body.external_id,
-        enrolment_key=body.enrolment_key,
-        recruiter_params=body.recruiter_params,
-        now=utcnow(),
-    )
-    if not enrolment.created:
-        response.status_code = status.HTTP_200_OK
-    response.set_cookie(
-        PARTICIPANT_COOKIE,
-        enrolment.token,
-        max_age=COOKIE_MAX_AGE_SECONDS,
-        path="/",
-        httponly=True,
-        samesite="lax",
-        secure=request.url.scheme == "https",
-    )
-    return ParticipantCreated(
-        token=enrolment.token,
-        phase=enrolment.participant.current_phase,
-        phases_total=design.phases_total,
-    )
 
 
 def participant_state(
@@ -193,103 +193,198 @@ def read_participant_state(
     return state
 
 
-@router.get("/participants/me", responses=NEEDS_TOKEN)
-def my_state(token: TokenDep, session: SessionDep, design: DesignDep) -> ParticipantState:
-    """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
-    return read_participant_state(session, token, design)
+def participant_router(design: StudyDesign) -> APIRouter:
+    """The participant API, its bodies validated (and documented) exactly for ``design``."""
+    bodies = request_bodies(design)
+    # mypy sees these as variables; FastAPI reads them as the bodies' types.
+    DraftBody = bodies.draft
+    EventBody = bodies.client_event
+    ScoreBody = bodies.score
+    DemonstrationBody = bodies.demonstration
+    skill_names = {"enum": list(design.skills)}
+    SkillName = Annotated[
+        str, UrlPath(description="a skill of the study", json_schema_extra=skill_names)
+    ]
+    EnrolmentBody = bodies.enrolment
+    router = APIRouter(prefix="/api", tags=["participant"])
+    own = APIRouter(dependencies=PARTICIPANT_CREDENTIALS, responses=NEEDS_TOKEN)
 
+    async def limit_enrolment(request: Request, body: EnrolmentBody) -> None:  # type: ignore[valid-type]
+        """The enrolment limit, which needs the request's enrolment key (FastAPI parses the
+        body once for this dependency and the route, whose parameter has the same name)."""
+        limit_enrolments.check(request, body.enrolment_key)
 
-@router.put(
-    "/participants/me/draft",
-    status_code=status.HTTP_204_NO_CONTENT,
-    dependencies=[Depends(limit_events.dependency)],
-    responses={**NEEDS_TOKEN, 409: {"description": "not the current phase"}, **RATE_LIMITED},
-)
-def put_draft(body: DraftRequest, token: TokenDep, session: SessionDep, design: DesignDep) -> None:
-    """Save the sliders' current values so that a reload or a second tab restores them."""
-    save_draft(
-        session,
-        authenticate(session, token),
-        design,
-        phase=body.phase,
-        points=_as_tuples(body.points),
-        now=utcnow(),
+    @router.post(
+        "/participants",
+        operation_id="enrol",
+        status_code=status.HTTP_201_CREATED,
+        dependencies=[Depends(limit_enrolment)],
+        responses={
+            201: {"links": _ENROLMENT_LINKS},
+            200: {
+                "model": ParticipantCreated,
+                "description": "a repeat (same enrolment_key) of a consent request whose "
+                "answer was lost: the same participant, with a new token",
+                "links": _ENROLMENT_LINKS,
+            },
+            409: _refusal("this recruiter id has already started"),
+            **RATE_LIMITED,
+        },
     )
+    def enrol(
+        body: EnrolmentBody,  # type: ignore[valid-type]
+        request: Request,
+        response: Response,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> ParticipantCreated:
+        """Start the study after consent; the token comes back in the body and as a cookie."""
+        enrolment = create_participant(
+            session,
+            design,
+            assignment_seed=request.app.state.settings.assignment_seed,
+            external_id=body.external_id,
+            enrolment_key=body.enrolment_key,
+            recruiter_params=body.recruiter_params,
+            now=utcnow(),
+        )
+        if not enrolment.created:
+            response.status_code = status.HTTP_200_OK
+        response.set_cookie(
+            PARTICIPANT_COOKIE,
+            enrolment.token,
+            max_age=COOKIE_MAX_AGE_SECONDS,
+            path="/",
+            httponly=True,
+            samesite="lax",
+            secure=request.url.scheme == "https",
+        )
+        return ParticipantCreated(
+            token=enrolment.token,
+            phase=enrolment.participant.current_phase,
+            phases_total=design.phases_total,
+        )
 
+    @own.get("/participants/me", operation_id="my_state")
+    def my_state(token: TokenDep, session: SessionDep, design: DesignDep) -> ParticipantState:
+        """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
+        return read_participant_state(session, token, design)
 
-@router.post(
-    "/participants/me/events",
-    status_code=status.HTTP_204_NO_CONTENT,
-    dependencies=[Depends(limit_events.dependency)],
-    responses={**NEEDS_TOKEN, **RATE_LIMITED},
-)
-def post_event(
-    body: ClientEvent, request: Request, token: TokenDep, session: SessionDep, design: DesignDep
-) -> None:
-    """Log a page view, focus change, trial display or slider move."""
-    record_client_event(
-        session,
-        authenticate(session, token),
-        design,
-        kind=body.kind,
-        phase=body.phase,
-        detail=body.detail,
-        max_detail_bytes=request.app.state.settings.max_event_detail_bytes,
-        now=utcnow(),
+    @own.put(
+        "/participants/me/draft",
+        operation_id="save_draft",
+        status_code=status.HTTP_204_NO_CONTENT,
+        dependencies=[Depends(limit_events.dependency)],
+        responses={409: _refusal("not the current phase"), **RATE_LIMITED},
     )
+    def put_draft(
+        body: DraftBody,  # type: ignore[valid-type]
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> None:
+        """Save the sliders' current values so that a reload or a second tab restores them."""
+        save_draft(
+            session,
+            authenticate(session, token),
+            design,
+            phase=body.phase,
+            points=_as_tuples(body.points),
+            now=utcnow(),
+        )
 
-
-@router.post(
-    "/participants/me/score",
-    dependencies=[Depends(limit_score_checks.dependency)],
-    responses={
-        **NEEDS_TOKEN,
-        409: {"description": "the current trial is not guided"},
-        **RATE_LIMITED,
-    },
-)
-def check_score(
-    body: ScoreRequest, token: TokenDep, session: SessionDep, design: DesignDep
-) -> ScoreResponse:
-    """100 |det Phibar| of the points; only in a guided trial."""
-    participant = authenticate(session, token)
-    score = score_points(session, participant, design, _as_tuples(body.points), utcnow())
-    return ScoreResponse(score=score)
-
-
-@router.post(
-    "/participants/me/demonstrations",
-    status_code=status.HTTP_201_CREATED,
-    responses={
-        **NEEDS_TOKEN,
-        200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted phase"},
-        409: {"description": "not the current phase, or the study is completed"},
-    },
-)
-def submit(
-    body: DemonstrationRequest,
-    response: Response,
-    token: TokenDep,
-    session: SessionDep,
-    design: DesignDep,
-) -> DemonstrationOutcome:
-    """Submit the phase's via points (once); the answer says what comes next."""
-    begin_reading(session)
-    outcome = submit_demonstration(
-        session,
-        authenticate(session, token),
-        design,
-        phase=body.phase,
-        points=_as_tuples(body.points),
-        now=utcnow(),
+    @own.post(
+        "/participants/me/events",
+        operation_id="log_event",
+        status_code=status.HTTP_204_NO_CONTENT,
+        dependencies=[Depends(limit_events.dependency)],
+        responses=RATE_LIMITED,
     )
-    if not outcome.created:
-        response.status_code = status.HTTP_200_OK
-    return DemonstrationOutcome(
-        next_phase=outcome.next_phase,
-        completed=outcome.completed,
-        completion_code=outcome.completion_code,
+    def post_event(
+        body: EventBody,  # type: ignore[valid-type]
+        request: Request,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> None:
+        """Log a page view, focus change, trial display or slider move."""
+        record_client_event(
+            session,
+            authenticate(session, token),
+            design,
+            kind=body.kind,
+            phase=body.phase,
+            detail=body.detail,
+            max_detail_bytes=request.app.state.settings.max_event_detail_bytes,
+            now=utcnow(),
+        )
+
+    @own.post(
+        "/participants/me/score",
+        operation_id="check_score",
+        dependencies=[Depends(limit_score_checks.dependency)],
+        responses={409: _refusal("the current trial is not guided"), **RATE_LIMITED},
     )
+    def check_score(
+        body: ScoreBody,  # type: ignore[valid-type]
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> ScoreResponse:
+        """100 |det Phibar| of the points; only in a guided trial."""
+        participant = authenticate(session, token)
+        score = score_points(session, participant, design, _as_tuples(body.points), utcnow())
+        return ScoreResponse(score=score)
+
+    @own.post(
+        "/participants/me/demonstrations",
+        operation_id="submit_demonstration",
+        status_code=status.HTTP_201_CREATED,
+        responses={
+            201: {"links": _NEXT_PHASE_LINKS},
+            200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted phase"},
+            409: _refusal("not the current phase, or the study is completed"),
+        },
+    )
+    def submit(
+        body: DemonstrationBody,  # type: ignore[valid-type]
+        response: Response,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> DemonstrationOutcome:
+        """Submit the phase's via points (once); the answer says what comes next."""
+        begin_reading(session)
+        outcome = submit_demonstration(
+            session,
+            authenticate(session, token),
+            design,
+            phase=body.phase,
+            points=_as_tuples(body.points),
+            now=utcnow(),
+        )
+        if not outcome.created:
+            response.status_code = status.HTTP_200_OK
+        return DemonstrationOutcome(
+            next_phase=outcome.next_phase,
+            completed=outcome.completed,
+            completion_code=outcome.completion_code,
+        )
+
+    @router.get(
+        "/skills/{name}/trajectory",
+        operation_id="trajectory",
+        response_model=Trajectory,
+        responses={404: _refusal("not a skill of the study")},
+    )
+    def trajectory(
+        name: SkillName, design: DesignDep, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60
+    ) -> Response:
+        """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
+        return trajectory_response(name, design, fps)
+
+    router.include_router(own)
+    return router
 
 
 # The target behaviour never changes while the server runs: browsers may keep it for an
@@ -306,19 +401,13 @@ def _trajectory_json(skill: Skill, fps: int) -> bytes:
     return trajectory.model_dump_json().encode()
 
 
-@router.get(
-    "/skills/{name}/trajectory",
-    response_model=Trajectory,
-    responses={404: {"description": "unknown skill"}},
-)
-def trajectory(name: str, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60) -> Response:
-    """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
-    try:
-        skill = get_skill(name)
-    except KeyError as exc:
-        raise NotFound(str(exc.args[0])) from None
+def trajectory_response(name: str, design: StudyDesign, fps: int) -> Response:
+    """The JSON of the study's skill ``name`` at ``fps``; NotFound for another name."""
+    if name not in design.skills:
+        known = ", ".join(design.skills)
+        raise NotFound(f"unknown skill {name!r}; the study's skills: {known}")
     return Response(
-        _trajectory_json(skill, fps),
+        _trajectory_json(get_skill(name), fps),
         media_type="application/json",
         headers={"Cache-Control": TRAJECTORY_CACHE_CONTROL},
     )

@@ -7,10 +7,11 @@ migrated is taken out of rotation (503) instead of losing submissions.
 
 from __future__ import annotations
 
-from typing import Annotated
+from typing import Annotated, Literal
 
 from fastapi import APIRouter, Depends, Request, status
 from fastapi.responses import JSONResponse
+from pydantic import BaseModel
 from sqlalchemy import Engine
 
 from app.db import get_engine
@@ -19,13 +20,25 @@ from app.services.health import RETRY_AFTER_SECONDS, DatabaseFaults, database_pr
 router = APIRouter(tags=["operations"])
 
 
+class Healthy(BaseModel):
+    status: Literal["ok"]
+
+
+class Unhealthy(BaseModel):
+    status: Literal["unavailable"]
+    detail: str
+
+
 async def get_database_faults(request: Request) -> DatabaseFaults:
     return request.app.state.database_faults
 
 
 @router.get(
     "/healthz",
-    responses={503: {"description": "the database does not answer, or cannot write"}},
+    response_model=Healthy,
+    responses={
+        503: {"model": Unhealthy, "description": "the database does not answer, or cannot write"}
+    },
 )
 def healthz(
     engine: Annotated[Engine, Depends(get_engine)],

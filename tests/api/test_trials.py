@@ -200,8 +200,9 @@ def test_a_completed_participant_can_do_nothing_more(
         "/api/participants/me/draft", json={"phase": 6, "points": ORDINARY}, headers=headers
     )
 
-    assert later.status_code == 409 and "completed" in later.json()["detail"]
-    assert draft.status_code == 409
+    # The study has no phase 7: the schema says so, and the answer is a 422 naming it.
+    assert later.status_code == 422 and later.json()["errors"][0]["field"] == "phase"
+    assert draft.status_code == 409 and "completed" in draft.json()["detail"]
     assert _score(client, target_participant, ORDINARY).status_code == 409
     assert len(_submissions(db, target_participant.participant_id)) == 6
 
