@@ -4,13 +4,17 @@ from __future__ import annotations
 
 import json
 import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
-from sqlalchemy import func, select
+from sqlalchemy import Engine, func, select
 from sqlalchemy.orm import Session, sessionmaker
-from study_client import ORDINARY, Enrolled
+from study_client import BASE_URL, ORDINARY, Enrolled, app_on
 
+from app.config import Settings
 from app.models import Draft, Event, Submission
 
 GOOD = ORDINARY[0]
@@ -198,3 +202,75 @@ def test_the_box_edges_themselves_are_allowed(client: TestClient, participant: E
         headers=participant.headers,
     )
     assert response.status_code == 201
+
+
+# --- The schema states what the server accepts, for the study file in use -------------
+
+VARIANT = (
+    'skills = ["S1"]\npoints_per_trial = 3\nv_max = 4.0\n'
+    '[[phases]]\nskill = "S1"\n[[phases]]\nskill = "S1"\nguided_groups = ["target"]\n'
+)
+
+
+@pytest.fixture
+def variant_client(settings: Settings, engine: Engine, tmp_path: Path) -> Iterator[TestClient]:
+    """The app of a study with 3 points, V = 4, two phases and the skill S1 only."""
+    study_file = tmp_path / "variant.toml"
+    study_file.write_text(VARIANT, encoding="utf-8")
+    application = app_on(settings.model_copy(update={"study_file": study_file}), engine)
+    with TestClient(application, base_url=BASE_URL) as variant:
+        yield variant
+
+
+def _component(client: TestClient, name: str) -> dict[str, Any]:
+    return client.get("/openapi.json").json()["components"]["schemas"][name]
+
+
+def test_the_schema_states_the_study_files_points_box_and_phases(
+    client: TestClient, variant_client: TestClient
+) -> None:
+    for app_client, count, v_max, phases in ((client, 2, 5.0, 6), (variant_client, 3, 4.0, 2)):
+        request = _component(app_client, "DemonstrationRequest")["properties"]
+        assert (request["points"]["minItems"], request["points"]["maxItems"]) == (count, count)
+        assert (request["phase"]["minimum"], request["phase"]["maximum"]) == (1, phases)
+        point = _component(app_client, "ViaPoint")["properties"]
+        assert (point["q"]["minimum"], point["q"]["maximum"]) == (-math.pi, math.pi)
+        assert (point["qd"]["minimum"], point["qd"]["maximum"]) == (-v_max, v_max)
+        event_phase = _component(app_client, "ClientEvent")["properties"]["phase"]["anyOf"][0]
+        assert event_phase["maximum"] == phases
+    consent = _component(client, "ParticipantCreate")["properties"]["consent"]
+    assert consent["const"] is True
+    skills = variant_client.get("/openapi.json").json()["paths"]["/api/skills/{name}/trajectory"]
+    assert skills["get"]["parameters"][0]["schema"]["enum"] == ["S1"]
+
+
+def test_the_variant_studys_bounds_are_the_servers(variant_client: TestClient) -> None:
+    token = variant_client.post("/api/participants", json={"consent": True}).json()["token"]
+    headers = {"Authorization": f"Bearer {token}"}
+    three = [{"q": 1.0, "qd": 3.9}, {"q": -1.0, "qd": -4.0}, {"q": math.pi, "qd": 0.0}]
+
+    def draft(body: dict[str, Any]) -> Any:
+        return variant_client.put("/api/participants/me/draft", json=body, headers=headers)
+
+    assert draft({"phase": 1, "points": three}).status_code == 204
+    assert draft({"phase": 1.0, "points": three}).status_code == 204  # 1.0 is an integer
+    refused = {
+        "points[0].qd": {"phase": 1, "points": [{"q": 1.0, "qd": 4.5}, *three[1:]]},
+        "points": {"phase": 1, "points": three[:2]},
+        "phase": {"phase": 3, "points": three},
+    }
+    for field, body in refused.items():
+        response = draft(body)
+        assert response.status_code == 422, body
+        assert response.json()["errors"][0]["field"] == field
+    # S2 is a skill of the paper's study but not of this one.
+    assert variant_client.get("/api/skills/S2/trajectory").status_code == 404
+    assert variant_client.get("/api/skills/S1/trajectory?fps=10").status_code == 200
+
+
+def test_consent_false_is_422_with_its_reason(client: TestClient) -> None:
+    response = client.post("/api/participants", json={"consent": False})
+    assert response.status_code == 422
+    assert response.json()["detail"] == (
+        "consent: consent must be given (true) to take part in the study"
+    )
