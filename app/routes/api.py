@@ -209,16 +209,10 @@ def participant_router(design: StudyDesign) -> APIRouter:
     router = APIRouter(prefix="/api", tags=["participant"])
     own = APIRouter(dependencies=PARTICIPANT_CREDENTIALS, responses=NEEDS_TOKEN)
 
-    async def limit_enrolment(request: Request, body: EnrolmentBody) -> None:  # type: ignore[valid-type]
-        """The enrolment limit, which needs the request's enrolment key (FastAPI parses the
-        body once for this dependency and the route, whose parameter has the same name)."""
-        limit_enrolments.check(request, body.enrolment_key)
-
     @router.post(
         "/participants",
         operation_id="enrol",
         status_code=status.HTTP_201_CREATED,
-        dependencies=[Depends(limit_enrolment)],
         responses={
             201: {"links": _ENROLMENT_LINKS},
             200: {
@@ -239,6 +233,9 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
     ) -> ParticipantCreated:
         """Start the study after consent; the token comes back in the body and as a cookie."""
+        # Here and not as a dependency: one that took the body too would validate it again
+        # and report each of its problems twice.
+        limit_enrolments.check(request, body.enrolment_key)
         enrolment = create_participant(
             session,
             design,

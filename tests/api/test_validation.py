@@ -268,9 +268,10 @@ def test_the_variant_studys_bounds_are_the_servers(variant_client: TestClient) -
     assert variant_client.get("/api/skills/S1/trajectory?fps=10").status_code == 200
 
 
-def test_consent_false_is_422_with_its_reason(client: TestClient) -> None:
+def test_consent_false_is_422_with_its_reason_once(client: TestClient) -> None:
     response = client.post("/api/participants", json={"consent": False})
     assert response.status_code == 422
     assert response.json()["detail"] == (
         "consent: consent must be given (true) to take part in the study"
     )
+    assert len(response.json()["errors"]) == 1
