@@ -18,15 +18,21 @@ Divergence rule (SPEC section 1 on this robot): a step that takes any of |q1|, |
 |qd1|, |qd2| or the task-space state beyond 1e6 is not taken; the rollout is marked
 diverged and held at its last state inside the bound to the end.
 
-Like the pendulum's, the kernels share one inlined RK4 step: a serial one that records
-every state (for the server and the pages), a serial E_RMSE one (one submission) and a
-parallel E_RMSE one over blocks of controllers (the study), all with the same arithmetic.
+The kernels share one compiled RK4 step (:func:`_step`): a serial one that records every
+state (for the server and the pages), a serial E_RMSE one (one submission) and a batch
+E_RMSE one over controllers that runs without the GIL on chunks in threads (the study),
+all with the same arithmetic. Only the small _sincos is inlined at numba's IR level: each
+IR-inlined copy is typed and optimised again, and inlining the whole step into every kernel
+(with parallel=True for the batch) took about two minutes to compile on a cold cache;
+calls between compiled functions cost little next to a step's eight sines and cosines.
 """
 
 from __future__ import annotations
 
 import math
+import os
 from collections.abc import Mapping
+from concurrent.futures import ThreadPoolExecutor
 from typing import Any
 
 import numba
@@ -51,8 +57,8 @@ DEFAULT_V_MAX = 1.5
 START_POSITION = (0.2, 0.3)
 """The end-effector's position at rest at t = 0 (SPEC section 6)."""
 
-_BLOCK = 64
-"""Rollouts per parallel task; the innermost loop runs across a block (SIMD-friendly)."""
+_THREADS = os.cpu_count() or 1
+"""Threads batch_rmse runs its chunks of controllers on: one per core."""
 
 # sin and cos for the kernels at once: one Cody-Waite reduction x = n pi/2 + r, |r| <= pi/4
 # (pi/2 split as in fdlibm, as the pendulum's _sin does), the Taylor series of sin r to r^17
@@ -89,7 +95,7 @@ def _sincos(x: float) -> tuple[float, float]:
 Theta = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _evaluate(
     q1: float, q2: float, w1: float, w2: float, t: Theta
 ) -> tuple[float, float, float, float, float, float]:
@@ -120,7 +126,7 @@ def _evaluate(
     return px, py, vx, vy, a1, a2
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _inside(values: tuple[float, float, float, float, float, float, float, float]) -> bool:
     ok = True
     for value in values:
@@ -128,7 +134,7 @@ def _inside(values: tuple[float, float, float, float, float, float, float, float
     return ok
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, nogil=True)
 def _rk4_step(
     q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
 ) -> tuple[float, float, float, float]:
@@ -153,6 +159,22 @@ def _rk4_step(
     )
 
 
+Step = tuple[float, float, float, float, float, float, float, float, float, float, bool]
+"""The joint state (q1, q2, qd1, qd2) after a step, its task-space state (px, py, pxd, pyd),
+its accelerations (qdd1, qdd2) and whether all of it is inside the divergence bound."""
+
+
+@numba.njit(cache=True, nogil=True)
+def _step(
+    q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
+) -> Step:
+    # One step and what the kernels test after it, compiled once for all of them.
+    n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
+    px, py, vx, vy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+    inside = _inside((n1, n2, m1, m2, px, py, vx, vy))
+    return n1, n2, m1, m2, px, py, vx, vy, na1, na2, inside
+
+
 @numba.njit(cache=True, nogil=True)
 def _rollout_kernel(
     t: Theta,
@@ -166,9 +188,8 @@ def _rollout_kernel(
     joints[0, 0], joints[0, 1], joints[0, 2], joints[0, 3] = q1, q2, w1, w2
     task[0, 0], task[0, 1], task[0, 2], task[0, 3] = px, py, vx, vy
     for i in range(1, joints.shape[0]):
-        n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
-        npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
-        if not _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
+        n1, n2, m1, m2, npx, npy, nvx, nvy, na1, na2, inside = _step(q1, q2, w1, w2, a1, a2, dt, t)
+        if not inside:
             # From the held state the same step leaves the bound again: hold it to the end.
             joints[i:, 0], joints[i:, 1], joints[i:, 2], joints[i:, 3] = q1, q2, w1, w2
             task[i:, 0], task[i:, 1], task[i:, 2], task[i:, 3] = px, py, vx, vy
@@ -187,16 +208,14 @@ def _rollout_rmse_kernel(
     dt: float,
     target: NDArray[np.float64],
 ) -> tuple[float, bool]:
-    # The arithmetic of one lane of _batch_rmse_kernel, so both give the same E_RMSE.
     n = target.shape[0] - 1
     q1, q2, w1, w2 = start
     px, py, vx, vy, a1, a2 = _evaluate(q1, q2, w1, w2, t)
     acc = 0.0
     diverged = False
     for i in range(1, n + 1):
-        n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
-        npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
-        if _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
+        n1, n2, m1, m2, npx, npy, nvx, nvy, na1, na2, inside = _step(q1, q2, w1, w2, a1, a2, dt, t)
+        if inside:
             q1, q2, w1, w2 = n1, n2, m1, m2
             px, py, vx, vy, a1, a2 = npx, npy, nvx, nvy, na1, na2
         else:
@@ -209,7 +228,7 @@ def _rollout_rmse_kernel(
     return acc / n, diverged
 
 
-@numba.njit(cache=True, parallel=True)
+@numba.njit(cache=True, nogil=True)
 def _batch_rmse_kernel(
     thetas: NDArray[np.float64],
     start: tuple[float, float, float, float],
@@ -218,73 +237,13 @@ def _batch_rmse_kernel(
     rmse: NDArray[np.float64],
     diverged: NDArray[np.bool_],
 ) -> None:
-    # thetas is (10, M): entry k of Theta (row by row) for every controller. One array per
-    # quantity across a block (structure of arrays) lets the j loop run in SIMD lanes.
-    m = thetas.shape[1]
-    n = target.shape[0] - 1
-    for b in numba.prange((m + _BLOCK - 1) // _BLOCK):
-        lo = b * _BLOCK
-        width = min(m, lo + _BLOCK) - lo
-        hi = lo + width
-        t0, t1, t2, t3, t4 = (
-            thetas[0, lo:hi],
-            thetas[1, lo:hi],
-            thetas[2, lo:hi],
-            thetas[3, lo:hi],
-            thetas[4, lo:hi],
-        )
-        t5, t6, t7, t8, t9 = (
-            thetas[5, lo:hi],
-            thetas[6, lo:hi],
-            thetas[7, lo:hi],
-            thetas[8, lo:hi],
-            thetas[9, lo:hi],
-        )
-        q1 = np.full(width, start[0])
-        q2 = np.full(width, start[1])
-        w1 = np.full(width, start[2])
-        w2 = np.full(width, start[3])
-        px = np.empty(width)
-        py = np.empty(width)
-        vx = np.empty(width)
-        vy = np.empty(width)
-        a1 = np.empty(width)
-        a2 = np.empty(width)
-        acc = np.zeros(width)
-        out = np.zeros(width, dtype=np.bool_)
-        for j in range(width):
-            t = (t0[j], t1[j], t2[j], t3[j], t4[j], t5[j], t6[j], t7[j], t8[j], t9[j])
-            px[j], py[j], vx[j], vy[j], a1[j], a2[j] = _evaluate(q1[j], q2[j], w1[j], w2[j], t)
-        for i in range(1, n + 1):
-            tx = target[i, 0]
-            ty = target[i, 1]
-            tvx = target[i, 2]
-            tvy = target[i, 3]
-            for j in range(width):
-                t = (t0[j], t1[j], t2[j], t3[j], t4[j], t5[j], t6[j], t7[j], t8[j], t9[j])
-                n1, n2, m1, m2 = _rk4_step(q1[j], q2[j], w1[j], w2[j], a1[j], a2[j], dt, t)
-                npx, npy, nvx, nvy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
-                if _inside((n1, n2, m1, m2, npx, npy, nvx, nvy)):
-                    q1[j] = n1
-                    q2[j] = n2
-                    w1[j] = m1
-                    w2[j] = m2
-                    px[j] = npx
-                    py[j] = npy
-                    vx[j] = nvx
-                    vy[j] = nvy
-                    a1[j] = na1
-                    a2[j] = na2
-                else:
-                    out[j] = True
-                ex = px[j] - tx
-                ey = py[j] - ty
-                evx = vx[j] - tvx
-                evy = vy[j] - tvy
-                acc[j] += math.sqrt(ex * ex + ey * ey + evx * evx + evy * evy)
-        for j in range(width):
-            rmse[lo + j] = acc[j] / n
-            diverged[lo + j] = out[j]
+    # thetas is (M, 10), Theta row by row per controller. Serial and without the GIL:
+    # batch_rmse runs it on chunks in threads (a parallel=True kernel took a minute to
+    # compile), and one rollout is _rollout_rmse_kernel's, so both agree bit for bit.
+    for j in range(thetas.shape[0]):
+        row = thetas[j]
+        t = (row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], row[9])
+        rmse[j], diverged[j] = _rollout_rmse_kernel(t, start, dt, target)
 
 
 def _as_tuple(theta: NDArray[np.float64]) -> Theta:
@@ -466,14 +425,18 @@ class TwoLinkArm(Robot):
             raise ValueError(f"thetas must be finite, of shape (M, 2, 5), got {arr.shape}")
         rmse = np.empty(arr.shape[0])
         diverged = np.empty(arr.shape[0], dtype=np.bool_)
-        _batch_rmse_kernel(
-            np.ascontiguousarray(arr.reshape(arr.shape[0], 10).T),
-            self._target_start(target),
-            float(target.times[1] - target.times[0]),
-            np.ascontiguousarray(target.states),
-            rmse,
-            diverged,
-        )
+        rows = np.ascontiguousarray(arr.reshape(arr.shape[0], 10))
+        start = self._target_start(target)
+        step = float(target.times[1] - target.times[0])
+        states = np.ascontiguousarray(target.states)
+        # One contiguous chunk of controllers per thread; the kernel releases the GIL.
+        bounds = [int(b) for b in np.linspace(0, rows.shape[0], min(_THREADS, rows.shape[0]) + 1)]
+
+        def run(lo: int, hi: int) -> None:
+            _batch_rmse_kernel(rows[lo:hi], start, step, states, rmse[lo:hi], diverged[lo:hi])
+
+        with ThreadPoolExecutor(max_workers=max(1, len(bounds) - 1)) as pool:
+            list(pool.map(run, bounds[:-1], bounds[1:]))
         return rmse, diverged
 
     def drawing(self) -> Mapping[str, Any]:
