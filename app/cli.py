@@ -9,6 +9,7 @@ study design) is reported as one line on stderr with exit status 1, never a trac
 from __future__ import annotations
 
 import argparse
+import functools
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
@@ -262,17 +263,18 @@ def _run_serve(args: argparse.Namespace) -> int:
     _migrate(settings.database_url)
     host, port = args.host or settings.host, args.port or settings.port
     _announce_admin_token(settings, host, port)
-    options = {
-        "host": host,
-        "port": port,
-        "log_level": settings.log_level,
-        "timeout_keep_alive": KEEP_ALIVE_SECONDS,
-    }
+    run = functools.partial(
+        uvicorn.run,
+        host=host,
+        port=port,
+        log_level=settings.log_level,
+        timeout_keep_alive=KEEP_ALIVE_SECONDS,
+    )
     if args.workers == 1:
-        uvicorn.run(app, **options)
+        run(app)
     else:
         # Each worker process builds its own app (and engine) from the same environment.
-        uvicorn.run("app.main:create_app", factory=True, workers=args.workers, **options)
+        run("app.main:create_app", factory=True, workers=args.workers)
     return 0
 
 
@@ -666,6 +668,10 @@ def _run_pilot(args: argparse.Namespace) -> int:
         file=sys.stderr,
         disable=args.no_progress,
     )
+
+    def progress(done: int) -> None:
+        bar.update(done)
+
     try:
         with tempfile.TemporaryDirectory(prefix="teachlab-pilot-") as work_dir:
             data = run_pilot(
@@ -676,7 +682,7 @@ def _run_pilot(args: argparse.Namespace) -> int:
                 admin_token=admin_token,
                 work_dir=Path(work_dir),
                 concurrency=args.concurrency,
-                progress=bar.update,
+                progress=progress,
             )
     except httpx.HTTPError as exc:
         raise CommandError(f"cannot talk to {args.url or 'the app'}: {exc}") from None

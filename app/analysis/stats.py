@@ -14,6 +14,7 @@ from collections.abc import Iterable, Sequence
 from dataclasses import dataclass
 
 import numpy as np
+import numpy.typing as npt
 
 from app.analysis.plan import AnalysisPlan, Comparison
 from app.analysis.records import MEASURES, SubmissionRecord, records_by_participant
@@ -22,6 +23,9 @@ from app.analysis.records import MEASURES, SubmissionRecord, records_by_particip
 OUTLIER_SDS = 3.0
 #: Significance levels of the figure's stars, strictest first.
 STAR_LEVELS: tuple[tuple[float, str], ...] = ((0.01, "**"), (0.05, "*"))
+
+#: Numbers as the callers have them: a list from the records or an array already filtered.
+Values = Sequence[float] | npt.NDArray[np.float64]
 
 
 def _finite_or_none(value: float) -> float | None:
@@ -38,12 +42,12 @@ class Summary:
     sd: float | None
 
 
-def summarise(values: Sequence[float]) -> Summary:
+def summarise(values: Values) -> Summary:
     """Summarise values: ``mean = sum(x) / n``, ``sd = sqrt(sum((x - mean)^2) / (n - 1))``.
 
     The mean is ``None`` for no values, the sd for fewer than two.
     """
-    x = np.asarray(values, dtype=float)
+    x = np.asarray(values, dtype=np.float64)
     n = int(x.size)
     mean = _finite_or_none(x.mean()) if n else None
     sd = _finite_or_none(x.std(ddof=1)) if n > 1 else None
@@ -58,7 +62,7 @@ class Outlier:
     value: float
 
 
-def outlier_mask(values: Sequence[float], n_sd: float = OUTLIER_SDS) -> np.ndarray:
+def outlier_mask(values: Values, n_sd: float = OUTLIER_SDS) -> npt.NDArray[np.bool_]:
     """Flag the values outside ``mean +- n_sd * sd`` of all the values (sd with ddof = 1).
 
     One pass, as the paper states it: the mean and sd are those of the whole group, and a
@@ -70,11 +74,11 @@ def outlier_mask(values: Sequence[float], n_sd: float = OUTLIER_SDS) -> np.ndarr
     ndarray of bool, shape (n,)
         True where the value is an outlier.
     """
-    x = np.asarray(values, dtype=float)
+    x = np.asarray(values, dtype=np.float64)
     if x.size < 2:
         return np.zeros(x.shape, dtype=bool)
-    mean = x.mean()
-    sd = x.std(ddof=1)
+    mean = float(x.mean())
+    sd = float(x.std(ddof=1))
     return np.abs(x - mean) > n_sd * sd
 
 
@@ -110,18 +114,18 @@ def significance_stars(p: float | None) -> str:
     return next((mark for level, mark in STAR_LEVELS if p < level), "")
 
 
-def _constant(x: np.ndarray) -> bool:
+def _constant(x: npt.NDArray[np.float64]) -> bool:
     """All values equal up to rounding: a spread below 1e-12 of their magnitude."""
     return float(np.ptp(x)) <= 1e-12 * max(1.0, float(np.abs(x).max()))
 
 
-def two_sample_test(first: Sequence[float], second: Sequence[float]) -> TwoSampleTest | None:
+def two_sample_test(first: Values, second: Values) -> TwoSampleTest | None:
     """Compare two independent samples, ``first - second`` (formulas in :class:`TwoSampleTest`).
 
     Returns ``None`` when either sample has fewer than two values, as no test is defined.
     """
-    a = np.asarray(first, dtype=float)
-    b = np.asarray(second, dtype=float)
+    a = np.asarray(first, dtype=np.float64)
+    b = np.asarray(second, dtype=np.float64)
     if a.size < 2 or b.size < 2:
         return None
     difference = float(a.mean() - b.mean())
@@ -258,7 +262,7 @@ def contrast(
     """
     needed = (later,) if earlier is None else (earlier, later)
     samples: list[GroupSample] = []
-    kept_values: list[np.ndarray] = []
+    kept_values: list[npt.NDArray[np.float64]] = []
     for group in groups:
         members = {pid: phases for pid, phases in table.items() if _group_of(phases) == group}
         complete = {pid: p for pid, p in members.items() if all(n in p for n in needed)}
@@ -269,7 +273,7 @@ def contrast(
                 - (0.0 if earlier is None else getattr(complete[pid][earlier], measure))
                 for pid in ids
             ],
-            dtype=float,
+            dtype=np.float64,
         )
         mask = outlier_mask(values, n_sd)
         kept_ids = [pid for pid, out in zip(ids, mask, strict=True) if not out]

@@ -391,7 +391,9 @@ def _analysis(session: SessionDep, design: DesignDep) -> StudyAnalysis:
 AnalysisDep = Annotated[StudyAnalysis, Depends(_analysis)]
 # Any other name is a 404 (a table that does not exist), so it is not a pydantic Literal.
 TableName = Annotated[str, UrlPath(description="a table", json_schema_extra={"enum": list(TABLES)})]
-_NOTHING_YET = {409: _refusal("No submission yet, so nothing to analyse.")}
+_NOTHING_YET: dict[int | str, dict[str, Any]] = {
+    409: _refusal("No submission yet, so nothing to analyse.")
+}
 _BINARY = {"schema": {"type": "string", "format": "binary"}}
 _TEXT = {"schema": {"type": "string"}}
 

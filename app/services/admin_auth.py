@@ -115,11 +115,10 @@ def token_file_path(database_url: str, cwd: Path | None = None) -> Path:
     """Where a generated token is kept: beside a SQLite file, else in the working directory."""
     base = Path.cwd() if cwd is None else cwd
     url = make_url(database_url)
-    database = url.database
+    database = url.database or ""
     is_file = (
         url.get_backend_name() == "sqlite"
-        and bool(database)
-        and database != ":memory:"
+        and database not in ("", ":memory:")
         and not database.startswith("file:")
     )
     if is_file:

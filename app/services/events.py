@@ -12,9 +12,9 @@ from __future__ import annotations
 import hashlib
 import json
 from datetime import datetime
-from typing import Any
+from typing import Any, cast
 
-from sqlalchemy import insert, select
+from sqlalchemy import Table, insert, select
 from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
@@ -53,7 +53,8 @@ def event_hash(
 
 # Built once: constructing a statement costs more than SQLite takes to run it.
 _LAST_HASH = select(Event.hash).order_by(Event.id.desc()).limit(1)
-_INSERT_EVENT = insert(Event.__table__)
+# A declarative class's table is typed as any FromClause; Event's is the Table it declares.
+_INSERT_EVENT = insert(cast(Table, Event.__table__))
 
 
 def append_event(
@@ -80,9 +81,15 @@ def append_event(
         "payload": payload,
         "created_at": created_at,
     }
-    session.execute(
-        _INSERT_EVENT, {**row, "prev_hash": prev_hash, "hash": event_hash(prev_hash, **row)}
+    row_hash = event_hash(
+        prev_hash,
+        participant_id=participant_id,
+        kind=kind,
+        phase=phase,
+        payload=payload,
+        created_at=created_at,
     )
+    session.execute(_INSERT_EVENT, {**row, "prev_hash": prev_hash, "hash": row_hash})
 
 
 def recomputed_hash(event: Event) -> str:

@@ -587,12 +587,15 @@ class _ZipSink:
     def __init__(self) -> None:
         self._chunks: list[bytes] = []
 
-    def write(self, data: bytes) -> int:
+    def write(self, data: bytes, /) -> int:
         self._chunks.append(bytes(data))
         return len(data)
 
     def flush(self) -> None:
         """Nothing is buffered here; zipfile calls it."""
+
+    def close(self) -> None:
+        """Nothing to release; part of the file protocol zipfile accepts for writing."""
 
     def drain(self) -> bytes:
         data = b"".join(self._chunks)

@@ -131,10 +131,8 @@ _PARTICIPANT_FOR_UPDATE = (
     .execution_options(populate_existing=True)
 )
 _FIRST_SHOWN_AND_MOVED = select(
-    *(
-        func.min(case((Event.kind == kind, Event.created_at)))
-        for kind in ("trial_shown", "slider_move")
-    )
+    func.min(case((Event.kind == "trial_shown", Event.created_at))),
+    func.min(case((Event.kind == "slider_move", Event.created_at))),
 ).where(
     Event.participant_id == bindparam("participant_id"),
     Event.phase == bindparam("phase"),
