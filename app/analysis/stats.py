@@ -28,7 +28,8 @@ STAR_LEVELS: tuple[tuple[float, str], ...] = ((0.01, "**"), (0.05, "*"))
 Values = Sequence[float] | npt.NDArray[np.float64]
 
 
-def _finite_or_none(value: float) -> float | None:
+def _finite_or_none(value: float | npt.NDArray[np.float64]) -> float | None:
+    # An array here is scipy's 0-d result for 1-d samples (some stubs type it as an array).
     value = float(value)
     return value if math.isfinite(value) else None
 
