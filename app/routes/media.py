@@ -9,6 +9,7 @@ seek in a video; its refusals of a bad range are plain text, so they are given t
 from __future__ import annotations
 
 import json
+import os
 from pathlib import Path
 
 from fastapi import APIRouter
@@ -46,7 +47,9 @@ class MediaFileResponse(FileResponse):
         await super().__call__(scope, receive, send_json_refusals)
 
 
-async def _send_refusal(send: Send, start: Message, reason: bytes, path: str | Path) -> None:
+async def _send_refusal(
+    send: Send, start: Message, reason: bytes, path: str | os.PathLike[str]
+) -> None:
     status = start["status"]
     detail = f"{RANGE_REFUSALS[status]} for {Path(path).name}"
     if reason:
