@@ -108,8 +108,12 @@ def _progress_bar(total: int, enabled: bool) -> Iterator[Callable[[int], None] |
     from tqdm import tqdm
 
     bar = tqdm(total=total, unit="rollout", desc="study", file=sys.stderr)
+
+    def advance(done: int) -> None:
+        bar.update(done)
+
     try:
-        yield bar.update
+        yield advance
     finally:
         bar.close()
 

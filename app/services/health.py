@@ -30,7 +30,7 @@ logger = logging.getLogger(__name__)
 RETRY_AFTER_SECONDS = 3
 
 #: The exceptions that mean "the database cannot serve", not "this request is wrong".
-DATABASE_FAULTS: tuple[type[BaseException], ...] = (
+DATABASE_FAULTS: tuple[type[Exception], ...] = (
     DBAPIError,  # narrowed by database_fault(): an IntegrityError stays a bug
     DisconnectionError,
     PoolTimeoutError,
