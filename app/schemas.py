@@ -23,6 +23,7 @@ from pydantic import (
     field_validator,
     model_validator,
 )
+from pydantic.config import JsonDict
 
 from app.design import StudyDesign
 
@@ -152,7 +153,7 @@ ClientEventKind = Literal[
 # What a video_progress event must say: how much of the video was played, and up to where.
 VIDEO_PROGRESS_SECONDS = ("watched_seconds", "position_seconds")
 # The same rule in the schema (JSON Schema's if/then), so that a client knows it too.
-_VIDEO_PROGRESS_SCHEMA = {
+_VIDEO_PROGRESS_SCHEMA: JsonDict = {
     "if": {"properties": {"kind": {"const": "video_progress"}}, "required": ["kind"]},
     "then": {
         "required": ["detail"],
@@ -203,16 +204,35 @@ class _ClientEventBase(_Body):
         return self
 
 
+class PointsBody(_Body):
+    """What a route reads of a body with via points; :func:`request_bodies` subclasses it
+    with the study's exact count and bounds."""
+
+    points: list[Point]
+
+
+class PhasePointsBody(PointsBody):
+    """What a route reads of a body with a phase and via points (a draft, a submission)."""
+
+    phase: int
+
+
+class ClientEventFields(_ClientEventBase):
+    """What a route reads of a client event; the study's model bounds the phase."""
+
+    phase: int | None = None
+
+
 @dataclass(frozen=True)
 class RequestBodies:
     """The participant API's request bodies for one study design."""
 
     enrolment: type[ParticipantCreate]
-    point: type[BaseModel]
-    score: type[BaseModel]
-    demonstration: type[BaseModel]
-    draft: type[BaseModel]
-    client_event: type[BaseModel]
+    point: type[Point]
+    score: type[PointsBody]
+    demonstration: type[PhasePointsBody]
+    draft: type[PhasePointsBody]
+    client_event: type[ClientEventFields]
 
 
 def _bounded(low: float, high: float, description: str) -> Any:
@@ -231,14 +251,14 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
     (q_low, q_high), (qd_low, qd_high) = design.q_range, design.qd_range
     point = create_model(
         "ViaPoint",
-        __base__=_Body,
+        __base__=Point,
         __doc__="A via point inside the study's box.",
         q=(_bounded(q_low, q_high, "angle from the hanging rest position [rad]"), ...),
         qd=(_bounded(qd_low, qd_high, "angular velocity [rad/s]"), ...),
     )
     count = design.points_per_trial
     points = Annotated[
-        list[point],  # type: ignore[valid-type]
+        list[point],
         Field(min_length=count, max_length=count, description=f"exactly {count} via points"),
     ]
     phase = Annotated[
@@ -255,15 +275,18 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
     return RequestBodies(
         enrolment=_enrolment_body(design),
         point=point,
-        score=create_model("ScoreRequest", __base__=_Body, points=(points, ...)),
+        score=create_model("ScoreRequest", __base__=PointsBody, points=(points, ...)),
         demonstration=create_model(
-            "DemonstrationRequest", __base__=_Body, phase=(phase, ...), points=(points, ...)
+            "DemonstrationRequest",
+            __base__=PhasePointsBody,
+            phase=(phase, ...),
+            points=(points, ...),
         ),
         draft=create_model(
-            "DraftRequest", __base__=_Body, phase=(phase, ...), points=(points, ...)
+            "DraftRequest", __base__=PhasePointsBody, phase=(phase, ...), points=(points, ...)
         ),
         client_event=create_model(
-            "ClientEvent", __base__=_ClientEventBase, phase=(phase | None, None)
+            "ClientEvent", __base__=ClientEventFields, phase=(phase | None, None)
         ),
     )
 

@@ -15,7 +15,7 @@ simulation never blocks the event loop.
 # time (per design) and FastAPI must see them as types, not as names to look up.
 
 from functools import lru_cache
-from typing import Annotated, Any
+from typing import Annotated, Any, cast
 
 from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
 from fastapi import Path as UrlPath
@@ -27,12 +27,16 @@ from app.design import StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
+    ClientEventFields,
     DemonstrationOutcome,
     Domain,
     ErrorMessage,
+    ParticipantCreate,
     ParticipantCreated,
     ParticipantState,
+    PhasePointsBody,
     Point,
+    PointsBody,
     ScoreResponse,
     Trajectory,
     request_bodies,
@@ -196,7 +200,8 @@ def read_participant_state(
 def participant_router(design: StudyDesign) -> APIRouter:
     """The participant API, its bodies validated (and documented) exactly for ``design``."""
     bodies = request_bodies(design)
-    # mypy sees these as variables; FastAPI reads them as the bodies' types.
+    # mypy sees these as variables, not types; FastAPI reads them as the bodies' types, and
+    # each route casts its body to the static base the model subclasses to read its fields.
     DraftBody = bodies.draft
     EventBody = bodies.client_event
     ScoreBody = bodies.score
@@ -235,14 +240,15 @@ def participant_router(design: StudyDesign) -> APIRouter:
         """Start the study after consent; the token comes back in the body and as a cookie."""
         # Here and not as a dependency: one that took the body too would validate it again
         # and report each of its problems twice.
-        limit_enrolments.check(request, body.enrolment_key)
+        consent = cast(ParticipantCreate, body)
+        limit_enrolments.check(request, consent.enrolment_key)
         enrolment = create_participant(
             session,
             design,
             assignment_seed=request.app.state.settings.assignment_seed,
-            external_id=body.external_id,
-            enrolment_key=body.enrolment_key,
-            recruiter_params=body.recruiter_params,
+            external_id=consent.external_id,
+            enrolment_key=consent.enrolment_key,
+            recruiter_params=consent.recruiter_params,
             now=utcnow(),
         )
         if not enrolment.created:
@@ -281,12 +287,13 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
     ) -> None:
         """Save the sliders' current values so that a reload or a second tab restores them."""
+        draft = cast(PhasePointsBody, body)
         save_draft(
             session,
             authenticate(session, token),
             design,
-            phase=body.phase,
-            points=_as_tuples(body.points),
+            phase=draft.phase,
+            points=_as_tuples(draft.points),
             now=utcnow(),
         )
 
@@ -305,13 +312,14 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
     ) -> None:
         """Log a page view, focus change, trial display or slider move."""
+        event = cast(ClientEventFields, body)
         record_client_event(
             session,
             authenticate(session, token),
             design,
-            kind=body.kind,
-            phase=body.phase,
-            detail=body.detail,
+            kind=event.kind,
+            phase=event.phase,
+            detail=event.detail,
             max_detail_bytes=request.app.state.settings.max_event_detail_bytes,
             now=utcnow(),
         )
@@ -330,7 +338,8 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ) -> ScoreResponse:
         """100 |det Phibar| of the points; only in a guided trial."""
         participant = authenticate(session, token)
-        score = score_points(session, participant, design, _as_tuples(body.points), utcnow())
+        points = _as_tuples(cast(PointsBody, body).points)
+        score = score_points(session, participant, design, points, utcnow())
         return ScoreResponse(score=score)
 
     @own.post(
@@ -351,13 +360,14 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
     ) -> DemonstrationOutcome:
         """Submit the phase's via points (once); the answer says what comes next."""
+        demonstration = cast(PhasePointsBody, body)
         begin_reading(session)
         outcome = submit_demonstration(
             session,
             authenticate(session, token),
             design,
-            phase=body.phase,
-            points=_as_tuples(body.points),
+            phase=demonstration.phase,
+            points=_as_tuples(demonstration.points),
             now=utcnow(),
         )
         if not outcome.created:

@@ -4,8 +4,10 @@ optimal demonstrations (paper section "Condition for Optimal Demonstrations").""
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import cast
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -205,7 +207,7 @@ def _search_optimum(
     fmap: FeatureMap,
     rng: np.random.Generator | int | None,
 ) -> NDArray[np.float64]:
-    def negative_log_det(flat: NDArray[np.float64]) -> NDArray[np.float64] | float:
+    def negative_log_det(flat: NDArray[np.float64], /) -> NDArray[np.float64] | float:
         # Called with one candidate (2N,) or, vectorised, a population (2N, S).
         population = np.reshape(flat, (2 * n_points, -1)).T
         phibar = fmap.normalised(population.reshape(-1, 2), v_max)
@@ -215,12 +217,18 @@ def _search_optimum(
         return value if np.ndim(flat) == 2 else float(value[0])
 
     # Imported here: scipy.optimize is slow to import and only this search needs it.
-    from scipy.optimize import differential_evolution  # type: ignore[import-untyped, unused-ignore]
+    from scipy.optimize import (  # type: ignore[import-untyped, unused-ignore]
+        Bounds,
+        differential_evolution,
+    )
 
-    bounds = [q_range, (-v_max, v_max)] * n_points
+    lows = np.tile([q_range[0], -v_max], n_points)
+    highs = np.tile([q_range[1], v_max], n_points)
     result = differential_evolution(
-        negative_log_det,
-        bounds,
+        # vectorized=True hands the objective a population and takes an array back, which
+        # scipy-stubs' signature (one candidate, one float) does not describe.
+        cast(Callable[[NDArray[np.float64]], float], negative_log_det),
+        Bounds(lows, highs),
         rng=0 if rng is None else rng,
         tol=1e-3,
         polish=True,
