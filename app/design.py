@@ -27,6 +27,7 @@ from pydantic import (
 )
 
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
+from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
 
 GroupName = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
 
@@ -231,6 +232,11 @@ class StudyDesign(BaseModel):
     )
     completion: CompletionLinks = Field(default_factory=CompletionLinks)
     instruction_video: InstructionVideo | None = None
+    questionnaires: tuple[QuestionnaireDesign, ...] = Field(
+        default=(),
+        description="Questionnaires between the phases, in the order they are asked; "
+        "those with enabled = false are checked, then left out.",
+    )
 
     @field_validator("external_id_pattern")
     @classmethod
@@ -303,7 +309,29 @@ class StudyDesign(BaseModel):
                     f"phase {number} guides unknown group(s) {unknown}; groups are "
                     f"{list(self.groups)}",
                 )
-        return self
+        return self._check_questionnaires()
+
+    def _check_questionnaires(self) -> StudyDesign:
+        """Distinct names, places inside the study; then only the enabled ones are kept."""
+        seen: set[str] = set()
+        for index, questionnaire in enumerate(self.questionnaires):
+            if questionnaire.name in seen:
+                raise _InvalidAt(
+                    ("questionnaires", index, "name"),
+                    f"questionnaire name {questionnaire.name!r} is used twice",
+                )
+            seen.add(questionnaire.name)
+            after = questionnaire.after_phase
+            if after is not None and after >= self.phases_total:
+                raise _InvalidAt(
+                    ("questionnaires", index, "after_phase"),
+                    f"after_phase must be in 1..{self.phases_total - 1} (between two of the "
+                    f'{self.phases_total} phases); after the last phase, write at = "end"',
+                )
+        enabled = tuple(q for q in self.questionnaires if q.enabled)
+        if len(enabled) == len(self.questionnaires):
+            return self
+        return self.model_copy(update={"questionnaires": enabled})
 
     @property
     def phases_total(self) -> int:
@@ -325,6 +353,18 @@ class StudyDesign(BaseModel):
 
     def is_guided(self, number: int, group: str) -> bool:
         return group in self.phase(number).guided_groups
+
+    def questionnaire(self, name: str) -> QuestionnaireDesign | None:
+        """The enabled questionnaire called ``name``, if there is one."""
+        return next((q for q in self.questionnaires if q.name == name), None)
+
+    def questionnaires_after(self, phases_done: int) -> tuple[QuestionnaireDesign, ...]:
+        """The questionnaires asked once ``phases_done`` phases are submitted, in order."""
+        return tuple(q for q in self.questionnaires if q.place(self.phases_total) == phases_done)
+
+    @property
+    def has_end_questionnaires(self) -> bool:
+        return bool(self.questionnaires_after(self.phases_total))
 
     def external_id_problem(self, external_id: str | None) -> str | None:
         """Why this study refuses the recruiter id ``external_id``, or None if it takes it.
@@ -405,49 +445,71 @@ _TABLE_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.
 _KEY_LINE = re.compile(r"^\s*([A-Za-z0-9_\-]+)\s*=")
 
 
+def _table_path(names: list[str], counts: dict[tuple[int | str, ...], int]) -> tuple:
+    """The location of a table header ``[a.b]`` or ``[[a.b]]``: each array of tables on the
+    way is taken at its latest element, as TOML nests ``[[questionnaires.items]]`` in the
+    ``[[questionnaires]]`` above it."""
+    path: tuple[int | str, ...] = ()
+    for name in names:
+        path += (name,)
+        if path in counts:
+            path += (counts[path],)
+    return path
+
+
 def _line_of(text: str, loc: tuple[int | str, ...]) -> int | None:
     """The 1-based line of the key at ``loc`` (a pydantic error location) in TOML ``text``.
 
     tomllib keeps no positions, so this follows the shapes a study file uses: top-level
-    ``key = value`` lines, ``[[phases]]`` tables and plain tables such as ``[completion]``;
-    anything else falls back to the line of the enclosing key or table.
+    ``key = value`` lines and tables such as ``[[phases]]``, ``[completion]`` or
+    ``[[questionnaires.items]]``; anything else falls back to the line of the nearest
+    enclosing table or top-level key.
     """
     if not loc:
         return None
-    top = str(loc[0])
-    tables: list[tuple[str, int]] = []  # (table name, line) in order of appearance
-    current: str | None = None
-    top_level_line: int | None = None
-    key_lines: dict[tuple[str | None, int], dict[str, int]] = {}
-    occurrence: dict[str, int] = {}
+    top_keys: dict[str, int] = {}
+    tables: dict[tuple[int | str, ...], tuple[int, dict[str, int]]] = {}
+    counts: dict[tuple[int | str, ...], int] = {}  # array of tables -> its latest index
+    current: tuple[int | str, ...] | None = None
     for number, line in enumerate(text.splitlines(), start=1):
         header = _TABLE_HEADER.match(line)
         if header:
-            current = header.group(2).strip()
-            index = occurrence.get(current, -1) + 1
-            occurrence[current] = index
-            tables.append((current, number))
-            key_lines[(current, index)] = {}
+            names = [part.strip() for part in header.group(2).split(".")]
+            path = (*_table_path(names[:-1], counts), names[-1])
+            if header.group(1) == "[[":
+                counts[path] = counts.get(path, -1) + 1
+                path += (counts[path],)
+            tables[path] = (number, {})
+            current = path
             continue
         key = _KEY_LINE.match(line)
         if not key:
             continue
-        if current is None:
-            if key.group(1) == top:
-                top_level_line = number
-        else:
-            key_lines[(current, occurrence[current])].setdefault(key.group(1), number)
-    if len(loc) >= 2 and isinstance(loc[1], int) and (top, loc[1]) in key_lines:
-        in_table = key_lines[(top, loc[1])]
-        if len(loc) >= 3 and str(loc[2]) in in_table:
-            return in_table[str(loc[2])]
-        headers = [line for name, line in tables if name == top]
-        return headers[loc[1]]
-    if len(loc) >= 2 and str(loc[1]) in key_lines.get((top, 0), {}):
-        return key_lines[(top, 0)][str(loc[1])]
-    if top_level_line is not None:
-        return top_level_line
-    return next((line for name, line in tables if name == top), None)
+        keys = top_keys if current is None else tables[current][1]
+        keys.setdefault(key.group(1), number)
+    for length in range(len(loc), 0, -1):
+        if (table := tables.get(tuple(loc[:length]))) is not None:
+            header_line, keys = table
+            if length < len(loc) and str(loc[length]) in keys:
+                return keys[str(loc[length])]
+            return header_line
+    if str(loc[0]) in top_keys:
+        return top_keys[str(loc[0])]
+    return next((line for path, (line, _) in tables.items() if path[0] == loc[0]), None)
+
+
+def _without_item_kinds(loc: tuple[int | str, ...]) -> tuple[int | str, ...]:
+    """``loc`` without the tag pydantic puts after an item's index (``items[1].likert``)."""
+    return tuple(
+        part
+        for position, part in enumerate(loc)
+        if not (
+            part in ITEM_KINDS
+            and position >= 2
+            and isinstance(loc[position - 1], int)
+            and loc[position - 2] == "items"
+        )
+    )
 
 
 def _describe(loc: tuple[int | str, ...]) -> str:
@@ -474,7 +536,7 @@ def parse_design(
     except ValidationError as exc:
         error = exc.errors()[0]
         cause = error.get("ctx", {}).get("error")
-        loc = cause.loc if isinstance(cause, _InvalidAt) else tuple(error["loc"])
+        loc = cause.loc if isinstance(cause, _InvalidAt) else _without_item_kinds(error["loc"])
         message = error["msg"].removeprefix("Value error, ")
         line = _line_of(text, loc)
         where = f"{source}, line {line}" if line else source

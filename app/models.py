@@ -162,3 +162,33 @@ class AdminSessionEnd(Base):
     session_id_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), primary_key=True)
     ended_at: Mapped[datetime]
     expires_at: Mapped[datetime] = mapped_column(index=True)
+
+
+class QuestionnaireResponse(Base):
+    """A participant's submitted answers to one questionnaire; never changed afterwards.
+
+    ``answers`` maps each answered item's name to its value as validated (a string, a list
+    of strings, an integer or a number); an optional item left out has no key.
+    """
+
+    __tablename__ = "questionnaire_response"
+
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
+    )
+    questionnaire: Mapped[str] = mapped_column(String(48), primary_key=True)
+    answers: Mapped[dict[str, Any]] = mapped_column(JSON)
+    submitted_at: Mapped[datetime]
+
+
+class QuestionnaireDraft(Base):
+    """The answers given so far to the questionnaire a participant is on, for resuming."""
+
+    __tablename__ = "questionnaire_draft"
+
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
+    )
+    questionnaire: Mapped[str] = mapped_column(String(48), primary_key=True)
+    answers: Mapped[dict[str, Any]] = mapped_column(JSON)
+    updated_at: Mapped[datetime]

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import json
 from dataclasses import dataclass
+from datetime import datetime
 from typing import Annotated, Any, Literal, Self
 
 from pydantic import (
@@ -25,6 +26,7 @@ from pydantic import (
 )
 
 from app.design import StudyDesign
+from app.questionnaire_design import QuestionnaireItem
 
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 
@@ -93,6 +95,32 @@ class Domain(BaseModel):
     qd: tuple[float, float]
 
 
+class TrialStep(BaseModel):
+    """A trial comes now: the phase's via points are to be set and submitted."""
+
+    kind: Literal["trial"] = "trial"
+    phase: int
+    skill: str
+    guided: bool
+
+
+class QuestionnaireStep(BaseModel):
+    """A questionnaire comes now; the next trial waits until it is submitted."""
+
+    kind: Literal["questionnaire"] = "questionnaire"
+    name: str
+    title: str
+    intro: str | None
+    items: list[QuestionnaireItem] = Field(
+        description="In order; each has a name, a kind (single_choice, multiple_choice, "
+        "likert, number, text), its text, whether it is required and the kind's settings."
+    )
+    draft: dict[str, Any] = Field(description="The answers as last saved, by item name.")
+
+
+Step = Annotated[TrialStep | QuestionnaireStep, Field(discriminator="kind")]
+
+
 class ParticipantState(BaseModel):
     phase: int
     phases_total: int
@@ -108,6 +136,9 @@ class ParticipantState(BaseModel):
     completion_url: str | None = Field(
         description="The recruiter's completion link, when the study has one and is completed."
     )
+    step: Step | None = Field(
+        description="What comes now: a trial or a questionnaire; null once completed."
+    )
 
 
 class ScoreResponse(BaseModel):
@@ -118,6 +149,27 @@ class DemonstrationOutcome(BaseModel):
     next_phase: int | None
     completed: bool
     completion_code: str | None
+
+
+QuestionnaireAnswers = Annotated[
+    dict[Annotated[str, Field(max_length=48)], Any],
+    Field(
+        max_length=100,
+        description="Answers by item name: an option (single_choice), a list of options "
+        "(multiple_choice), a point of the scale (likert), a number, or text; null or "
+        "absent for an optional item left unanswered.",
+    ),
+]
+
+
+class QuestionnaireAnswersRequest(_Body):
+    answers: QuestionnaireAnswers
+
+
+class QuestionnaireSubmitted(BaseModel):
+    name: str
+    answers: dict[str, Any] = Field(description="The answers as stored, by item name.")
+    submitted_at: datetime
 
 
 class Trajectory(BaseModel):

@@ -16,6 +16,8 @@ TABLES = {
     "draft",
     "event",
     "admin_session_end",
+    "questionnaire_response",
+    "questionnaire_draft",
     "alembic_version",
 }
 

@@ -33,8 +33,12 @@ from app.schemas import (
     ParticipantCreated,
     ParticipantState,
     Point,
+    QuestionnaireAnswersRequest,
+    QuestionnaireStep,
+    QuestionnaireSubmitted,
     ScoreResponse,
     Trajectory,
+    TrialStep,
     request_bodies,
 )
 from app.services.errors import NotFound
@@ -47,6 +51,12 @@ from app.services.participants import (
     save_draft,
 )
 from app.services.protocol import current_phase_design, is_guided_now, mark_seen_after_reading
+from app.services.questionnaires import (
+    answers_draft,
+    pending_questionnaire,
+    save_answers_draft,
+    submit_questionnaire,
+)
 from app.services.trials import score_points, submit_demonstration
 from app.teaching import Skill, downsample_rollout, get_skill, target_rollout
 
@@ -166,17 +176,35 @@ def participant_state(
     completed = participant.completed_at is not None
     draft = None if completed else current_draft(session, participant)
     code = participant.completion_code if completed else None
+    skill = current_phase_design(participant, design).skill
+    guided = is_guided_now(participant, design)
     return ParticipantState(
         phase=participant.current_phase,
         phases_total=design.phases_total,
-        skill=current_phase_design(participant, design).skill,
-        guided=is_guided_now(participant, design),
+        skill=skill,
+        guided=guided,
         completed=completed,
         points_per_trial=design.points_per_trial,
         domain=Domain(q=design.q_range, qd=design.qd_range),
         draft=None if draft is None else [Point(q=q, qd=qd) for q, qd in draft],
         completion_code=code,
         completion_url=None if code is None else design.completion_link(code),
+        step=None if completed else _step(session, participant, design, skill, guided),
+    )
+
+
+def _step(
+    session: Session, participant: Participant, design: StudyDesign, skill: str, guided: bool
+) -> TrialStep | QuestionnaireStep:
+    questionnaire = pending_questionnaire(session, participant, design)
+    if questionnaire is None:
+        return TrialStep(phase=participant.current_phase, skill=skill, guided=guided)
+    return QuestionnaireStep(
+        name=questionnaire.name,
+        title=questionnaire.title,
+        intro=questionnaire.intro,
+        items=list(questionnaire.items),
+        draft=answers_draft(session, participant, questionnaire.name),
     )
 
 
@@ -380,8 +408,86 @@ def participant_router(design: StudyDesign) -> APIRouter:
         """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
         return trajectory_response(name, design, fps)
 
+    if design.questionnaires:
+        _questionnaire_routes(own, design)
     router.include_router(own)
     return router
+
+
+def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
+    """Drafts and submissions of the study's questionnaires (a study without has neither).
+
+    The answers' body is checked item by item by the service, against the questionnaire
+    the path names, so that the 422 names the item (``answers.<item>``).
+    """
+    names = {"enum": [questionnaire.name for questionnaire in design.questionnaires]}
+    QuestionnaireName = Annotated[
+        str, UrlPath(description="a questionnaire of the study", json_schema_extra=names)
+    ]
+
+    @own.put(
+        "/participants/me/answers/{name}",
+        operation_id="save_answers_draft",
+        status_code=status.HTTP_204_NO_CONTENT,
+        dependencies=[Depends(limit_events.dependency)],
+        responses={
+            404: _refusal("not a questionnaire of the study"),
+            409: _refusal("not this questionnaire's turn"),
+            **RATE_LIMITED,
+        },
+    )
+    def put_answers_draft(
+        name: QuestionnaireName,
+        body: QuestionnaireAnswersRequest,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> None:
+        """Save the answers given so far (finished or not) so that a reload restores them."""
+        save_answers_draft(
+            session,
+            authenticate(session, token),
+            design,
+            name=name,
+            answers=body.answers,
+            now=utcnow(),
+        )
+
+    @own.post(
+        "/participants/me/questionnaires/{name}",
+        operation_id="submit_questionnaire",
+        status_code=status.HTTP_201_CREATED,
+        responses={
+            200: {
+                "model": QuestionnaireSubmitted,
+                "description": "a repeat of a submitted questionnaire with the same answers",
+            },
+            404: _refusal("not a questionnaire of the study"),
+            409: _refusal("not this questionnaire's turn, or other answers to one submitted"),
+        },
+    )
+    def post_questionnaire(
+        name: QuestionnaireName,
+        body: QuestionnaireAnswersRequest,
+        response: Response,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+    ) -> QuestionnaireSubmitted:
+        """Submit the questionnaire's answers (once); a 422 names the item at fault."""
+        outcome = submit_questionnaire(
+            session,
+            authenticate(session, token),
+            design,
+            name=name,
+            answers=body.answers,
+            now=utcnow(),
+        )
+        if not outcome.created:
+            response.status_code = status.HTTP_200_OK
+        return QuestionnaireSubmitted(
+            name=outcome.name, answers=outcome.answers, submitted_at=outcome.submitted_at
+        )
 
 
 # The target behaviour never changes while the server runs: browsers may keep it for an

@@ -34,7 +34,7 @@ from app.db import SessionDep
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
 from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
-from app.schemas import ParticipantState
+from app.schemas import ParticipantState, QuestionnaireStep
 from app.script_messages import script_messages
 from app.services.errors import NotAuthenticated
 
@@ -122,6 +122,8 @@ def _where_is(state: ParticipantState) -> str:
     """The page of where the participant is: a newcomer has not started phase 1 yet."""
     if state.completed:
         return "done_page"
+    if isinstance(state.step, QuestionnaireStep):
+        return "questionnaire_page"
     if state.phase == 1 and state.draft is None:
         return "instructions_page"
     return "study_page"
@@ -208,8 +210,8 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
     """The interactive walk-through: the robot, a via point to set, the task."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed:
-        return _redirect(request, "done_page")
+    if state.completed or isinstance(state.step, QuestionnaireStep):
+        return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     return _render(
         request,
@@ -232,8 +234,8 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
     """The participant's current trial, with their saved sliders."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed:
-        return _redirect(request, "done_page")
+    if state.completed or isinstance(state.step, QuestionnaireStep):
+        return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     starts = [(point.q, point.qd) for point in state.draft or []]
     if len(starts) != state.points_per_trial:
@@ -250,13 +252,24 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
     )
 
 
+@router.get("/questionnaire", name="questionnaire_page")
+def questionnaire_page(request: Request, state: MaybeStateDep) -> Response:
+    """The questionnaire due now, one question per line, with the answers saved so far."""
+    if state is None:
+        return _redirect(request, "consent_page")
+    if not isinstance(state.step, QuestionnaireStep):
+        return _redirect(request, _where_is(state))
+    return _render(request, "questionnaire.html", step=state.step)
+
+
 @router.get("/done", name="done_page")
 def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The completion code, or the recruiter's completion link with the code in it."""
     if state is None:
         return _redirect(request, "consent_page")
     if not state.completed:
-        return _redirect(request, "study_page")
+        due = isinstance(state.step, QuestionnaireStep)
+        return _redirect(request, "questionnaire_page" if due else "study_page")
     if state.completion_url is not None:
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(

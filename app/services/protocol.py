@@ -224,9 +224,15 @@ def new_completion_code() -> str:
 
 
 def advance(participant: Participant, design: StudyDesign, now: datetime) -> None:
-    """Move past the current phase; after the last one the participant is completed."""
+    """Move past the current phase; after the last one the participant is completed.
+
+    A study with questionnaires at the end keeps the participant on the last phase: the
+    last of those questionnaires completes the study (app.services.questionnaires).
+    """
     following = next_phase_after(participant.current_phase, design)
     if following is None:
+        if design.has_end_questionnaires:
+            return
         participant.completed_at = now
         participant.completion_code = new_completion_code()
     else:

@@ -33,6 +33,7 @@ from app.services.protocol import (
     require_current_phase,
     require_guided,
 )
+from app.services.questionnaires import require_no_questionnaire_due
 from app.teaching import (
     PendulumFeatures,
     evaluate_demonstration,
@@ -73,6 +74,7 @@ def score_points(
     """
     validate_points(points, design)
     require_guided(participant, design)
+    require_no_questionnaire_due(session, participant, design)
     score = teaching_score(np.asarray(points, dtype=float), v_max=design.v_max)
     append_event(
         session,
@@ -110,10 +112,12 @@ def _outcome(
     submission: Submission, participant: Participant, design: StudyDesign, *, created: bool
 ) -> SubmissionOutcome:
     following = next_phase_after(submission.phase, design)
+    # Questionnaires at the end stand between the last phase and completion.
+    completed = following is None and not design.has_end_questionnaires
     return SubmissionOutcome(
         next_phase=following,
-        completed=following is None,
-        completion_code=participant.completion_code if following is None else None,
+        completed=completed,
+        completion_code=participant.completion_code if completed else None,
         created=created,
     )
 
@@ -182,6 +186,7 @@ def submit_demonstration(
         mark_seen_after_reading(session, participant, design, now)
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
+    require_no_questionnaire_due(session, participant, design)
     skill_name = current_phase_design(participant, design).skill
     guided = is_guided_now(participant, design)
     session.commit()
@@ -204,6 +209,7 @@ def submit_demonstration(
         session.commit()
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
+    require_no_questionnaire_due(session, participant, design)
     shown_at, first_move_at = _first_shown_and_moved(session, participant, phase)
     submission = Submission(
         participant_id=participant.id,
