@@ -32,7 +32,15 @@ from sqlalchemy.orm import Session
 
 from app.db import reading, utcnow
 from app.design import StudyDesign
-from app.models import Event, Participant, Submission
+from app.models import Event, Participant, QuestionnaireResponse, Submission
+from app.questionnaire_design import (
+    LikertItem,
+    MultipleChoiceItem,
+    NumberItem,
+    QuestionnaireDesign,
+    QuestionnaireItem,
+    SingleChoiceItem,
+)
 from app.services.dashboard import inactivity_cutoff, participant_status
 from app.teaching import PendulumFeatures, get_skill
 
@@ -209,7 +217,8 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "consent, consent_repeated (a consent request sent again after its answer was "
             "lost: the same participant, a new token), page_view (payload: page, language "
             "shown, client_time), focus, blur, trial_shown, "
-            "slider_move, score_check (payload: points and score), submission, completed, "
+            "slider_move, score_check (payload: points and score), submission, questionnaire "
+            "(payload: questionnaire, after_phases and the answers), completed, "
             "slot_released, slot_reclaimed",
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
@@ -238,12 +247,74 @@ def _summary_columns(design: StudyDesign) -> tuple[Column, ...]:
                 f"p{number}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."
             ),
         ]
+    answers = [
+        Column(
+            _summary_answer_column(questionnaire, item),
+            _item_type(item),
+            _item_unit(item),
+            f"{item.text} ({questionnaire.name}; {_item_coding(item)})",
+        )
+        for questionnaire in design.questionnaires
+        for item in questionnaire.items
+    ]
     return (
         Column("participant_id", "integer", "", "The participant (see participants)."),
         Column("group", "text", "", "The participant's group."),
         Column("completed_at", _TIMESTAMP, _UTC, "When the last phase was submitted."),
         Column("phases_submitted", "integer", "", "How many phases the participant submitted."),
         *per_phase,
+        *answers,
+    )
+
+
+def _summary_answer_column(questionnaire: QuestionnaireDesign, item: QuestionnaireItem) -> str:
+    return f"{questionnaire.name}__{item.name}"
+
+
+def _item_type(item: QuestionnaireItem) -> str:
+    if isinstance(item, MultipleChoiceItem):
+        return "JSON array"
+    if isinstance(item, LikertItem) or (isinstance(item, NumberItem) and item.integer):
+        return "integer"
+    return "number" if isinstance(item, NumberItem) else "text"
+
+
+def _item_unit(item: QuestionnaireItem) -> str:
+    return (item.unit or "") if isinstance(item, NumberItem) else ""
+
+
+def _item_coding(item: QuestionnaireItem) -> str:
+    """How an answer to ``item`` is written, for the codebook."""
+    optional = "" if item.required else "; empty if not answered (optional)"
+    if isinstance(item, SingleChoiceItem):
+        return f"one of: {' / '.join(item.options)}{optional}"
+    if isinstance(item, MultipleChoiceItem):
+        return f"the chosen options, in this order: {' / '.join(item.options)}{optional}"
+    if isinstance(item, LikertItem):
+        values = item.values
+        return (
+            f"{item.points}-point scale {values[0]} ({item.low_label}) to {values[-1]} "
+            f"({item.high_label}) in steps of {values[1] - values[0]}{optional}"
+        )
+    if isinstance(item, NumberItem):
+        whole = "a whole number" if item.integer else "a number"
+        return f"{whole} in [{item.min:g}, {item.max:g}]{optional}"
+    return f"free text, at most {item.max_length} characters{optional}"
+
+
+def _answer_columns(design: StudyDesign) -> tuple[Column, ...]:
+    names = ", ".join(q.name for q in design.questionnaires)
+    return (
+        Column("participant_id", "integer", "", "The participant (see participants)."),
+        Column("questionnaire", "text", "", f"The questionnaire, one of {names}."),
+        Column("item", "text", "", "The item's name (the codebook lists each item's coding)."),
+        Column(
+            "value",
+            "text, number or JSON array",
+            "",
+            "The answer as coded for its item (see the questionnaire items below).",
+        ),
+        Column("submitted_at", _TIMESTAMP, _UTC, "When the questionnaire was submitted."),
     )
 
 
@@ -380,6 +451,60 @@ def _event_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
         }
 
 
+def _answer_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    """One row per answered item, in the participants' order and the items' order.
+
+    Answers to a questionnaire no longer in the study file are exported too (in the
+    order they were stored), so that editing the file loses no data.
+    """
+    order = {
+        (q.name, item.name): position
+        for position, (q, item) in enumerate(
+            (q, item) for q in design.questionnaires for item in q.items
+        )
+    }
+    rows = session.execute(
+        select(
+            QuestionnaireResponse.participant_id,
+            QuestionnaireResponse.questionnaire,
+            QuestionnaireResponse.answers,
+            QuestionnaireResponse.submitted_at,
+        )
+        .order_by(QuestionnaireResponse.participant_id, QuestionnaireResponse.submitted_at)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    for row in rows:
+        unknown = len(order)
+        items = sorted(row.answers, key=lambda name: order.get((row.questionnaire, name), unknown))
+        for item in items:
+            yield {
+                "participant_id": row.participant_id,
+                "questionnaire": row.questionnaire,
+                "item": item,
+                "value": row.answers[item],
+                "submitted_at": row.submitted_at,
+            }
+
+
+def _answers_by_participant(session: Session, design: StudyDesign) -> dict[int, Row]:
+    """The summary's answer cells of every participant who answered anything."""
+    if not design.questionnaires:
+        return {}
+    cells: dict[int, Row] = {}
+    rows = session.execute(
+        select(
+            QuestionnaireResponse.participant_id,
+            QuestionnaireResponse.questionnaire,
+            QuestionnaireResponse.answers,
+        )
+    )
+    for participant_id, questionnaire, answers in rows:
+        row = cells.setdefault(participant_id, {})
+        for item, value in answers.items():
+            row[f"{questionnaire}__{item}"] = value
+    return cells
+
+
 def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
     rows = session.execute(
         select(
@@ -396,6 +521,11 @@ def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
         .execution_options(yield_per=FETCH_ROWS)
     )
     phases = range(1, design.phases_total + 1)
+    answer_columns = [
+        _summary_answer_column(q, item) for q in design.questionnaires for item in q.items
+    ]
+    # Answers are few (a handful of rows per participant) next to the submissions.
+    answers = _answers_by_participant(session, design)
     for participant_id, group in groupby(rows, key=lambda row: row.id):
         submitted = list(group)
         first = submitted[0]
@@ -411,6 +541,9 @@ def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             row[f"p{number}_abs_det_phibar"] = None if cell is None else cell.abs_det_phibar
             row[f"p{number}_e_rmse"] = None if cell is None else cell.e_rmse
             row[f"p{number}_diverged"] = None if cell is None else cell.diverged
+        given = answers.get(participant_id, {})
+        for column in answer_columns:
+            row[column] = given.get(column)
         yield row
 
 
@@ -442,20 +575,39 @@ _TABLES: dict[str, _Table] = {
     ),
 }
 
-#: The exported tables, in the order of the bundle.
+#: The exported tables of every study, in the order of the bundle.
 TABLES: tuple[str, ...] = tuple(_TABLES)
 
+#: Exported only by a study with questionnaires.
+_ANSWERS_TABLE = _Table(
+    _answer_columns,
+    _answer_rows,
+    "One row per participant, questionnaire and answered item (a long table); an optional "
+    "item left unanswered has no row.",
+)
 
-def _table(name: str) -> _Table:
+
+def tables_of(design: StudyDesign) -> dict[str, _Table]:
+    """The tables a study exports: the four of every study, and ``answers`` when it asks
+    questionnaires."""
+    if not design.questionnaires:
+        return _TABLES
+    return {**_TABLES, "answers": _ANSWERS_TABLE}
+
+
+def _table(name: str, design: StudyDesign) -> _Table:
+    tables = tables_of(design)
     try:
-        return _TABLES[name]
+        return tables[name]
     except KeyError:
-        raise UnknownTable(f"unknown table {name!r}; the tables are {', '.join(TABLES)}") from None
+        raise UnknownTable(
+            f"unknown table {name!r}; the tables of this study are {', '.join(tables)}"
+        ) from None
 
 
 def table_columns(table: str, design: StudyDesign) -> tuple[Column, ...]:
     """The columns of ``table`` for a study, in file order (UnknownTable for a bad name)."""
-    return _table(table).columns(design)
+    return _table(table, design).columns(design)
 
 
 # --- encodings ----------------------------------------------------------------------------
@@ -568,7 +720,7 @@ def iter_table(engine: Engine, table: str, file_format: str, design: StudyDesign
     The table name and format are checked at once (UnknownTable, ValueError), before the
     first chunk is asked for, so a route can answer 404 instead of failing mid-stream.
     """
-    spec = _table(table)
+    spec = _table(table, design)
     encoder = _ENCODERS.get(file_format)
     if encoder is None:
         raise ValueError(f"unknown format {file_format!r}; the formats are csv, json")
@@ -620,8 +772,7 @@ def iter_zip(engine: Engine, design: StudyDesign) -> Iterator[bytes]:
         read_snapshot(engine) as session,
         zipfile.ZipFile(sink, "w", compression=zipfile.ZIP_DEFLATED) as bundle,
     ):
-        for table in TABLES:
-            spec = _TABLES[table]
+        for table, spec in tables_of(design).items():
             names = [column.name for column in spec.columns(design)]
             for file_format, encoder in _ENCODERS.items():
                 rows = _counting(spec.rows(session, design), counts, table)
@@ -643,8 +794,7 @@ def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Pat
     written: list[Path] = []
     counts: dict[str, int] = {}
     with read_snapshot(engine) as session:
-        for table in TABLES:
-            spec = _TABLES[table]
+        for table, spec in tables_of(design).items():
             names = [column.name for column in spec.columns(design)]
             for file_format, encoder in _ENCODERS.items():
                 path = out_dir / f"{table}.{file_format}"
@@ -698,7 +848,31 @@ def _design_section(design: StudyDesign) -> list[str]:
     for number, phase in enumerate(design.phases, start=1):
         guided = ", ".join(phase.guided_groups) or "none"
         lines.append(f"| {number} | {phase.skill} | {guided} |")
-    return [*lines, ""]
+    return [*lines, "", *_questionnaire_section(design)]
+
+
+def _questionnaire_section(design: StudyDesign) -> list[str]:
+    """Every questionnaire item with its text and coding (nothing for a study without)."""
+    if not design.questionnaires:
+        return []
+    lines = ["## The questionnaires", ""]
+    for questionnaire in design.questionnaires:
+        place = (
+            f"after phase {questionnaire.after_phase}"
+            if questionnaire.after_phase is not None
+            else ("before phase 1" if questionnaire.at == "start" else "after the last phase")
+        )
+        lines += [
+            f"### {questionnaire.name}: {questionnaire.title} ({place})",
+            "",
+            "| item | kind | text | coding |",
+            "| --- | --- | --- | --- |",
+        ]
+        for item in questionnaire.items:
+            cells = (item.name, item.kind, item.text, _item_coding(item))
+            lines.append("| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |")
+        lines.append("")
+    return lines
 
 
 def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = None) -> str:
@@ -722,7 +896,7 @@ def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = N
         "",
         *_design_section(design),
     ]
-    for table, spec in _TABLES.items():
+    for table, spec in tables_of(design).items():
         lines += [f"## {table}.csv, {table}.json", "", spec.description]
         if row_counts is not None and table in row_counts:
             lines.append(f"Rows in this export: {row_counts[table]}.")

@@ -206,3 +206,36 @@ def test_the_questionnaire_page_shows_every_item_with_its_draft(
         assert 'name="hand" value="Left"\n                 checked' in html
         assert 'value="44"' in html and 'maxlength="20"' in html
         assert browser.get("/study").url.path == "/questionnaire"
+
+
+def test_the_export_has_the_answers_long_and_wide_and_the_codebook_codes_them(
+    client: TestClient, someone: Enrolled, engine: Engine, web_app: FastAPI
+) -> None:
+    import csv
+    import io
+    import json
+
+    from app.services.export import codebook_markdown, iter_table
+
+    design = web_app.state.design
+    _answer(client, someone, "about", {**ANSWERS["about"], "remark": "=1+1"})
+    long_text = "".join(iter_table(engine, "answers", "csv", design))
+    long_rows = list(csv.DictReader(io.StringIO(long_text)))
+    assert [(r["questionnaire"], r["item"], r["value"]) for r in long_rows] == [
+        ("about", "hand", "Left"),
+        ("about", "languages", '["Python","C"]'),
+        ("about", "robots", "2"),
+        ("about", "age", "30"),
+        ("about", "remark", "'=1+1"),  # neutralised as every CSV text cell
+    ]
+    as_json = json.loads("".join(iter_table(engine, "answers", "json", design)))
+    assert as_json[1]["value"] == ["Python", "C"] and as_json[4]["value"] == "=1+1"
+    (wide,) = csv.DictReader(io.StringIO("".join(iter_table(engine, "summary", "csv", design))))
+    assert (wide["about__hand"], wide["about__age"], wide["load__mental"]) == ("Left", "30", "")
+    codebook = codebook_markdown(design)
+    assert "## answers.csv, answers.json" in codebook
+    assert (
+        "| mental | likert | Mental Demand | 21-point scale 0 (Very Low) to 100 (Very High) "
+        "in steps of 5 |" in codebook
+    )
+    assert "| remark | text | Anything else? | free text, at most 20 characters; empty" in codebook
