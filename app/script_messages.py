@@ -81,6 +81,10 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
         # TRANSLATORS: a line of the confirmation before submitting: "Via point 1: 90°, ...".
         "summary.item": N_("Via point %(index)s: %(point)s"),
     },
+    "questionnaire": {
+        "action.save_answers": N_("Saving your answers"),
+        "action.submit_answers": N_("Submitting your answers"),
+    },
     "guidance": {
         "action.check_score": N_("Checking the score"),
     },

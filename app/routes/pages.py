@@ -253,13 +253,13 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
 
 
 @router.get("/questionnaire", name="questionnaire_page")
-def questionnaire_page(request: Request, state: MaybeStateDep) -> Response:
+def questionnaire_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The questionnaire due now, one question per line, with the answers saved so far."""
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, QuestionnaireStep):
         return _redirect(request, _where_is(state))
-    return _render(request, "questionnaire.html", step=state.step)
+    return _render(request, design, "questionnaire.html", ["questionnaire"], step=state.step)
 
 
 @router.get("/done", name="done_page")

@@ -601,7 +601,7 @@ def _table(name: str, design: StudyDesign) -> _Table:
         return tables[name]
     except KeyError:
         raise UnknownTable(
-            f"unknown table {name!r}; the tables of this study are {', '.join(tables)}"
+            f"unknown table {name!r}; the tables are {', '.join(tables)}"
         ) from None
 
 

@@ -2,6 +2,7 @@
 // them), submitted once, and a refused answer is shown at its question.
 
 import { ApiError, apiRequest, logPageActivity, untilAnswered } from "./api.js";
+import { t } from "./messages.js";
 
 // As the sliders' drafts: one request per pause in typing or clicking.
 const DRAFT_DELAY_MS = 400;
@@ -52,7 +53,7 @@ let draftTimer = null;
 
 function saveDraft() {
   draftTimer = null;
-  untilAnswered(() => apiRequest("PUT", draftUrl, { answers: answers() }), "Saving your answers")
+  untilAnswered(() => apiRequest("PUT", draftUrl, { answers: answers() }), t("action.save_answers"))
     .catch(() => {});
 }
 
@@ -106,7 +107,7 @@ form.addEventListener("submit", (event) => {
   clearErrors();
   submitButton.disabled = true;
   const body = { answers: answers() };
-  untilAnswered(() => apiRequest("POST", submitUrl, body), "Submitting your answers").then(
+  untilAnswered(() => apiRequest("POST", submitUrl, body), t("action.submit_answers")).then(
     () => window.location.assign(form.dataset.nextUrl),
     (error) => {
       submitButton.disabled = false;
