@@ -1,7 +1,8 @@
 """A bot's session over the participant API, as the participant's browser runs it.
 
-The bot consents (``POST /api/participants``), reads its trial (``GET /api/participants/me``
-and the skill's playback), reports the trial display and its first slider move as the page
+The bot consents (``POST /api/participants``), answers the questionnaires that come before
+a trial with random valid answers, reads its trial (``GET /api/participants/me`` and the
+skill's playback), reports the trial display and its first slider move as the page
 does (so the submission's timings are recorded), asks for the score in a guided trial and
 submits its points, waiting out a 429 as a person would. A 409 from the server is a
 :class:`~app.bots.session.ProtocolError`; any other failure is a :class:`PilotError` naming
@@ -16,6 +17,7 @@ from typing import Any
 import httpx
 import numpy as np
 
+from app.bots.answers import random_answers
 from app.bots.session import ProtocolError
 from app.bots.teachers import Points, SliderBox, Trial
 
@@ -93,10 +95,12 @@ class HttpSession:
         client: httpx.AsyncClient,
         token: str,
         playbacks: Playbacks,
+        answer_rng: np.random.Generator | None = None,
     ) -> None:
         self._client = client
         self._auth = {"Authorization": f"Bearer {token}"}
         self._playbacks = playbacks
+        self._answer_rng = answer_rng if answer_rng is not None else np.random.default_rng()
 
     @classmethod
     async def join(
@@ -104,6 +108,7 @@ class HttpSession:
         client: httpx.AsyncClient,
         external_id: str,
         playbacks: Playbacks,
+        answer_rng: np.random.Generator | None = None,
     ) -> HttpSession:
         """Consent as participant ``external_id`` and start the session."""
         response = checked(
@@ -115,11 +120,14 @@ class HttpSession:
             ),
             201,
         )
-        return cls(client, response.json()["token"], playbacks)
+        return cls(client, response.json()["token"], playbacks, answer_rng)
 
     async def next_trial(self) -> Trial | None:
-        me = checked(await self._send("GET", "/api/participants/me"), 200)
-        state = me.json()
+        """The current trial, after answering every questionnaire that comes before it."""
+        state = checked(await self._send("GET", "/api/participants/me"), 200).json()
+        while (step := state.get("step")) is not None and step["kind"] == "questionnaire":
+            await self._answer(step)
+            state = checked(await self._send("GET", "/api/participants/me"), 200).json()
         if state["completed"]:
             return None
         times, states = await self._playbacks.get(state["skill"])
@@ -148,6 +156,18 @@ class HttpSession:
             "POST",
             "/api/participants/me/demonstrations",
             json={"phase": trial.phase, "points": _as_json(points)},
+        )
+        checked(response, 201)
+
+    async def _answer(self, step: dict[str, Any]) -> None:
+        """Random valid answers to the questionnaire ``step``, saved once as a draft (as the
+        page does while they are given), then submitted."""
+        path = step["name"]
+        answers = random_answers(step["items"], self._answer_rng)
+        body = {"answers": answers}
+        checked(await self._send("PUT", f"/api/participants/me/answers/{path}", json=body), 204)
+        response = await self._send(
+            "POST", f"/api/participants/me/questionnaires/{path}", json=body
         )
         checked(response, 201)
 

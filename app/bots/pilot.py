@@ -72,7 +72,12 @@ async def drive_bots(
     playbacks = Playbacks(client)
     seeds = bot_seeds(seed, n_participants)
     external_ids = [f"{run_id}-{index + 1}" for index in range(n_participants)]
-    sessions = [await HttpSession.join(client, eid, playbacks) for eid in external_ids]
+    # The server draws the teachers' noise over HTTP, so each bot's own noise stream is free
+    # to answer the study's questionnaires.
+    sessions = [
+        await HttpSession.join(client, eid, playbacks, np.random.default_rng(noise_seed))
+        for eid, (_, noise_seed) in zip(external_ids, seeds, strict=True)
+    ]
     limit = asyncio.Semaphore(concurrency)
 
     async def one(session: HttpSession, teacher_seed: np.random.SeedSequence) -> int:
