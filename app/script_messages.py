@@ -84,6 +84,8 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
     "questionnaire": {
         "action.save_answers": N_("Saving your answers"),
         "action.submit_answers": N_("Submitting your answers"),
+        "answer.required": N_("Please answer this question."),
+        "answer.invalid": N_("Please check this answer: it is not one the question accepts."),
     },
     "guidance": {
         "action.check_score": N_("Checking the score"),

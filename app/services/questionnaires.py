@@ -183,13 +183,15 @@ def _refuse_unknown_items(questionnaire: QuestionnaireDesign, answers: Answers) 
 def checked_answers(questionnaire: QuestionnaireDesign, answers: Answers) -> Answers:
     """Every answer checked against its item, in the items' order; 422 names the item.
 
-    An optional item may be left out or null (then it has no key in the result).
+    An optional item may be left out, null or (text) empty: then it has no key in the
+    result.
     """
     _refuse_unknown_items(questionnaire, answers)
     checked: Answers = {}
     for item in questionnaire.items:
         value = answers.get(item.name)
-        if value is None:
+        # An empty text box is no answer, as an unticked choice is none.
+        if value is None or (isinstance(item, TextItem) and value == ""):
             if item.required:
                 raise InvalidInput(f"answers.{item.name}", "is required")
             continue

@@ -80,22 +80,25 @@ function clearErrors() {
   for (const field of form.querySelectorAll("[aria-invalid]")) field.removeAttribute("aria-invalid");
 }
 
-function showError(message) {
-  // The server names the item as "answers.<item>: what is wrong".
-  const match = /^answers\.([a-z][a-z0-9_]*): (.*)$/s.exec(message);
+function showError(error) {
+  // The server names the item in English for developers: "answers.<item>: what is wrong".
+  // The participant reads the page's language: a short message at the question, whose
+  // own hint (bounds, length) is read with it.
+  const match = /^answers\.([a-z][a-z0-9_]*): (.*)$/s.exec(error.detail || "");
   const question = match && form.querySelector(`[data-item="${match[1]}"]`);
   if (!question) {
-    formError.textContent = message;
+    formError.textContent = error.message;
     formError.hidden = false;
     formError.focus();
     return;
   }
-  const error = question.querySelector(".field-error");
-  error.textContent = match[2];
-  error.hidden = false;
-  const field = question.querySelector("fieldset") || question.querySelector("input");
-  field.setAttribute("aria-invalid", "true");
-  (question.querySelector("input") || field).focus();
+  const missing = /^is required/.test(match[2]);
+  const text = question.querySelector(".field-error");
+  text.textContent = missing ? t("answer.required") : t("answer.invalid");
+  text.hidden = false;
+  const inputs = [...question.querySelectorAll("input")];
+  for (const input of inputs) input.setAttribute("aria-invalid", "true");
+  (inputs.find((input) => input.checked) || inputs[0]).focus();
 }
 
 // --- submission -----------------------------------------------------------------------------
@@ -116,7 +119,7 @@ form.addEventListener("submit", (event) => {
         window.location.assign(form.dataset.nextUrl);
         return;
       }
-      showError(error.message);
+      showError(error);
     },
   );
 });

@@ -1,0 +1,127 @@
+"""A questionnaire in the browser: answered with the keyboard alone, at laptop and phone size.
+
+The study (tests/questionnaire_study.py) asks a questionnaire of every item kind before the
+first phase. The participant answers it with keys only, reloads half-way (the draft comes
+back), sends a bad answer (the server's message appears at its question) and goes on to the
+instructions. axe-core checks the page (WCAG 2 A and AA) before and after the refusal.
+"""
+
+from __future__ import annotations
+
+import json
+import time
+from collections.abc import Callable, Iterator
+from pathlib import Path
+
+import pytest
+from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from conftest import LAPTOP, PHONE
+from live_site import LiveServer, serving
+from playwright.sync_api import Page, ViewportSize, expect
+from questionnaire_study import write_study
+
+pytestmark = pytest.mark.browser
+
+WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
+AXE_OPTIONS = {"runOnly": {"type": "tag", "values": WCAG_TAGS}, "resultTypes": ["violations"]}
+# The machine is shared: allow for a slow answer rather than fail on a busy moment.
+DRAFT_TIMEOUT_S = 20.0
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    folder = tmp_path_factory.mktemp("questionnaire-site")
+    with serving(folder, TEACHLAB_STUDY_FILE=str(write_study(folder))) as live:
+        yield live
+
+
+def assert_accessible(page: Page) -> None:
+    if not page.evaluate("typeof window.axe === 'object'"):
+        page.evaluate(AXE_SCRIPT)
+    results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+    assert results.violations_count == 0, results.generate_report()
+
+
+def saved_draft(server: LiveServer, participant_id: int, expected: dict) -> None:
+    """Wait until the server holds ``expected`` as the participant's draft."""
+    deadline = time.monotonic() + DRAFT_TIMEOUT_S
+    held = None
+    while time.monotonic() < deadline:
+        rows = server.query(
+            "SELECT answers FROM questionnaire_draft WHERE participant_id = ?", participant_id
+        )
+        held = json.loads(rows[0]["answers"]) if rows else None
+        if held == expected:
+            return
+        time.sleep(0.2)
+    pytest.fail(f"the draft {expected} was not saved; the server has {held}")
+
+
+@pytest.mark.parametrize("viewport", [LAPTOP, PHONE], ids=["laptop", "phone"])
+@pytest.mark.expected_failure("POST", "/api/participants/me/questionnaires/about", 422)
+def test_a_questionnaire_is_answered_with_the_keyboard(
+    visitors: Callable[..., Page], server: LiveServer, viewport: ViewportSize, artifacts_dir: Path
+) -> None:
+    page = visitors(viewport)
+    external_id = f"keyboard-{viewport['width']}"
+    page.goto(server.url(f"/?participant={external_id}"))
+    page.get_by_label("I have read the information above").focus()
+    page.keyboard.press("Space")
+    page.keyboard.press("Tab")
+    page.keyboard.press("Enter")
+    page.wait_for_url(server.url("/questionnaire"))
+    (row,) = server.query("SELECT id FROM participant WHERE external_id = ?", external_id)
+    expect(page.get_by_role("heading", name="About you")).to_be_visible()
+    assert_accessible(page)
+
+    # Radios: arrow keys move the choice within the group; checkboxes: Space ticks.
+    hand = page.get_by_role("group", name="Which hand do you write with?")
+    hand.get_by_role("radio", name="Right").focus()
+    page.keyboard.press("ArrowDown")
+    expect(hand.get_by_role("radio", name="Left")).to_be_checked()
+    page.keyboard.press("Tab")  # to the first checkbox
+    page.keyboard.press("Space")
+    expect(page.get_by_role("checkbox", name="Python")).to_be_checked()
+    page.keyboard.press("Tab")
+    page.keyboard.press("Tab")
+    page.keyboard.press("Space")
+    expect(page.get_by_role("checkbox", name="None of these")).to_be_checked()
+    # The empty text box is in the draft as the page holds it.
+    draft = {"hand": "Left", "languages": ["Python", "None of these"], "remark": ""}
+    saved_draft(server, row["id"], draft)
+
+    page.reload()  # a reload half-way keeps every answer given
+    expect(page.get_by_role("radio", name="Left")).to_be_checked()
+    expect(page.get_by_role("checkbox", name="None of these")).to_be_checked()
+    expect(page.get_by_role("checkbox", name="C", exact=True)).not_to_be_checked()
+
+    robots = page.get_by_role("group", name="How much experience do you have with robots?")
+    robots.get_by_role("radio", name="None").focus()  # 1, the low end
+    page.keyboard.press("ArrowRight")
+    page.keyboard.press("ArrowRight")
+    expect(robots.get_by_role("radio", name="3")).to_be_checked()
+    age = page.get_by_label("How old are you?")
+    age.focus()
+    page.keyboard.type("17")
+    page.keyboard.press("Enter")  # submits the form: 17 is below the bounds
+    error = page.locator("#item-age-error")
+    expect(error).to_have_text("Please check this answer: it is not one the question accepts.")
+    expect(age).to_be_focused()
+    expect(age).to_have_attribute("aria-invalid", "true")
+    assert_accessible(page)
+    page.screenshot(path=artifacts_dir / f"questionnaire-refused-{viewport['width']}.png")
+
+    page.keyboard.press("Backspace")
+    page.keyboard.press("Backspace")
+    page.keyboard.type("42")
+    page.keyboard.press("Enter")
+    page.wait_for_url(server.url("/instructions"))
+    (stored,) = server.query(
+        "SELECT answers FROM questionnaire_response WHERE participant_id = ?", row["id"]
+    )
+    assert json.loads(stored["answers"]) == {
+        "hand": "Left",
+        "languages": ["Python", "None of these"],
+        "robots": 3,
+        "age": 42,
+    }  # the optional remark left empty is no answer
