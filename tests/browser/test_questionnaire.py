@@ -15,13 +15,14 @@ from pathlib import Path
 
 import pytest
 from axe_playwright_python.base import AXE_SCRIPT, AxeResults
-from conftest import LAPTOP, PHONE
 from live_site import LiveServer, serving
 from playwright.sync_api import Page, ViewportSize, expect
 from questionnaire_study import write_study
 
 pytestmark = pytest.mark.browser
 
+LAPTOP: ViewportSize = {"width": 1280, "height": 800}
+PHONE: ViewportSize = {"width": 390, "height": 844}
 WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
 AXE_OPTIONS = {"runOnly": {"type": "tag", "values": WCAG_TAGS}, "resultTypes": ["violations"]}
 # The machine is shared: allow for a slow answer rather than fail on a busy moment.
