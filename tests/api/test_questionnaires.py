@@ -239,3 +239,18 @@ def test_the_export_has_the_answers_long_and_wide_and_the_codebook_codes_them(
         "in steps of 5 |" in codebook
     )
     assert "| remark | text | Anything else? | free text, at most 20 characters; empty" in codebook
+
+
+def test_the_schema_names_the_study_questionnaires_and_a_study_without_has_no_routes(
+    client: TestClient, settings: Settings, engine: Engine
+) -> None:
+    paths = client.get("/openapi.json").json()["paths"]
+    submit = paths["/api/participants/me/questionnaires/{name}"]["post"]
+    (name,) = submit["parameters"]
+    assert name["schema"]["enum"] == ["about", "load", "goodbye"]
+    assert {"200", "201", "404", "409", "422"} <= set(submit["responses"])
+    assert "/api/participants/me/answers/{name}" in paths
+    paper = app_on(settings, engine)
+    with TestClient(paper, base_url=BASE_URL) as paper_client:
+        paper_paths = paper_client.get("/openapi.json").json()["paths"]
+    assert not any("questionnaires" in path or "answers" in path for path in paper_paths)
