@@ -10,11 +10,12 @@ from __future__ import annotations
 
 import argparse
 import functools
+import logging
 import sys
 from collections.abc import Callable, Iterable, Iterator, Sequence
 from contextlib import contextmanager
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 if TYPE_CHECKING:
     from sqlalchemy import Engine
@@ -259,7 +260,6 @@ def _run_serve(args: argparse.Namespace) -> int:
     from app.main import create_app
 
     settings = get_settings()
-    _log_to_stderr(settings.log_level)
     try:
         app = create_app(settings)
     except DesignError as exc:
@@ -272,6 +272,7 @@ def _run_serve(args: argparse.Namespace) -> int:
         host=host,
         port=port,
         log_level=settings.log_level,
+        log_config=_log_config(settings.log_level),
         timeout_keep_alive=KEEP_ALIVE_SECONDS,
     )
     if args.workers == 1:
@@ -282,17 +283,32 @@ def _run_serve(args: argparse.Namespace) -> int:
     return 0
 
 
-def _log_to_stderr(level: str) -> None:
-    """teachlab's own log lines (a database fault and its end) beside uvicorn's."""
-    import logging
+def _log_config(level: str) -> dict[str, Any]:
+    """uvicorn's logging configuration, with teachlab's own lines (a database fault and its
+    end) on stderr beside uvicorn's.
 
-    handler = logging.StreamHandler(sys.stderr)
-    handler.setFormatter(logging.Formatter("%(asctime)s %(levelname)s %(name)s: %(message)s"))
-    app_logger = logging.getLogger("app")
-    app_logger.addHandler(handler)
+    Given to uvicorn rather than applied here, so that it takes effect in the server (each
+    worker included) and nothing changes the logging of a process that only builds the
+    command, such as a test.
+    """
+    import copy
+
+    from uvicorn.config import LOGGING_CONFIG
+
+    config = copy.deepcopy(LOGGING_CONFIG)
+    config["formatters"]["teachlab"] = {"format": "%(asctime)s %(levelname)s %(name)s: %(message)s"}
+    config["handlers"]["teachlab"] = {
+        "class": "logging.StreamHandler",
+        "formatter": "teachlab",
+        "stream": "ext://sys.stderr",
+    }
     numeric = logging.getLevelName(level.upper())  # uvicorn's "trace" is not Python's
-    app_logger.setLevel(numeric if isinstance(numeric, int) else logging.DEBUG)
-    app_logger.propagate = False
+    config["loggers"]["app"] = {
+        "handlers": ["teachlab"],
+        "level": numeric if isinstance(numeric, int) else logging.DEBUG,
+        "propagate": False,
+    }
+    return config
 
 
 def _announce_admin_token(settings: Settings, host: str, port: int) -> None:

@@ -107,3 +107,29 @@ def test_serve_migrates_then_answers_on_the_port(tmp_path: Path) -> None:
     finally:
         server.terminate()
         server.wait(timeout=30)
+
+
+def test_serve_logs_teachlabs_lines_in_the_server_only(
+    tmp_path: Path, environment, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    # The configuration goes to uvicorn, which applies it in the server; building the
+    # command must leave this process's logging alone (a test's caplog still sees app.*).
+    import logging
+
+    import uvicorn
+
+    environment(database_url=f"sqlite:///{tmp_path / 'served.db'}", admin_token="x" * 40)
+    given: dict[str, object] = {}
+    monkeypatch.setattr(uvicorn, "run", lambda app, **options: given.update(options))
+    before = (logging.getLogger("app").handlers[:], logging.getLogger("app").propagate)
+
+    assert main(["serve", "--port", "8765"]) == 0
+
+    assert (logging.getLogger("app").handlers, logging.getLogger("app").propagate) == before
+    config = given["log_config"]
+    assert isinstance(config, dict)
+    assert config["loggers"]["app"]["handlers"] == ["teachlab"]
+    assert config["handlers"]["teachlab"]["stream"] == "ext://sys.stderr"
+    assert "uvicorn.access" in config["loggers"]  # uvicorn's own lines are kept
+    assert config["loggers"]["app"]["level"] == logging.INFO
+    assert config["loggers"]["app"]["propagate"] is False  # not twice through the root
