@@ -13,7 +13,7 @@ import math
 import re
 import tomllib
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import TYPE_CHECKING, Annotated, Any, Literal
 
 from pydantic import (
     BaseModel,
@@ -28,6 +28,20 @@ from pydantic import (
 
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
+from app.skill_design import (
+    DEFAULT_ROBOT,
+    FiniteNumber,
+    LocatedError,
+    Problem,
+    SkillTable,
+    build_skill,
+    default_velocity_bound,
+    domain_of,
+    domain_problems,
+)
+
+if TYPE_CHECKING:
+    from app.teaching import Domain, Robot, Skill
 
 GroupName = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
 
@@ -204,7 +218,21 @@ class StudyDesign(BaseModel):
 
     model_config = ConfigDict(extra="forbid", frozen=True)
 
+    robot: str = Field(
+        default=DEFAULT_ROBOT,
+        description="The learner robot the participants teach (app.teaching.robots).",
+    )
     skills: tuple[str, ...] = Field(default=("S1", "S2"), min_length=1)
+    skill_tables: tuple[SkillTable, ...] = Field(
+        default=(),
+        description="The [[skills]] tables that define skills of the study's own (read from "
+        "the file's skills; not a key of the file).",
+    )
+    domain: dict[str, tuple[FiniteNumber, FiniteNumber]] = Field(
+        default_factory=dict,
+        description="[min, max] of via-point coordinates, replacing the robot's default "
+        "interval (velocities: [-v_max, v_max]).",
+    )
     phases: tuple[PhaseDesign, ...] = Field(default_factory=_paper_phases, min_length=1)
     groups: tuple[GroupName, ...] = Field(default=("target", "control"), min_length=2)
     sigma: float = Field(default=0.1, ge=0.0, allow_inf_nan=False)
@@ -274,6 +302,46 @@ class StudyDesign(BaseModel):
             raise ValueError(f"languages must be distinct, got {list(languages)}")
         return languages
 
+    @model_validator(mode="before")
+    @classmethod
+    def _read_skill_tables(cls, data: Any) -> Any:
+        """``skills`` as names, from a list of names and ``[[skills]]`` tables; the tables that
+        define a skill are kept in ``skill_tables``. A robot other than the pendulum takes
+        its own velocity bound when the file gives no ``v_max``."""
+        if not isinstance(data, dict):
+            return data
+        if "skill_tables" in data:
+            raise _InvalidAt(("skill_tables",), "define skills as [[skills]] tables")
+        data = dict(data)
+        robot = data.get("robot", DEFAULT_ROBOT)
+        if "v_max" not in data and isinstance(robot, str) and robot != DEFAULT_ROBOT:
+            try:
+                data["v_max"] = default_velocity_bound(robot)
+            except KeyError as exc:
+                raise _InvalidAt(("robot",), exc.args[0]) from None
+        entries = data.get("skills")
+        if not isinstance(entries, list) or not any(isinstance(e, dict) for e in entries):
+            return data
+        names: list[Any] = []
+        tables: list[SkillTable] = []
+        for index, entry in enumerate(entries):
+            if not isinstance(entry, dict):
+                names.append(entry)
+                continue
+            try:
+                table = SkillTable.model_validate(entry)
+            except ValidationError as exc:
+                error = exc.errors()[0]
+                raise _InvalidAt(
+                    ("skills", index, *error["loc"]), error["msg"].removeprefix("Value error, ")
+                ) from None
+            if table.name in names:
+                raise _InvalidAt(("skills", index, "name"), f"skill {table.name!r} is listed twice")
+            names.append(table.name)
+            if table.defines:
+                tables.append(table)
+        return {**data, "skills": names, "skill_tables": tables}
+
     @model_validator(mode="after")
     def _check_consistency(self) -> StudyDesign:
         if self.completion_url is not None and self.completion.completed is not None:
@@ -339,11 +407,45 @@ class StudyDesign(BaseModel):
 
     @property
     def q_range(self) -> tuple[float, float]:
-        return (-math.pi, math.pi)
+        """The pendulum's angle interval."""
+        return self.domain.get("q", (-math.pi, math.pi))
 
     @property
     def qd_range(self) -> tuple[float, float]:
-        return (-self.v_max, self.v_max)
+        """The pendulum's velocity interval."""
+        return self.domain.get("qd", (-self.v_max, self.v_max))
+
+    @property
+    def robot_model(self) -> Robot:
+        """The :class:`~app.teaching.Robot` the study teaches."""
+        from app.teaching import get_robot
+
+        return get_robot(self.robot)
+
+    @property
+    def via_domain(self) -> Domain:
+        """Where the via points lie: the robot's domain with ``v_max`` and ``domain``."""
+        return domain_of(self.robot_model, self.v_max, self.domain)
+
+    @property
+    def coordinate_names(self) -> tuple[str, ...]:
+        """The named coordinates of a via point, in the robot's order."""
+        return self.robot_model.coordinate_names
+
+    def skill(self, name: str) -> Skill:
+        """The study's skill ``name``: a ``[[skills]]`` table's, else the built-in one.
+
+        Raises
+        ------
+        KeyError
+            For a name that is not a skill of the study.
+        """
+        from app.teaching import get_skill
+
+        if name not in self.skills:
+            raise KeyError(f"unknown skill {name!r}; the study's skills: {', '.join(self.skills)}")
+        table = next((t for t in self.skill_tables if t.name == name), None)
+        return get_skill(name) if table is None else build_skill(table, self.robot)
 
     def phase(self, number: int) -> PhaseDesign:
         """The phase with the 1-based ``number`` (IndexError outside 1..phases_total)."""
@@ -423,22 +525,66 @@ def default_design() -> StudyDesign:
     return StudyDesign()
 
 
-def _check_known_skills(design: StudyDesign) -> None:
+def _robot_problems(design: StudyDesign) -> list[Problem]:
+    """What of the study the robot cannot do: an unknown robot or skill, a skill of another
+    robot, Theta* of the wrong shape, a start it cannot take, N < s, an unreachable domain.
+    The first problem found ends the check (a wrong robot makes the rest meaningless)."""
     # Imported here so that reading a design does not load numpy until a file is checked.
-    from app.teaching import get_skill
+    from app.teaching import SKILLS, get_robot
 
-    for name in design.skills:
+    try:
+        robot = get_robot(design.robot)
+    except KeyError as exc:
+        return [(("robot",), exc.args[0])]
+    defined = {table.name: (index, table) for index, table in enumerate(design.skill_tables)}
+    for position, name in enumerate(design.skills):
+        place = defined.get(name)
+        if place is not None and name in SKILLS:
+            return [
+                (
+                    ("skills", position, "name"),
+                    f"{name!r} is a built-in skill; a skill of the study's own needs a name "
+                    "of its own (or name the built-in one alone)",
+                )
+            ]
+        if place is not None and place[1].robot not in (None, design.robot):
+            return [
+                (
+                    ("skills", position, "robot"),
+                    f"{name!r} is a skill of the {place[1].robot}; this study's robot is the "
+                    f"{design.robot}",
+                )
+            ]
+        if place is None and name not in SKILLS:
+            known = ", ".join(sorted(SKILLS))
+            return [
+                (
+                    ("skills",),
+                    f"unknown skill {name!r}; built-in skills: {known} (a skill of the study's "
+                    "own is a [[skills]] table with its theta)",
+                )
+            ]
         try:
-            skill = get_skill(name)
-        except KeyError as exc:
-            raise DesignError(f"skills: {exc.args[0]}") from None
-        # The protocol, the pages and the stored columns are the pendulum's until a study
-        # file can name its robot; a skill of another robot would be scored as a pendulum's.
-        if skill.robot != "pendulum":
-            raise DesignError(
-                f"skills: {name!r} is a skill of the {skill.robot}; a study teaches the "
-                "pendulum's skills (S1, S2)"
+            skill = design.skill(name)
+        except LocatedError as exc:
+            return [(("skills", position, *exc.loc), str(exc))]
+        if skill.robot != design.robot:
+            return [
+                (
+                    ("skills",),
+                    f"{name!r} is a skill of the {skill.robot}; this study's robot is the "
+                    f"{design.robot} (robot = {skill.robot!r} teaches it)",
+                )
+            ]
+    if design.points_per_trial < robot.n_features:
+        return [
+            (
+                ("points_per_trial",),
+                f"the {robot.name} needs at least s = {robot.n_features} via points per trial "
+                f"to identify Theta, got {design.points_per_trial}",
             )
+        ]
+    return list(domain_problems(robot, design.v_max, design.domain))
 
 
 _TABLE_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
@@ -538,11 +684,17 @@ def parse_design(
         cause = error.get("ctx", {}).get("error")
         loc = cause.loc if isinstance(cause, _InvalidAt) else _without_item_kinds(error["loc"])
         message = error["msg"].removeprefix("Value error, ")
-        line = _line_of(text, loc)
-        where = f"{source}, line {line}" if line else source
-        raise DesignError(f"{where}: {_describe(loc)}: {message}") from None
-    _check_known_skills(design)
+        raise _located(text, source, loc, message) from None
+    for loc, message in _robot_problems(design):
+        raise _located(text, source, loc, message)
     return design
+
+
+def _located(text: str, source: str, loc: tuple[int | str, ...], message: str) -> DesignError:
+    """The error ``message`` about the key at ``loc``, with the key and its line."""
+    line = _line_of(text, loc)
+    where = f"{source}, line {line}" if line else source
+    return DesignError(f"{where}: {_describe(loc)}: {message}")
 
 
 def load_design(path: Path | str) -> StudyDesign:

@@ -92,11 +92,15 @@ class Submission(Base):
     )
     phase: Mapped[int] = mapped_column(Integer)
     skill: Mapped[str] = mapped_column(String(64))
+    # The learner robot taught: "pendulum" (every row before the arm) or "arm".
+    robot: Mapped[str] = mapped_column(String(32), default="pendulum", server_default="pendulum")
     guided: Mapped[bool] = mapped_column(Boolean)
-    # [[q, qd], ...] in radians and rad/s, as submitted.
+    # As submitted, each point its coordinates in the robot's order: [[q, qd], ...] in rad
+    # and rad/s for the pendulum, [[px, py, pxd, pyd], ...] in m and m/s for the arm.
     points: Mapped[list[list[float]]] = mapped_column(JSON)
-    # The noise eps_i added to the teacher's actions, one per point.
-    noise: Mapped[list[float]] = mapped_column(JSON)
+    # The noise eps_i added to the teacher's actions: one number per point for the
+    # pendulum, one row of outputs per point for the arm ([[eps_x, eps_y], ...]).
+    noise: Mapped[list[float] | list[list[float]]] = mapped_column(JSON)
     sigma: Mapped[float] = mapped_column(Float)
     v_max: Mapped[float] = mapped_column(Float)
     lam: Mapped[float] = mapped_column(Float)
@@ -105,8 +109,11 @@ class Submission(Base):
     phibar: Mapped[list[list[float]]] = mapped_column(JSON)
     abs_det_phibar: Mapped[float] = mapped_column(Float)
     score: Mapped[float] = mapped_column(Float)
-    theta_k: Mapped[float] = mapped_column(Float)
-    theta_d: Mapped[float] = mapped_column(Float)
+    # Theta~ row by row, shape (outputs, s): [[k, d]] for the pendulum, 2 x 5 for the arm.
+    theta: Mapped[list[list[float]]] = mapped_column(JSON)
+    # The pendulum's theta~ = (k, d) as columns of their own; null for another robot.
+    theta_k: Mapped[float | None] = mapped_column(Float)
+    theta_d: Mapped[float | None] = mapped_column(Float)
     e_rmse: Mapped[float] = mapped_column(Float)
     e_l2: Mapped[float] = mapped_column(Float)
     diverged: Mapped[bool] = mapped_column(Boolean)

@@ -44,7 +44,17 @@ class _Body(BaseModel):
     model_config = ConfigDict(extra="forbid")
 
 
-class Point(_Body):
+class ViaPointFields(_Body):
+    """A via point by the robot's named coordinates; :func:`request_bodies` makes the
+    study's model (the pendulum's q, qd; the arm's px, py, pxd, pyd)."""
+
+    def coordinates(self, names: tuple[str, ...]) -> tuple[float, ...]:
+        """The point's values in the order of ``names``."""
+        values: tuple[float, ...] = tuple(getattr(self, name) for name in names)
+        return values
+
+
+class Point(ViaPointFields):
     q: FiniteFloat = Field(description="angle from the hanging rest position [rad]")
     qd: FiniteFloat = Field(description="angular velocity [rad/s]")
 
@@ -91,11 +101,6 @@ class ParticipantCreated(BaseModel):
     phases_total: int
 
 
-class Domain(BaseModel):
-    q: tuple[float, float]
-    qd: tuple[float, float]
-
-
 class TrialStep(BaseModel):
     """A trial comes now: the phase's via points are to be set and submitted."""
 
@@ -129,9 +134,14 @@ class ParticipantState(BaseModel):
     guided: bool
     completed: bool
     points_per_trial: int
-    domain: Domain
-    draft: list[Point] | None = Field(
-        description="The sliders as last saved in the current phase, or null."
+    domain: dict[str, tuple[float, float]] = Field(
+        description="Every coordinate of a via point, by name, mapped to its [min, max]: "
+        "the pendulum's q and qd, the arm's px, py, pxd and pyd (whose position also lies "
+        "within the reach, robot.max_reach)."
+    )
+    draft: list[dict[str, float]] | None = Field(
+        description="The via points as last saved in the current phase (by coordinate "
+        "name), or null."
     )
     completion_code: str | None = Field(description="Set once the study is completed.")
     completion_url: str | None = Field(
@@ -140,6 +150,34 @@ class ParticipantState(BaseModel):
     step: Step | None = Field(
         description="What comes now: a trial or a questionnaire; null once completed."
     )
+    robot: str = Field(description="The learner robot of the study: pendulum or arm.")
+
+
+class RobotCoordinate(BaseModel):
+    name: str = Field(description="The key of the coordinate in a via point.")
+    unit: str = Field(description="Its SI unit, as the API takes it.")
+    label: str
+    range: tuple[float, float] = Field(description="[min, max] in the study's domain.")
+    display_unit: str = Field(description="The unit a page shows it in.")
+    display_scale: float = Field(description="Multiply by this to show it in display_unit.")
+
+
+class RobotDescription(BaseModel):
+    """What a page needs to draw the study's robot and let its via points be set."""
+
+    model_config = ConfigDict(extra="allow")
+
+    robot: str
+    kind: str = Field(description="How to draw it: pendulum or arm.")
+    n_outputs: int
+    n_features: int
+    duration: float = Field(description="Seconds of a skill's movement.")
+    dt: float = Field(description="The simulation's step [s].")
+    max_reach: float | None = Field(
+        description="The largest distance of the end-effector from the base, for a robot "
+        "with a workspace; a via point beyond it is refused (422)."
+    )
+    coordinates: list[RobotCoordinate]
 
 
 class ScoreResponse(BaseModel):
@@ -179,6 +217,31 @@ class Trajectory(BaseModel):
     times: list[float] = Field(description="seconds from the start")
     q: list[float] = Field(description="angle [rad] at each time")
     qd: list[float] = Field(description="angular velocity [rad/s] at each time")
+
+
+class TrajectoryFields(BaseModel):
+    """What every robot's trajectory has; :func:`trajectory_model` adds its coordinates."""
+
+    skill: str
+    fps: int
+    times: list[float] = Field(description="seconds from the start")
+
+
+def trajectory_model(design: StudyDesign) -> type[BaseModel]:
+    """The target trajectory's body for the study's robot: the pendulum's exactly as it
+    has been (:class:`Trajectory`); another robot's with one array per coordinate and per
+    joint angle (the arm's q1, q2, so that a page draws the links without inverse
+    kinematics)."""
+    robot = design.robot_model
+    if robot.name == "pendulum":
+        return Trajectory
+    series: dict[str, Any] = {
+        c.name: (list[float], Field(description=f"{c.label} [{c.unit}] at each time"))
+        for c in robot.coordinates
+    }
+    for index, joint in enumerate(robot.joint_angles, start=1):
+        series[joint] = (list[float], Field(description=f"joint angle {index} [rad] at each time"))
+    return create_model(f"{robot.name.capitalize()}Trajectory", __base__=TrajectoryFields, **series)
 
 
 class ErrorMessage(BaseModel):
@@ -260,7 +323,7 @@ class PointsBody(_Body):
     """What a route reads of a body with via points; :func:`request_bodies` subclasses it
     with the study's exact count and bounds."""
 
-    points: list[Point]
+    points: list[ViaPointFields]
 
 
 class PhasePointsBody(PointsBody):
@@ -280,7 +343,7 @@ class RequestBodies:
     """The participant API's request bodies for one study design."""
 
     enrolment: type[ParticipantCreate]
-    point: type[Point]
+    point: type[ViaPointFields]
     score: type[PointsBody]
     demonstration: type[PhasePointsBody]
     draft: type[PhasePointsBody]
@@ -293,24 +356,63 @@ def _bounded(low: float, high: float, description: str) -> Any:
     ]
 
 
+def _via_point(design: StudyDesign) -> type[ViaPointFields]:
+    """The study's via point: its robot's coordinates, each bounded by the domain.
+
+    The pendulum's is the model it has always been. A robot with a workspace (the arm)
+    also refuses a position beyond its reach, which JSON Schema cannot state: the schema
+    says it in words and in ``x-max-reach``, and the 422 says why.
+    """
+    if design.robot == "pendulum":
+        (q_low, q_high), (qd_low, qd_high) = design.q_range, design.qd_range
+        return create_model(
+            "ViaPoint",
+            __base__=Point,
+            __doc__="A via point inside the study's box.",
+            q=(_bounded(q_low, q_high, "angle from the hanging rest position [rad]"), ...),
+            qd=(_bounded(qd_low, qd_high, "angular velocity [rad/s]"), ...),
+        )
+    robot, domain = design.robot_model, design.via_domain
+    bounds = domain.bounds()
+    fields: dict[str, Any] = {
+        c.name: (_bounded(*bounds[c.name], f"{c.label} [{c.unit}]"), ...) for c in robot.coordinates
+    }
+    names = robot.coordinate_names
+    extra: JsonDict = {}
+    doc = f"A via point of the {robot.name} inside the study's domain."
+    if domain.max_reach is not None:
+        extra["x-max-reach"] = domain.max_reach
+        doc += (
+            f" Its position is also within the reach: |({names[0]}, {names[1]})| <= "
+            f"{domain.max_reach:g} m, else 422."
+        )
+
+    class ViaPointInReach(ViaPointFields):
+        # The schema's extension is the model's own config, so it sits on this base.
+        model_config = ConfigDict(extra="forbid", json_schema_extra=extra)
+
+        @model_validator(mode="after")
+        def _within_reach(self) -> Self:
+            reason = robot.violation(self.coordinates(names), domain)
+            if reason is not None:
+                raise ValueError(f"outside the reachable workspace: {reason}")
+            return self
+
+    return create_model("ViaPoint", __base__=ViaPointInReach, __doc__=doc, **fields)
+
+
 def request_bodies(design: StudyDesign) -> RequestBodies:
     """The bodies that carry via points or a phase, exact for ``design``.
 
-    Exactly ``points_per_trial`` points, each inside the box ``q in [-pi, pi]``,
-    ``qd in [-V, V]``, and a phase in ``1..phases_total``: a body outside them is a 422
-    naming the field, and the schema says so (minItems, maxItems, minimum, maximum).
+    Exactly ``points_per_trial`` points, each inside the study's domain (the pendulum's
+    box ``q in [-pi, pi]``, ``qd in [-V, V]``), and a phase in ``1..phases_total``: a body
+    outside them is a 422 naming the field, and the schema says so (minItems, maxItems,
+    minimum, maximum).
     """
-    (q_low, q_high), (qd_low, qd_high) = design.q_range, design.qd_range
-    point = create_model(
-        "ViaPoint",
-        __base__=Point,
-        __doc__="A via point inside the study's box.",
-        q=(_bounded(q_low, q_high, "angle from the hanging rest position [rad]"), ...),
-        qd=(_bounded(qd_low, qd_high, "angular velocity [rad/s]"), ...),
-    )
+    point = _via_point(design)
     count = design.points_per_trial
     points = Annotated[
-        list[point],
+        list[point],  # type: ignore[valid-type]  # a model made for the study, at run time
         Field(min_length=count, max_length=count, description=f"exactly {count} via points"),
     ]
     phase = Annotated[

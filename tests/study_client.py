@@ -26,6 +26,20 @@ V_MAX = 5.0
 # (pi/2, V) and (-pi/2, V): the box's maximum, |det Phibar| = 1 (SPEC section 2).
 BEST = [{"q": math.pi / 2, "qd": V_MAX}, {"q": -math.pi / 2, "qd": V_MAX}]
 ORDINARY = [{"q": 1.2, "qd": -0.5}, {"q": -0.3, "qd": 2.5}]
+# Five via points of the arm inside its reach (SPEC section 6), Phi of full rank.
+ARM_ORDINARY = [
+    {"px": 1.2, "py": 0.4, "pxd": 0.5, "pyd": -0.2},
+    {"px": 0.3, "py": 1.5, "pxd": -0.4, "pyd": 0.8},
+    {"px": 0.9, "py": 0.9, "pxd": 1.0, "pyd": 0.3},
+    {"px": 0.2, "py": 0.2, "pxd": -1.2, "pyd": -0.6},
+    {"px": 1.6, "py": 1.0, "pxd": 0.1, "pyd": 1.4},
+]
+
+
+def ordinary_points(robot: str, count: int) -> list[dict[str, float]]:
+    """``count`` ordinary via points of ``robot`` inside its default domain."""
+    pool = ARM_ORDINARY if robot == "arm" else ORDINARY
+    return [pool[i % len(pool)] for i in range(count)]
 
 
 def app_on(settings: Settings, engine: Engine) -> FastAPI:

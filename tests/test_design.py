@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import math
+import re
 from pathlib import Path
 
 import pytest
@@ -165,3 +166,150 @@ def test_a_bad_external_id_pattern_is_refused_with_key_and_line(pattern: str) ->
     line = _line_of(text, "external_id_pattern = '")
     assert message.startswith(f"lab.toml, line {line}: external_id_pattern: not a valid regular")
     assert repr(pattern) in message
+
+
+ARM_FILE = PAPER_FILE.with_name("arm.toml")
+
+
+def test_the_arm_study_is_the_papers_protocol_with_the_arm() -> None:
+    design = load_design(ARM_FILE)
+    paper = default_design()
+    assert (design.robot, design.skills, design.points_per_trial) == ("arm", ("A1", "A2"), 5)
+    assert [phase.skill for phase in design.phases] == ["A1", "A2"] * 3
+    assert [p.guided_groups for p in design.phases] == [p.guided_groups for p in paper.phases]
+    assert design.via_domain.bounds() == {
+        "px": (0.0, 2.0),
+        "py": (0.0, 2.0),
+        "pxd": (-1.5, 1.5),
+        "pyd": (-1.5, 1.5),
+    }
+    assert default_design().robot == "pendulum"
+
+
+ARM_SKILL_TABLES = """robot = "arm"
+points_per_trial = 5
+
+[[skills]]
+name = "A1"
+
+[[skills]]
+name = "A3"
+description = "a reach to (1, 1)"
+theta = [[-2, 0, -2, 0, 2], [0, -2, 0, -2, 2]]
+start = {px = 0.5, py = 0.5, pxd = 0.0, pyd = 0.0}
+duration = 6
+
+[[phases]]
+skill = "A1"
+
+[[phases]]
+skill = "A3"
+guided_groups = ["target"]
+"""
+
+
+def test_a_study_defines_its_own_skill_beside_the_built_in_ones() -> None:
+    design = parse_design(ARM_SKILL_TABLES)
+    assert design.skills == ("A1", "A3")
+    own = design.skill("A3")
+    assert (own.robot, own.x0, own.duration, own.description) == (
+        "arm",
+        (0.5, 0.5, 0.0, 0.0),
+        6.0,
+        "a reach to (1, 1)",
+    )
+    assert own.theta_star_matrix.tolist() == [[-2, 0, -2, 0, 2], [0, -2, 0, -2, 2]]
+    assert design.skill("A1").theta_star[:3] == (-1.0, 0.0, -3.0)
+
+
+def test_the_pendulum_at_another_start_angle() -> None:
+    text = _paper_text().replace(
+        'skills = ["S1", "S2"]',
+        'skills = ["S1", "S2", {name = "S1_low", theta = [9.81, 0.0], '
+        "start = {q = 0.5, qd = 0.0}}]",
+    )
+    design = parse_design(text)
+    assert design.skill("S1_low").x0 == (0.5, 0.0)
+    assert design.skill("S1_low").theta_star == (9.81, 0.0)
+
+
+@pytest.mark.parametrize(
+    ("old", "new", "key", "line_needle", "reason"),
+    [
+        ('robot = "arm"', 'robot = "crane"', "robot", "crane", "unknown robot 'crane'"),
+        (
+            'name = "A1"\n',
+            'name = "A1"\n\n[[skills]]\nname = "A9"\n',
+            "skills",
+            "[[skills]]",
+            "unknown skill 'A9'",
+        ),
+        (
+            "theta = [[-2, 0, -2, 0, 2], [0, -2, 0, -2, 2]]",
+            "theta = [-2, 0, -2, 0, 2]",
+            "skills[1].theta",
+            "theta = [-2",
+            r"shape \(2, 5\)",
+        ),
+        ("points_per_trial = 5", "points_per_trial = 4", "points_per_trial", "= 4", "s = 5"),
+        (
+            'name = "A1"\n',
+            'name = "A1"\n\n[[skills]]\nname = "S1"\n',
+            "skills",
+            "[[skills]]",
+            "'S1' is a skill of the pendulum",
+        ),
+        (
+            'description = "a reach',
+            'robot = "pendulum"\ndescription = "a reach',
+            "skills[1].robot",
+            'robot = "pendulum"',
+            "'A3' is a skill of the pendulum",
+        ),
+        (
+            'name = "A1"\n',
+            'name = "A1"\n\n[[skills]]\nname = "A2"\ntheta = [[0, 0, 0, 0, 1], [0, 0, 0, 0, 1]]\n',
+            "skills[1].name",
+            'name = "A2"',
+            "'A2' is a built-in skill",
+        ),
+        (
+            "start = {px = 0.5, py = 0.5,",
+            "start = {px = 1.9, py = 1.9,",
+            "skills[1].start",
+            "start =",
+            "reach",
+        ),
+        (
+            "points_per_trial = 5",
+            "points_per_trial = 5\n[domain]\npx = [0.0, 2.5]",
+            "domain.px",
+            "px = [0.0, 2.5]",
+            "beyond the arm's reach",
+        ),
+        (
+            "points_per_trial = 5",
+            "points_per_trial = 5\n[domain]\npx = [1.5, 2.0]\npy = [1.5, 2.0]",
+            "domain.px",
+            "px = [1.5, 2.0]",
+            "no position of the box",
+        ),
+        (
+            "points_per_trial = 5",
+            "points_per_trial = 5\n[domain]\nq = [0.0, 1.0]",
+            "domain.q",
+            "q = [0.0, 1.0]",
+            "not a coordinate of the arm",
+        ),
+    ],
+)
+def test_a_study_the_robot_cannot_run_is_refused_with_key_and_line(
+    old: str, new: str, key: str, line_needle: str, reason: str
+) -> None:
+    assert old in ARM_SKILL_TABLES
+    bad = ARM_SKILL_TABLES.replace(old, new, 1)
+    with pytest.raises(DesignError) as raised:
+        parse_design(bad, source="arm.toml")
+    message = str(raised.value)
+    assert f"arm.toml, line {_line_of(bad, line_needle)}: {key}: " in message
+    assert re.search(reason, message), message

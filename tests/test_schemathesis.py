@@ -35,7 +35,7 @@ from hypothesis import HealthCheck
 from hypothesis.stateful import Bundle, initialize
 from schemathesis.generation.stateful.state_machine import StepInput, StepOutput
 from sqlalchemy.orm import sessionmaker
-from study_client import BASE_URL, ORDINARY, Enrolled, app_on, enrol_in_group, submit
+from study_client import BASE_URL, Enrolled, app_on, enrol_in_group, ordinary_points, submit
 
 import app.models  # noqa: F401 (registers the tables)
 from app.config import Settings
@@ -93,8 +93,8 @@ def _first_guided(design: StudyDesign) -> tuple[int, str] | None:
 
 
 def _points(design: StudyDesign) -> list[dict[str, float]]:
-    """``points_per_trial`` ordinary points inside the study's box."""
-    return [ORDINARY[i % len(ORDINARY)] for i in range(design.points_per_trial)]
+    """``points_per_trial`` ordinary points inside the study's domain."""
+    return ordinary_points(design.robot, design.points_per_trial)
 
 
 def _fresh_app(study_file: Path, database: Path) -> FastAPI:
@@ -129,7 +129,28 @@ def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
 
 def _schema_of(study_file: Path) -> Any:
     documented = create_app(Settings(database_url="sqlite://", study_file=study_file))
-    return schemathesis.openapi.from_asgi("/openapi.json", documented)
+    schema = schemathesis.openapi.from_asgi("/openapi.json", documented)
+    schema.hook("filter_failure")(_keep_unless_beyond_the_reach)
+    return schema
+
+
+def _keep_unless_beyond_the_reach(
+    context: Any, failure: Any, case: schemathesis.Case, response: Any
+) -> bool:
+    """A ``filter_failure`` hook: keep every failure but one, the 422 of a via point inside
+    the box but beyond a workspace's reach (the arm's |p| <= 2 m).
+
+    JSON Schema cannot state a disc: the schema states the box (minimum, maximum) and says
+    the reach in the point's description and ``x-max-reach``, so schemathesis takes such a
+    point for valid data. Only a 422 whose every problem is that point's reach is dropped;
+    tests/api/test_arm.py checks that answer itself.
+    """
+    if response.status_code != 422 or type(failure).__name__ != "RejectedPositiveData":
+        return True
+    problems = response.json().get("errors", [])
+    return not problems or not all(
+        "outside the reachable workspace" in problem["message"] for problem in problems
+    )
 
 
 def _per_study(study_file: Path) -> Any:

@@ -14,6 +14,7 @@ simulation never blocks the event loop.
 # No ``from __future__ import annotations`` here: the routes' body types are made at run
 # time (per design) and FastAPI must see them as types, not as names to look up.
 
+import json
 from functools import lru_cache
 from typing import Annotated, Any, cast
 
@@ -29,21 +30,22 @@ from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
     ClientEventFields,
     DemonstrationOutcome,
-    Domain,
     ErrorMessage,
     ParticipantCreate,
     ParticipantCreated,
     ParticipantState,
     PhasePointsBody,
-    Point,
     PointsBody,
     QuestionnaireAnswersRequest,
     QuestionnaireStep,
     QuestionnaireSubmitted,
+    RobotDescription,
     ScoreResponse,
     Trajectory,
     TrialStep,
+    ViaPointFields,
     request_bodies,
+    trajectory_model,
 )
 from app.services.errors import NotFound
 from app.services.participants import (
@@ -62,7 +64,8 @@ from app.services.questionnaires import (
     submit_questionnaire,
 )
 from app.services.trials import score_points, submit_demonstration
-from app.teaching import Skill, downsample_rollout, get_skill, target_rollout
+from app.teaching import Skill, downsample_rollout, target_rollout
+from app.teaching.pendulum import frame_indices
 
 PARTICIPANT_COOKIE = "teachlab_participant"
 # Long enough to come back to an unfinished study after closing the browser.
@@ -169,8 +172,10 @@ _NEXT_PHASE_LINKS = {
 }
 
 
-def _as_tuples(points: list[Any]) -> list[tuple[float, float]]:
-    return [(point.q, point.qd) for point in points]
+def _as_tuples(points: list[ViaPointFields], design: StudyDesign) -> list[tuple[float, ...]]:
+    """The points' coordinates in the robot's order, as the services take them."""
+    names = design.coordinate_names
+    return [point.coordinates(names) for point in points]
 
 
 def participant_state(
@@ -189,12 +194,17 @@ def participant_state(
         guided=guided,
         completed=completed,
         points_per_trial=design.points_per_trial,
-        domain=Domain(q=design.q_range, qd=design.qd_range),
-        draft=None if draft is None else [Point(q=q, qd=qd) for q, qd in draft],
+        domain=design.via_domain.bounds(),
+        draft=None if draft is None else [_named(point, design) for point in draft],
         completion_code=code,
         completion_url=None if code is None else design.completion_link(code),
         step=None if completed else _step(session, participant, design, skill, guided),
+        robot=design.robot,
     )
+
+
+def _named(point: tuple[float, ...], design: StudyDesign) -> dict[str, float]:
+    return dict(zip(design.coordinate_names, point, strict=True))
 
 
 def _step(
@@ -321,7 +331,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             authenticate(session, token),
             design,
             phase=draft.phase,
-            points=_as_tuples(draft.points),
+            points=_as_tuples(draft.points, design),
             now=utcnow(),
         )
 
@@ -366,7 +376,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ) -> ScoreResponse:
         """100 |det Phibar| of the points; only in a guided trial."""
         participant = authenticate(session, token)
-        points = _as_tuples(cast(PointsBody, body).points)
+        points = _as_tuples(cast(PointsBody, body).points, design)
         score = score_points(session, participant, design, points, utcnow())
         return ScoreResponse(score=score)
 
@@ -395,7 +405,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             authenticate(session, token),
             design,
             phase=demonstration.phase,
-            points=_as_tuples(demonstration.points),
+            points=_as_tuples(demonstration.points, design),
             now=utcnow(),
         )
         if not outcome.created:
@@ -407,9 +417,19 @@ def participant_router(design: StudyDesign) -> APIRouter:
         )
 
     @router.get(
+        "/robot",
+        operation_id="robot",
+        response_model=RobotDescription,
+    )
+    def robot(design: DesignDep) -> Response:
+        """What a page needs to draw the study's robot and set its via points: its kind and
+        body, every coordinate's name, unit, range and display scale, the reach."""
+        return robot_response(design)
+
+    @router.get(
         "/skills/{name}/trajectory",
         operation_id="trajectory",
-        response_model=Trajectory,
+        response_model=trajectory_model(design),
         responses={404: _refusal("not a skill of the study")},
     )
     def trajectory(
@@ -507,11 +527,23 @@ TRAJECTORY_CACHE_CONTROL = "public, max-age=3600"
 
 @lru_cache(maxsize=64)
 def _trajectory_json(skill: Skill, fps: int) -> bytes:
-    times, q, qd = downsample_rollout(target_rollout(skill), fps)
-    trajectory = Trajectory(
-        skill=skill.name, fps=fps, times=times.tolist(), q=q.tolist(), qd=qd.tolist()
-    )
-    return trajectory.model_dump_json().encode()
+    rollout = target_rollout(skill)
+    if skill.robot == "pendulum":
+        times, q, qd = downsample_rollout(rollout, fps)
+        trajectory = Trajectory(
+            skill=skill.name, fps=fps, times=times.tolist(), q=q.tolist(), qd=qd.tolist()
+        )
+        return trajectory.model_dump_json().encode()
+    robot = skill.robot_model
+    frames = frame_indices(rollout, fps)
+    times = rollout.times[frames].tolist()
+    body: dict[str, Any] = {"skill": skill.name, "fps": fps, "times": times}
+    for column, name in enumerate(robot.coordinate_names):
+        body[name] = rollout.states[frames, column].tolist()
+    if rollout.robot_states is not None:
+        for column, name in enumerate(robot.joint_angles):
+            body[name] = rollout.robot_states[frames, column].tolist()
+    return json.dumps(body, separators=(",", ":")).encode()
 
 
 def trajectory_response(name: str, design: StudyDesign, fps: int) -> Response:
@@ -520,7 +552,21 @@ def trajectory_response(name: str, design: StudyDesign, fps: int) -> Response:
         known = ", ".join(design.skills)
         raise NotFound(f"unknown skill {name!r}; the study's skills: {known}")
     return Response(
-        _trajectory_json(get_skill(name), fps),
+        _trajectory_json(design.skill(name), fps),
+        media_type="application/json",
+        headers={"Cache-Control": TRAJECTORY_CACHE_CONTROL},
+    )
+
+
+def robot_description(design: StudyDesign) -> dict[str, Any]:
+    """The study's robot as :meth:`~app.teaching.Robot.describe` gives it for its domain."""
+    return design.robot_model.describe(design.via_domain)
+
+
+def robot_response(design: StudyDesign) -> Response:
+    """:func:`robot_description` as JSON; it never changes while the server runs."""
+    return Response(
+        RobotDescription.model_validate(robot_description(design)).model_dump_json(),
         media_type="application/json",
         headers={"Cache-Control": TRAJECTORY_CACHE_CONTROL},
     )

@@ -237,7 +237,7 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
     if state.completed or isinstance(state.step, QuestionnaireStep):
         return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
-    starts = [(point.q, point.qd) for point in state.draft or []]
+    starts = [(point["q"], point["qd"]) for point in state.draft or [] if "q" in point]
     if len(starts) != state.points_per_trial:
         starts = [(0.0, 0.0)] * state.points_per_trial
     return _render(

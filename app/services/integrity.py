@@ -114,8 +114,8 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
     except KeyError:
         yield f"unknown skill {submission.skill!r}"
         return
-    points = [(float(q), float(qd)) for q, qd in submission.points]
-    expected_noise = draw_noise(noise_seed, submission.phase, skill.name, points, submission.sigma)
+    points = [[float(value) for value in point] for point in submission.points]
+    expected_noise = draw_noise(noise_seed, submission.phase, skill, points, submission.sigma)
     if not _all_close(submission.noise, expected_noise):
         yield (
             f"noise {submission.noise} is not the participant's draw for phase "

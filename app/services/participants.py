@@ -22,7 +22,7 @@ from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
 from app.services.protocol import mark_seen, require_current_phase, take_slot
-from app.services.trials import validate_points
+from app.services.trials import Points, validate_points
 
 TOKEN_BYTES = 32
 NOISE_SEED_BITS = 63  # fits a signed 64-bit column on every backend
@@ -183,14 +183,14 @@ def save_draft(
     design: StudyDesign,
     *,
     phase: int,
-    points: list[tuple[float, float]],
+    points: Points,
     now: datetime,
 ) -> None:
     """Keep the sliders' values of the current phase so that a reload restores them."""
     validate_points(points, design)
     require_current_phase(participant, phase)
     draft = session.get(Draft, participant.id)
-    values = [[q, qd] for q, qd in points]
+    values = [[float(value) for value in point] for point in points]
     if draft is None:
         session.add(
             Draft(participant_id=participant.id, phase=phase, points=values, updated_at=now)
@@ -201,12 +201,13 @@ def save_draft(
     session.commit()
 
 
-def current_draft(session: Session, participant: Participant) -> list[tuple[float, float]] | None:
-    """The saved sliders of the participant's current phase, if any."""
+def current_draft(session: Session, participant: Participant) -> list[tuple[float, ...]] | None:
+    """The saved via points of the participant's current phase, if any, as coordinates in
+    the robot's order."""
     draft = session.get(Draft, participant.id)
     if draft is None or draft.phase != participant.current_phase:
         return None
-    return [(float(q), float(qd)) for q, qd in draft.points]
+    return [tuple(float(value) for value in point) for point in draft.points]
 
 
 def record_client_event(

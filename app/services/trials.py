@@ -36,33 +36,52 @@ from app.services.protocol import (
 from app.services.questionnaires import require_no_questionnaire_due
 from app.teaching import (
     PendulumFeatures,
+    Skill,
     evaluate_demonstration,
-    get_skill,
     teacher_actions,
+    teaching_index,
     teaching_score,
 )
 
 # The learner's ridge parameter (SPEC section 1).
 RIDGE_LAMBDA = 1e-6
 
-Points = Sequence[tuple[float, float]]
+Points = Sequence[Sequence[float]]
+"""Via points, each its coordinates in the robot's order ((q, qd) for the pendulum)."""
 
 
 def validate_points(points: Points, design: StudyDesign) -> None:
-    """Exactly ``points_per_trial`` points, each finite and inside the study's box."""
+    """Exactly ``points_per_trial`` points, each finite and inside the study's domain (for
+    the arm also within its reach)."""
     if len(points) != design.points_per_trial:
         raise InvalidInput(
             "points", f"expected exactly {design.points_per_trial} points, got {len(points)}"
         )
+    names = design.coordinate_names
+    bounds = design.via_domain.bounds()
     for index, point in enumerate(points):
-        for name, value, (low, high) in zip(
-            ("q", "qd"), point, (design.q_range, design.qd_range), strict=True
-        ):
+        if len(point) != len(names):
+            raise InvalidInput(f"points[{index}]", f"a via point gives {', '.join(names)}")
+        for name, value in zip(names, point, strict=True):
+            low, high = bounds[name]
             if not (math.isfinite(value) and low <= value <= high):
                 raise InvalidInput(
                     f"points[{index}].{name}",
                     f"must be a number in [{low:.6g}, {high:.6g}], got {value}",
                 )
+        if design.robot != "pendulum":
+            reason = design.robot_model.violation(point, design.via_domain)
+            if reason is not None:
+                raise InvalidInput(f"points[{index}]", f"outside the reachable workspace: {reason}")
+
+
+def points_score(points: Points, design: StudyDesign) -> float:
+    """The score a guided participant sees: 100 |det Phibar| for the paper's pendulum, the
+    index relative to the machine teacher's optimum (SPEC section 6) for another robot."""
+    states = np.asarray(points, dtype=float)
+    if design.robot == "pendulum":
+        return teaching_score(states, v_max=design.v_max)
+    return teaching_index(design.robot_model, states, design.via_domain)
 
 
 def score_points(
@@ -75,7 +94,7 @@ def score_points(
     validate_points(points, design)
     require_guided(participant, design)
     require_no_questionnaire_due(session, participant, design)
-    score = teaching_score(np.asarray(points, dtype=float), v_max=design.v_max)
+    score = points_score(points, design)
     append_event(
         session,
         participant_id=participant.id,
@@ -90,14 +109,21 @@ def score_points(
 
 
 def draw_noise(
-    noise_seed: int, phase: int, skill_name: str, points: Points, sigma: float
-) -> list[float]:
-    """The eps_i of the teacher's actions in ``phase``: the participant's own stream."""
-    skill = get_skill(skill_name)
-    features = PendulumFeatures().transform(np.asarray(points, dtype=float))
+    noise_seed: int, phase: int, skill: Skill, points: Points, sigma: float
+) -> list[float] | list[list[float]]:
+    """The eps_i of the teacher's actions in ``phase``: the participant's own stream.
+
+    One number per point for the pendulum (as it has always been drawn); for a robot with
+    several outputs one row per point, eps_i ~ N(0, sigma^2 I).
+    """
     rng = np.random.default_rng([noise_seed, phase])
-    _, eps = teacher_actions(np.asarray(skill.theta_star), features, sigma, rng)
-    return [float(value) for value in eps]
+    if skill.robot == "pendulum":
+        features = PendulumFeatures().transform(np.asarray(points, dtype=float))
+        _, eps = teacher_actions(np.asarray(skill.theta_star), features, sigma, rng)
+        return [float(value) for value in eps]
+    features = skill.robot_model.features(np.asarray(points, dtype=float))
+    _, eps = teacher_actions(skill.theta_star_matrix, features, sigma, rng)
+    return [[float(value) for value in row] for row in eps]
 
 
 @dataclass(frozen=True)
@@ -189,14 +215,18 @@ def submit_demonstration(
     guided = is_guided_now(participant, design)
     session.commit()
 
-    noise = draw_noise(participant.noise_seed, phase, skill_name, points, design.sigma)
+    skill = design.skill(skill_name)
+    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma)
     result = evaluate_demonstration(
-        get_skill(skill_name),
+        skill,
         np.asarray(points, dtype=float),
         np.asarray(noise),
         v_max=design.v_max,
         lam=RIDGE_LAMBDA,
+        domain=None if skill.robot == "pendulum" else design.via_domain,
     )
+    theta_rows = np.reshape(result.theta, (-1, len(result.phi))).tolist()
+    pendulum = skill.robot == "pendulum"
 
     # Fresh, and row-locked on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises
     # writers): another tab may have submitted this phase while the simulation ran.
@@ -213,8 +243,9 @@ def submit_demonstration(
         participant_id=participant.id,
         phase=phase,
         skill=skill_name,
+        robot=skill.robot,
         guided=guided,
-        points=[[float(q), float(qd)] for q, qd in points],
+        points=[[float(value) for value in point] for point in points],
         noise=noise,
         sigma=design.sigma,
         v_max=design.v_max,
@@ -223,8 +254,9 @@ def submit_demonstration(
         phibar=result.phibar,
         abs_det_phibar=result.abs_det_phibar,
         score=result.score,
-        theta_k=result.theta[0],
-        theta_d=result.theta[1],
+        theta=theta_rows,
+        theta_k=result.theta[0] if pendulum else None,
+        theta_d=result.theta[1] if pendulum else None,
         e_rmse=result.e_rmse,
         e_l2=result.e_l2,
         diverged=result.diverged,

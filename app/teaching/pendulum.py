@@ -365,10 +365,19 @@ def downsample_rollout(
     -------
     times, q, qd : ndarray, each of shape (F,)
     """
+    index = frame_indices(rollout, fps)
+    return rollout.times[index], rollout.states[index, 0], rollout.states[index, 1]
+
+
+def frame_indices(rollout: Rollout, fps: float) -> NDArray[np.int64]:
+    """The rows of ``rollout`` that :func:`downsample_rollout` plays at ``fps``: frame f is
+    the stored state nearest to t = f / fps, for f = 0..floor(T fps)."""
     if not (math.isfinite(fps) and fps > 0):
         raise ValueError(f"fps must be a finite number > 0, got {fps}")
     dt = float(rollout.times[1] - rollout.times[0])
     duration = float(rollout.times[-1])
     frame_times = np.arange(math.floor(duration * fps + 1e-9) + 1) / fps
-    index = np.minimum(np.rint(frame_times / dt).astype(np.int64), rollout.times.size - 1)
-    return rollout.times[index], rollout.states[index, 0], rollout.states[index, 1]
+    index: NDArray[np.int64] = np.minimum(
+        np.rint(frame_times / dt).astype(np.int64), rollout.times.size - 1
+    )
+    return index

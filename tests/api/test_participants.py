@@ -84,6 +84,8 @@ def test_state_follows_the_paper_design_and_hides_the_group(
         "completion_url": None,
         # Issue 13: what comes now; in the paper's study always the current trial.
         "step": {"kind": "trial", "phase": 1, "skill": "S1", "guided": False},
+        # Issue 10: the study's robot, for pages and clients that teach any robot.
+        "robot": "pendulum",
     }
     assert "group" not in str(body) and "control" not in str(body)
 

@@ -306,6 +306,7 @@ class TwoLinkArm(Robot):
     default_x0 = (*START_POSITION, 0.0, 0.0)
     duration = 10.0
     dt = 1e-3
+    joint_angles = ("q1", "q2")
 
     def domain(self, v_max: float | None = None) -> Domain:
         """px, py in [0, 2] with |p| <= 2; pxd, pyd in [-V, V], V = 1.5 m/s unless given."""
@@ -331,6 +332,25 @@ class TwoLinkArm(Robot):
         distance = math.hypot(row[0], row[1])
         if distance > reach + _EDGE_SLACK:
             return f"|p| = {distance:.6g} m is beyond the reachable {reach:.6g} m"
+        return None
+
+    def domain_problem(self, domain: Domain) -> tuple[str, str] | None:
+        """A position interval beyond the reach, or a box with no reachable position."""
+        reach = self._reach(domain)
+        for index, name in enumerate(("px", "py")):
+            low, high = domain.low[index], domain.high[index]
+            if low < -reach - _EDGE_SLACK or high > reach + _EDGE_SLACK:
+                return name, (
+                    f"[{low:g}, {high:g}] m reaches beyond the arm's reach: the end-effector "
+                    f"is at most {reach:g} m from the shoulder, so {name} is in [-{reach:g}, "
+                    f"{reach:g}]"
+                )
+        nearest = [min(max(0.0, domain.low[i]), domain.high[i]) for i in (0, 1)]
+        if math.hypot(*nearest) >= reach:
+            return "px", (
+                f"no position of the box px in [{domain.low[0]:g}, {domain.high[0]:g}], py in "
+                f"[{domain.low[1]:g}, {domain.high[1]:g}] is within the arm's reach of {reach:g} m"
+            )
         return None
 
     def from_unit_cube(self, u: NDArray[np.float64], domain: Domain) -> NDArray[np.float64]:

@@ -102,6 +102,9 @@ class Robot(ABC):
     """Seconds of a skill's rollout."""
     dt: float
     """The RK4 step."""
+    joint_angles: tuple[str, ...] = ()
+    """Names of the joint angles, the first columns of a rollout's ``robot_states``, for a
+    robot whose via-point coordinates are not its joints (the arm's q1, q2)."""
 
     @property
     def coordinate_names(self) -> tuple[str, ...]:
@@ -138,6 +141,12 @@ class Robot(ABC):
             if reason is not None:
                 raise ValueError(f"point {index + 1} is outside the domain: {reason}")
         return states
+
+    def domain_problem(self, domain: Domain) -> tuple[str, str] | None:
+        """Why the robot cannot reach (part of) ``domain``: the coordinate at fault and a
+        sentence; None when every coordinate's interval is one it can take. The base class
+        takes any box."""
+        return None
 
     def from_unit_cube(self, u: NDArray[np.float64], domain: Domain) -> NDArray[np.float64]:
         """A continuous map from [0, 1]^n onto ``domain`` (rows to rows), for the search of the

@@ -1,0 +1,200 @@
+"""The participant API of a study of the two-link arm (studies/arm.toml, SPEC section 6).
+
+A via point is named by the arm's coordinates (px, py, pxd, pyd); the numbers expected here
+come from SPEC section 6's formulas (features, ridge, the index), not from app.teaching.
+"""
+
+from __future__ import annotations
+
+import math
+from collections.abc import Iterator
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from sqlalchemy import Engine, select
+from sqlalchemy.orm import Session, sessionmaker
+from study_client import ARM_ORDINARY, BASE_URL, app_on, enrol_in_group, submit
+
+from app.config import Settings
+from app.models import Draft, Event, Submission
+
+ARM_STUDY = Path(__file__).resolve().parents[2] / "studies" / "arm.toml"
+COORDINATES = ("px", "py", "pxd", "pyd")
+V = 1.5
+THETA_A1 = np.array([[-1, 0, -3, 0, 0.8], [0, -1, 0, -3, 1.2]], dtype=float)
+# SPEC section 6: the machine teacher's best 5 points have |det Phibar| of about 0.1727.
+OPTIMUM_VOLUME = 0.1727
+# A point inside the box px, py in [0, 2] but beyond the reach |p| <= 2 m.
+BEYOND_REACH = {"px": 1.8, "py": 1.8, "pxd": 0.0, "pyd": 0.0}
+
+
+@pytest.fixture
+def arm_app(settings: Settings, engine: Engine) -> Iterator[FastAPI]:
+    application = app_on(settings.model_copy(update={"study_file": ARM_STUDY}), engine)
+    yield application
+
+
+@pytest.fixture
+def arm_client(arm_app: FastAPI) -> Iterator[TestClient]:
+    with TestClient(arm_app, base_url=BASE_URL) as test_client:
+        yield test_client
+
+
+def _phibar(points: list[dict[str, float]]) -> np.ndarray:
+    """Phibar (N x 5) of SPEC section 6: (px/2, py/2, pxd/V, pyd/V, 1) / sqrt 5."""
+    rows = [(p["px"] / 2, p["py"] / 2, p["pxd"] / V, p["pyd"] / V, 1.0) for p in points]
+    return np.array(rows) / math.sqrt(5)
+
+
+def test_the_state_names_the_robot_and_every_coordinates_range(
+    arm_client: TestClient, db: sessionmaker[Session]
+) -> None:
+    participant = enrol_in_group(arm_client, db, "target")
+    state = arm_client.get("/api/participants/me", headers=participant.headers).json()
+    assert state["robot"] == "arm"
+    assert (state["skill"], state["points_per_trial"]) == ("A1", 5)
+    assert state["domain"] == {"px": [0, 2], "py": [0, 2], "pxd": [-V, V], "pyd": [-V, V]}
+
+    robot = arm_client.get("/api/robot").json()
+    assert (robot["kind"], robot["max_reach"], robot["link_lengths"]) == ("arm", 2.0, [1, 1])
+    ranges = {c["name"]: c["range"] for c in robot["coordinates"]}
+    assert ranges == state["domain"]
+
+
+def test_a_draft_round_trips_by_coordinate_name(
+    arm_client: TestClient, db: sessionmaker[Session]
+) -> None:
+    participant = enrol_in_group(arm_client, db, "control")
+    saved = arm_client.put(
+        "/api/participants/me/draft",
+        json={"phase": 1, "points": ARM_ORDINARY},
+        headers=participant.headers,
+    )
+    assert saved.status_code == 204, saved.text
+    state = arm_client.get("/api/participants/me", headers=participant.headers).json()
+    assert state["draft"] == ARM_ORDINARY
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "body"),
+    [
+        ("put", "/api/participants/me/draft", {"phase": 1}),
+        ("post", "/api/participants/me/demonstrations", {"phase": 1}),
+        ("post", "/api/participants/me/score", {}),
+    ],
+)
+def test_a_point_beyond_the_reach_is_refused_with_why(
+    arm_client: TestClient,
+    db: sessionmaker[Session],
+    method: str,
+    path: str,
+    body: dict[str, int],
+) -> None:
+    participant = enrol_in_group(arm_client, db, "target")
+    points = [*ARM_ORDINARY[:2], BEYOND_REACH, *ARM_ORDINARY[3:]]
+    response = arm_client.request(
+        method, path, json={**body, "points": points}, headers=participant.headers
+    )
+    assert response.status_code == 422
+    [problem] = response.json()["errors"]
+    assert problem["field"] == "points[2]"
+    assert "reachable workspace" in problem["message"] and "2.54558 m" in problem["message"]
+    with db() as session:
+        assert session.scalars(select(Submission)).all() == []
+        assert session.scalars(select(Draft)).all() == []
+
+
+def test_pendulum_coordinates_are_refused_by_name(
+    arm_client: TestClient, db: sessionmaker[Session]
+) -> None:
+    participant = enrol_in_group(arm_client, db, "control")
+    points = [{"q": 0.5, "qd": 1.0}] * 5
+    response = arm_client.post(
+        "/api/participants/me/demonstrations",
+        json={"phase": 1, "points": points},
+        headers=participant.headers,
+    )
+    assert response.status_code == 422
+    assert "points[0].px" in response.json()["detail"]
+
+
+def test_a_submission_stores_the_arms_points_noise_and_learnt_theta(
+    arm_client: TestClient, db: sessionmaker[Session]
+) -> None:
+    participant = enrol_in_group(arm_client, db, "control")
+    submit(arm_client, participant, 1, ARM_ORDINARY)
+    with db() as session:
+        row = session.scalars(select(Submission)).one()
+    assert (row.robot, row.skill, row.theta_k, row.theta_d) == ("arm", "A1", None, None)
+    assert row.points == [[p[name] for name in COORDINATES] for p in ARM_ORDINARY]
+    noise = np.array(row.noise)
+    assert noise.shape == (5, 2) and np.all(np.abs(noise) < 5 * 0.1)
+    # Ridge for each output row from SPEC section 6: U = Theta* Phi + eps, lambda = 1e-6.
+    phi = np.array([[*point, 1.0] for point in row.points]).T  # 5 x N
+    actions = THETA_A1 @ phi + noise.T
+    expected = actions @ phi.T @ np.linalg.inv(phi @ phi.T + 1e-6 * np.eye(5))
+    np.testing.assert_allclose(row.theta, expected, rtol=1e-6, atol=1e-8)
+    np.testing.assert_allclose(row.phi, phi)
+    assert row.e_l2 == pytest.approx(np.linalg.norm(expected - THETA_A1), rel=1e-6)
+    assert row.e_rmse > 0 and not row.diverged
+    volume = math.sqrt(np.linalg.det(_phibar(ARM_ORDINARY).T @ _phibar(ARM_ORDINARY)))
+    assert row.abs_det_phibar == pytest.approx(volume, rel=1e-9)
+
+
+def test_the_target_group_gets_the_index_in_p3(
+    arm_client: TestClient, db: sessionmaker[Session]
+) -> None:
+    participant = enrol_in_group(arm_client, db, "target")
+
+    def check(points: list[dict[str, float]]) -> Any:
+        return arm_client.post(
+            "/api/participants/me/score", json={"points": points}, headers=participant.headers
+        )
+
+    assert check(ARM_ORDINARY).status_code == 409
+    submit(arm_client, participant, 1, ARM_ORDINARY)
+    submit(arm_client, participant, 2, ARM_ORDINARY)
+    answer = check(ARM_ORDINARY)
+    assert answer.status_code == 200, answer.text
+    score = answer.json()["score"]
+    phibar = _phibar(ARM_ORDINARY)
+    volume = math.sqrt(np.linalg.det(phibar.T @ phibar))
+    # score = 100 volume / volume*, with volume* the machine teacher's optimum (SPEC: 0.1727).
+    assert 0 < score < 100
+    assert 100 * volume / score == pytest.approx(OPTIMUM_VOLUME, abs=1e-4)
+    with db() as session:
+        [logged] = session.scalars(select(Event).where(Event.kind == "score_check")).all()
+    assert logged.payload["score"] == score
+    assert logged.payload["points"] == [[p[name] for name in COORDINATES] for p in ARM_ORDINARY]
+
+
+def test_the_trajectory_gives_every_coordinate_and_the_joint_angles(
+    arm_client: TestClient,
+) -> None:
+    body = arm_client.get("/api/skills/A1/trajectory", params={"fps": 10}).json()
+    assert set(body) == {"skill", "fps", "times", *COORDINATES, "q1", "q2"}
+    assert len(body["times"]) == 101 and body["times"][-1] == pytest.approx(10.0)
+    q1, q2 = np.array(body["q1"]), np.array(body["q2"])
+    # Forward kinematics with l1 = l2 = 1 m: the joint angles draw the same end-effector.
+    np.testing.assert_allclose(body["px"], np.cos(q1) + np.cos(q1 + q2), atol=1e-9)
+    np.testing.assert_allclose(body["py"], np.sin(q1) + np.sin(q1 + q2), atol=1e-9)
+    assert (body["px"][0], body["py"][0]) == pytest.approx((0.2, 0.3))
+    # SPEC section 6: A1 ends near (0.78, 1.18), slower than 0.3 m/s throughout.
+    assert (body["px"][-1], body["py"][-1]) == pytest.approx((0.78, 1.18), abs=0.01)
+    assert np.max(np.hypot(body["pxd"], body["pyd"])) < 0.3
+    assert arm_client.get("/api/skills/S1/trajectory").status_code == 404
+
+
+def test_the_schema_states_the_arms_points(arm_client: TestClient) -> None:
+    schemas = arm_client.get("/openapi.json").json()["components"]["schemas"]
+    point = schemas["ViaPoint"]
+    assert point["required"] == list(COORDINATES) and point["x-max-reach"] == 2.0
+    bounds = {name: (p["minimum"], p["maximum"]) for name, p in point["properties"].items()}
+    assert bounds == {"px": (0, 2), "py": (0, 2), "pxd": (-V, V), "pyd": (-V, V)}
+    points = schemas["ScoreRequest"]["properties"]["points"]
+    assert (points["minItems"], points["maxItems"]) == (5, 5)
+    assert set(schemas["ArmTrajectory"]["properties"]) >= {*COORDINATES, "q1", "q2"}
