@@ -92,6 +92,9 @@ class Submission(Base):
     )
     phase: Mapped[int] = mapped_column(Integer)
     skill: Mapped[str] = mapped_column(String(64))
+    # The skill as taught, so that a skill the study file defined recomputes from the
+    # database alone: {"theta_star": rows, "x0": start state, "duration": seconds}.
+    target: Mapped[dict[str, Any]] = mapped_column(JSON)
     # The learner robot taught: "pendulum" (every row before the arm) or "arm".
     robot: Mapped[str] = mapped_column(String(32), default="pendulum", server_default="pendulum")
     guided: Mapped[bool] = mapped_column(Boolean)
@@ -103,6 +106,9 @@ class Submission(Base):
     noise: Mapped[list[float] | list[list[float]]] = mapped_column(JSON)
     sigma: Mapped[float] = mapped_column(Float)
     v_max: Mapped[float] = mapped_column(Float)
+    # Where the points were taken: every coordinate's [min, max] (Phibar and the index
+    # depend on it), e.g. {"q": [-pi, pi], "qd": [-5, 5]}.
+    domain: Mapped[dict[str, list[float]]] = mapped_column(JSON)
     lam: Mapped[float] = mapped_column(Float)
     # Phi and Phibar in the paper's layout, s x N.
     phi: Mapped[list[list[float]]] = mapped_column(JSON)

@@ -13,8 +13,6 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-from app.schemas import Point
-
 Status = Literal["completed", "active", "dropped_out"]
 
 
@@ -112,11 +110,20 @@ class SubmissionDetail(BaseModel):
     phase: int
     skill: str
     guided: bool
-    points: list[Point]
-    noise: list[float] = Field(description="The teacher's noise eps_i, one per point.")
+    points: list[dict[str, float]] = Field(
+        description="The via points by the robot's coordinate names: the pendulum's q, qd; "
+        "the arm's px, py, pxd, pyd."
+    )
+    noise: list[float] | list[list[float]] = Field(
+        description="The teacher's noise eps_i: one per point (pendulum), or one row of "
+        "outputs per point (arm)."
+    )
     abs_det_phibar: float
     score: float
-    theta: Theta = Field(description="The learnt parameters theta~.")
+    theta: Theta | list[list[float]] = Field(
+        description="The learnt parameters theta~: (k, d) for the pendulum, Theta~ row by "
+        "row (2 x 5) for the arm."
+    )
     e_rmse: float
     e_l2: float
     diverged: bool
@@ -130,7 +137,10 @@ class SubmissionDetail(BaseModel):
 class ScoreCheck(BaseModel):
     phase: int
     created_at: datetime
-    points: list[tuple[float, float]] = Field(description="(q, qd) of each point checked.")
+    points: list[list[float]] = Field(
+        description="Each point checked, its coordinates in the robot's order: (q, qd) for "
+        "the pendulum, (px, py, pxd, pyd) for the arm."
+    )
     score: float
 
 

@@ -2,12 +2,17 @@
 
 from __future__ import annotations
 
+import math
+from datetime import UTC, datetime
+
+import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
-from sqlalchemy import inspect, text
+from sqlalchemy import inspect, select, text
+from sqlalchemy.orm import Session
 
-import app.models  # noqa: F401 (registers the tables)
-from app.db import Base, create_db_engine, migrate_to_head
+from app.db import Base, UTCDateTime, create_db_engine, migrate_to_head
+from app.models import Submission
 
 TABLES = {
     "participant",
@@ -91,5 +96,81 @@ def test_a_database_of_the_first_schema_upgrades_with_its_participants(
                 text("SELECT token_hash, current_phase, enrolment_key_hash FROM participant")
             ).all()
         assert [tuple(row) for row in rows] == [("t", 2, None)]
+    finally:
+        engine.dispose()
+
+
+def test_pendulum_submissions_upgrade_to_the_robots_schema_without_loss(
+    database_url: str,
+) -> None:
+    """0006 (any robot): a pendulum submission keeps every value and gains its robot, its
+    Theta~ by rows, the box its points were taken in and the skill it taught."""
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0005")
+    engine = create_db_engine(database_url)
+    now = datetime(2026, 12, 1, 10, tzinfo=UTC)
+    kept = {
+        "skill": "S2",
+        "points": [[1.2, -0.5], [-0.3, 2.5]],
+        "noise": [0.05, -0.1],
+        "phi": [[0.93, -0.3], [-0.5, 2.5]],
+        "phibar": [[0.66, -0.21], [-0.07, 0.35]],
+        "theta_k": 9.7,
+        "theta_d": 6.1,
+        "e_rmse": 0.02,
+    }
+    columns = {name: sa.JSON() for name in ("points", "noise", "phi", "phibar")}
+    submission = sa.table(
+        "submission",
+        *(sa.column(name, columns.get(name)) for name in kept),
+        *(sa.column(name) for name in ("participant_id", "phase", "guided", "sigma", "v_max")),
+        *(sa.column(name) for name in ("lam", "abs_det_phibar", "score", "e_l2", "diverged")),
+        sa.column("submitted_at", UTCDateTime(timezone=True)),
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (id, token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at) VALUES (1, 't', '{}', 'target', :now, 7, 2, :now, :now, :now)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                submission.insert().values(
+                    **kept,
+                    participant_id=1,
+                    phase=1,
+                    guided=False,
+                    sigma=0.1,
+                    v_max=4.0,
+                    lam=1e-6,
+                    abs_det_phibar=0.25,
+                    score=25.0,
+                    e_l2=0.4,
+                    diverged=False,
+                    submitted_at=now,
+                )
+            )
+        migrate_to_head(database_url)
+        with Session(engine) as session:
+            row = session.scalars(select(Submission)).one()
+            assert {name: getattr(row, name) for name in kept} == kept
+            assert (row.robot, row.theta) == ("pendulum", [[9.7, 6.1]])
+            assert row.domain == {"q": [-math.pi, math.pi], "qd": [-4.0, 4.0]}
+            assert row.target == {
+                "theta_star": [[9.81, 2 * math.sqrt(9.81)]],
+                "x0": [math.pi / 2, 0.0],
+                "duration": 3.0,
+            }
+            assert (row.v_max, row.score, row.submitted_at) == (4.0, 25.0, now)
     finally:
         engine.dispose()

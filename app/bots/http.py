@@ -19,7 +19,7 @@ import numpy as np
 
 from app.bots.answers import random_answers
 from app.bots.session import ProtocolError
-from app.bots.teachers import Points, SliderBox, Trial
+from app.bots.teachers import Box, Points, SliderBox, Trial, WorkspaceBox
 
 PLAYBACK_FPS = 60
 """Frames per second of the playback the bot asks for, as the participant page does."""
@@ -69,6 +69,7 @@ class Playbacks:
         self._client = client
         self._fps = fps
         self._loaded: dict[str, asyncio.Task[tuple[np.ndarray, np.ndarray]]] = {}
+        self._robot: asyncio.Future[dict[str, Any]] | None = None
 
     async def get(self, skill: str) -> tuple[np.ndarray, np.ndarray]:
         if skill not in self._loaded:
@@ -83,8 +84,22 @@ class Playbacks:
             200,
         )
         body = response.json()
-        states = np.column_stack((np.asarray(body["q"], float), np.asarray(body["qd"], float)))
+        names = [name for name in body if name not in {"skill", "fps", "times"}]
+        robot = await self.robot()
+        columns = [c["name"] for c in robot["coordinates"]] if robot else names
+        states = np.column_stack([np.asarray(body[name], float) for name in columns])
         return np.asarray(body["times"], dtype=float), states
+
+    async def robot(self) -> dict[str, Any]:
+        """The study's robot (``GET /api/robot``), fetched once."""
+        if self._robot is None:
+            self._robot = asyncio.ensure_future(self._fetch_robot())
+        return await self._robot
+
+    async def _fetch_robot(self) -> dict[str, Any]:
+        response = checked(await send(self._client, "GET", "/api/robot"), 200)
+        robot: dict[str, Any] = response.json()
+        return robot
 
 
 class HttpSession:
@@ -101,6 +116,7 @@ class HttpSession:
         self._auth = {"Authorization": f"Bearer {token}"}
         self._playbacks = playbacks
         self._answer_rng = answer_rng if answer_rng is not None else np.random.default_rng()
+        self._box: Box = SliderBox()
 
     @classmethod
     async def join(
@@ -132,12 +148,24 @@ class HttpSession:
             return None
         times, states = await self._playbacks.get(state["skill"])
         domain = state["domain"]
+        if state.get("robot", "pendulum") == "pendulum":
+            box: Box = SliderBox(q_range=tuple(domain["q"]), qd_range=tuple(domain["qd"]))
+        else:
+            robot = await self._playbacks.robot()
+            names = tuple(c["name"] for c in robot["coordinates"])
+            box = WorkspaceBox(
+                robot=state["robot"],
+                names=names,
+                bounds=tuple((float(domain[n][0]), float(domain[n][1])) for n in names),
+                max_reach=robot["max_reach"],
+            )
+        self._box = box
         trial = Trial(
             phase=state["phase"],
             skill=state["skill"],
             guided=state["guided"],
             n_points=state["points_per_trial"],
-            box=SliderBox(q_range=tuple(domain["q"]), qd_range=tuple(domain["qd"])),
+            box=box,
             times=times,
             states=states,
         )
@@ -146,7 +174,7 @@ class HttpSession:
 
     async def score(self, points: Points) -> float:
         response = await self._send(
-            "POST", "/api/participants/me/score", json={"points": _as_json(points)}
+            "POST", "/api/participants/me/score", json={"points": self._as_json(points)}
         )
         return float(checked(response, 200).json()["score"])
 
@@ -155,7 +183,7 @@ class HttpSession:
         response = await self._send(
             "POST",
             "/api/participants/me/demonstrations",
-            json={"phase": trial.phase, "points": _as_json(points)},
+            json={"phase": trial.phase, "points": self._as_json(points)},
         )
         checked(response, 201)
 
@@ -179,9 +207,10 @@ class HttpSession:
         )
         checked(response, 204)
 
+    def _as_json(self, points: Points) -> list[dict[str, Any]]:
+        """The points by the coordinate names of the current trial's box."""
+        names = self._box.names
+        return [dict(zip(names, map(float, point), strict=True)) for point in points]
+
     async def _send(self, method: str, path: str, **kwargs: Any) -> httpx.Response:
         return await send(self._client, method, path, headers=self._auth, **kwargs)
-
-
-def _as_json(points: Points) -> list[dict[str, Any]]:
-    return [{"q": float(q), "qd": float(qd)} for q, qd in points]

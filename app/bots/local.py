@@ -24,34 +24,52 @@ import numpy as np
 
 from app.analysis.records import SubmissionRecord
 from app.bots.session import ProtocolError, bot_seeds, take_part
-from app.bots.teachers import Points, SliderBox, TeacherFactory, Trial
+from app.bots.teachers import Box, Points, SliderBox, TeacherFactory, Trial, WorkspaceBox
 from app.design import StudyDesign
 from app.services.protocol import block_groups
+from app.services.trials import points_score
 from app.teaching import (
     PendulumFeatures,
     RidgeLearner,
+    Skill,
     abs_det_phibar,
     batch_rmse,
     downsample_rollout,
     get_skill,
+    phibar_volume,
     target_rollout,
-    teaching_score,
 )
+from app.teaching.pendulum import frame_indices
 
 PLAYBACK_FPS = 60
 """Frames per second of the target behaviour as the participant page plays it."""
 
 
 @lru_cache(maxsize=32)
-def playback(skill: str, fps: int = PLAYBACK_FPS) -> tuple[np.ndarray, np.ndarray]:
-    """The target behaviour of ``skill`` as played back: frame times (M,) and states (M, 2)."""
-    times, q, qd = downsample_rollout(target_rollout(get_skill(skill)), fps)
-    return np.asarray(times, dtype=float), np.column_stack((q, qd))
+def playback(skill: Skill | str, fps: int = PLAYBACK_FPS) -> tuple[np.ndarray, np.ndarray]:
+    """The target behaviour of ``skill`` as played back: frame times (M,) and states (M, n)
+    in its robot's via-point coordinates ((q, qd) for the pendulum)."""
+    taught = get_skill(skill) if isinstance(skill, str) else skill
+    rollout = target_rollout(taught)
+    if taught.robot == "pendulum":
+        times, q, qd = downsample_rollout(rollout, fps)
+        return np.asarray(times, dtype=float), np.column_stack((q, qd))
+    frames = frame_indices(rollout, fps)
+    return np.asarray(rollout.times[frames], dtype=float), np.asarray(rollout.states[frames])
 
 
-def slider_box(design: StudyDesign) -> SliderBox:
-    """The sliders of ``design``'s trials."""
-    return SliderBox(q_range=design.q_range, qd_range=design.qd_range)
+def slider_box(design: StudyDesign) -> Box:
+    """The via points' controls of ``design``'s trials: the pendulum's sliders, or the
+    workspace of another robot."""
+    if design.robot == "pendulum":
+        return SliderBox(q_range=design.q_range, qd_range=design.qd_range)
+    domain = design.via_domain
+    return WorkspaceBox(
+        robot=design.robot,
+        names=domain.names,
+        bounds=tuple(zip(domain.low, domain.high, strict=True)),
+        max_reach=domain.max_reach,
+    )
 
 
 @dataclass(frozen=True)
@@ -67,13 +85,19 @@ class LocalSubmission:
 
 
 def evaluate_submissions(
-    submissions: Sequence[LocalSubmission], v_max: float, lam: float = 1e-6
+    submissions: Sequence[LocalSubmission],
+    v_max: float,
+    lam: float = 1e-6,
+    design: StudyDesign | None = None,
 ) -> list[SubmissionRecord]:
     """The records ``evaluate_demonstration`` gives each submission, rollouts batched per skill.
 
     As there: u = Phi^T theta* + eps, theta~ by ridge regression (eq. LipSolve), E_RMSE and
-    the diverged flag of theta~'s rollout against the skill's target rollout.
+    the diverged flag of theta~'s rollout against the skill's target rollout. A ``design``
+    of another robot than the pendulum is taught with its robot, skills and domain.
     """
+    if design is not None and design.robot != "pendulum":
+        return _evaluate_robot_submissions(submissions, design, lam)
     features = PendulumFeatures()
     e_rmse = np.empty(len(submissions))
     diverged = np.empty(len(submissions), dtype=bool)
@@ -92,6 +116,37 @@ def evaluate_submissions(
             group=s.group,
             phase=s.phase,
             abs_det_phibar=abs_det_phibar(s.points, v_max),
+            e_rmse=float(e_rmse[i]),
+            diverged=bool(diverged[i]),
+        )
+        for i, s in enumerate(submissions)
+    ]
+
+
+def _evaluate_robot_submissions(
+    submissions: Sequence[LocalSubmission], design: StudyDesign, lam: float
+) -> list[SubmissionRecord]:
+    """:func:`evaluate_submissions` for a robot with several outputs (the arm): ridge for
+    each output row, U = Phi^T Theta*^T + eps, rollouts batched per skill."""
+    robot, domain = design.robot_model, design.via_domain
+    e_rmse = np.empty(len(submissions))
+    diverged = np.empty(len(submissions), dtype=bool)
+    for skill_name in {s.skill for s in submissions}:
+        skill = design.skill(skill_name)
+        theta_star = skill.theta_star_matrix
+        rows = [i for i, s in enumerate(submissions) if s.skill == skill_name]
+        thetas = []
+        for i in rows:
+            F = robot.features(submissions[i].points)
+            U = F @ theta_star.T + submissions[i].eps
+            thetas.append(RidgeLearner(lam=lam).fit(F, U).coef_)
+        e_rmse[rows], diverged[rows] = robot.batch_rmse(np.array(thetas), target_rollout(skill))
+    return [
+        SubmissionRecord(
+            participant_id=s.participant_id,
+            group=s.group,
+            phase=s.phase,
+            abs_det_phibar=phibar_volume(robot, s.points, domain),
             e_rmse=float(e_rmse[i]),
             diverged=bool(diverged[i]),
         )
@@ -122,7 +177,7 @@ class LocalSession:
         if self._phase > self._design.phases_total:
             return None
         skill = self._design.phase(self._phase).skill
-        times, states = playback(skill)
+        times, states = playback(self._design.skill(skill))
         return Trial(
             phase=self._phase,
             skill=skill,
@@ -136,7 +191,7 @@ class LocalSession:
     async def score(self, points: Points) -> float:
         if not self._guided:
             raise ProtocolError(f"phase {self._phase} is not guided: no score")
-        return teaching_score(points, v_max=self._design.v_max)
+        return points_score(points, self._design)
 
     async def submit(self, trial: Trial, points: Points) -> None:
         if trial.phase != self._phase:
@@ -148,10 +203,16 @@ class LocalSession:
                 phase=self._phase,
                 skill=trial.skill,
                 points=points,
-                eps=self._noise_rng.normal(0.0, self._design.sigma, len(points)),
+                eps=self._noise_rng.normal(0.0, self._design.sigma, self._noise_shape(points)),
             )
         )
         self._phase += 1
+
+    def _noise_shape(self, points: Points) -> tuple[int, ...]:
+        """One draw per point for the pendulum; one per point and output for another robot."""
+        if self._design.robot == "pendulum":
+            return (len(points),)
+        return (len(points), self._design.robot_model.n_outputs)
 
     @property
     def _guided(self) -> bool:
@@ -188,4 +249,4 @@ def run_local_pilot(
                 progress(1)
 
     asyncio.run(everyone())
-    return evaluate_submissions(received, design.v_max)
+    return evaluate_submissions(received, design.v_max, design=design)

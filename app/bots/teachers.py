@@ -23,10 +23,11 @@ from typing import ClassVar, Protocol
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.teaching import optimal_demonstrations
+from app.teaching import Domain, machine_teacher_optimum, optimal_demonstrations
 
 Points = NDArray[np.float64]
-"""Via points as rows (q, qd), shape (N, 2)."""
+"""Via points as rows of the robot's coordinates: (q, qd) for the pendulum, shape (N, 2);
+(px, py, pxd, pyd) for the arm, shape (N, 4)."""
 
 
 @dataclass(frozen=True)
@@ -42,6 +43,8 @@ class SliderBox:
     qd_range: tuple[float, float] = (-5.0, 5.0)
     q_step: float = math.pi / 180
     qd_step: float = 0.1
+    names: ClassVar[tuple[str, ...]] = ("q", "qd")
+    n_coordinates: ClassVar[int] = 2
 
     def __post_init__(self) -> None:
         for name, (low, high) in (("q_range", self.q_range), ("qd_range", self.qd_range)):
@@ -94,6 +97,106 @@ class SliderBox:
 
 
 @dataclass(frozen=True)
+class WorkspaceBox:
+    """The via points of a robot with a workspace (the arm): a box of named coordinates, cut
+    by the reach of its position (the first two coordinates), each set on a grid of
+    ``steps`` as the page's drag and number inputs do.
+
+    Attributes
+    ----------
+    robot : str
+        The robot's name (for the machine teacher's optimum).
+    names : tuple of str
+        The coordinates, e.g. ("px", "py", "pxd", "pyd").
+    bounds : tuple of (float, float)
+        Each coordinate's [min, max].
+    max_reach : float or None
+        The largest |position|; None for no workspace limit.
+    steps : tuple of float
+        The grid of each coordinate (default 0.01).
+    setting_error : tuple of float
+        A person's standard error in setting each coordinate (a novice's aim).
+    """
+
+    robot: str
+    names: tuple[str, ...]
+    bounds: tuple[tuple[float, float], ...]
+    max_reach: float | None = None
+    steps: tuple[float, ...] = ()
+    setting_error: tuple[float, ...] = ()
+
+    def __post_init__(self) -> None:
+        if len(self.bounds) != len(self.names) or not self.names:
+            raise ValueError("a box needs one (min, max) per coordinate")
+        for name, (low, high) in zip(self.names, self.bounds, strict=True):
+            if not (math.isfinite(low) and math.isfinite(high) and low < high):
+                raise ValueError(f"{name} must be finite with min < max, got {(low, high)}")
+        if not self.steps:
+            object.__setattr__(self, "steps", (0.01,) * len(self.names))
+        if not self.setting_error:
+            # A dragged position is off by a few centimetres, a velocity arrow by 0.1 m/s.
+            errors = (0.05,) * 2 + (0.1,) * (len(self.names) - 2)
+            object.__setattr__(self, "setting_error", errors)
+
+    @property
+    def n_coordinates(self) -> int:
+        return len(self.names)
+
+    @property
+    def low(self) -> NDArray[np.float64]:
+        return np.array([low for low, _ in self.bounds])
+
+    @property
+    def high(self) -> NDArray[np.float64]:
+        return np.array([high for _, high in self.bounds])
+
+    @property
+    def span(self) -> NDArray[np.float64]:
+        return self.high - self.low
+
+    @property
+    def v_max(self) -> float:
+        """The largest |velocity| (the coordinates after the position)."""
+        return float(np.max(np.abs(np.concatenate((self.low[2:], self.high[2:])))))
+
+    def domain(self) -> Domain:
+        return Domain(
+            names=self.names, low=tuple(self.low), high=tuple(self.high), max_reach=self.max_reach
+        )
+
+    def snap(self, points: ArrayLike) -> Points:
+        """The nearest grid positions inside the box; a position beyond the reach is pulled
+        back onto it along its ray, then rounded towards the origin, so it stays inside."""
+        steps = np.asarray(self.steps)
+        arr = np.asarray(points, dtype=float).reshape(-1, self.n_coordinates)
+        snapped = np.clip(np.round(arr / steps) * steps, self.low, self.high)
+        if self.max_reach is None:
+            return snapped
+        distance = np.hypot(snapped[:, 0], snapped[:, 1])
+        beyond = distance > self.max_reach
+        if np.any(beyond):
+            pulled = snapped[beyond, :2] * (self.max_reach / distance[beyond])[:, None]
+            snapped[beyond, :2] = np.trunc(pulled / steps[:2]) * steps[:2]
+        return np.clip(snapped, self.low, self.high)
+
+    def uniform(self, rng: np.random.Generator, n_points: int) -> Points:
+        """``n_points`` grid positions drawn uniformly from the box within the reach."""
+        accepted: list[Points] = []
+        count = 0
+        while count < n_points:
+            batch = rng.uniform(self.low, self.high, size=(2 * n_points, self.n_coordinates))
+            if self.max_reach is not None:
+                batch = batch[np.hypot(batch[:, 0], batch[:, 1]) <= self.max_reach]
+            accepted.append(batch)
+            count += batch.shape[0]
+        return self.snap(np.concatenate(accepted)[:n_points])
+
+
+Box = SliderBox | WorkspaceBox
+"""The via points' controls of a trial: the pendulum's sliders or a workspace."""
+
+
+@dataclass(frozen=True)
 class Trial:
     """What a participant is shown in one phase.
 
@@ -107,19 +210,19 @@ class Trial:
         Whether the score may be checked in this trial.
     n_points : int
         How many via points to submit.
-    box : SliderBox
-        The sliders.
+    box : SliderBox or WorkspaceBox
+        The via points' controls.
     times : ndarray, shape (M,)
         Frame times of the target behaviour's playback [s].
-    states : ndarray, shape (M, 2)
-        The target state (q, qd) in each frame.
+    states : ndarray, shape (M, n)
+        The target state in each frame, in the box's coordinates ((q, qd) for the pendulum).
     """
 
     phase: int
     skill: str
     guided: bool
     n_points: int
-    box: SliderBox
+    box: Box
     times: NDArray[np.float64] = field(compare=False, repr=False)
     states: NDArray[np.float64] = field(compare=False, repr=False)
 
@@ -167,9 +270,9 @@ class HillClimb:
 
     Parameters
     ----------
-    start : ndarray, shape (N, 2)
+    start : ndarray, shape (N, n)
         The points chosen before the first check.
-    box : SliderBox
+    box : SliderBox or WorkspaceBox
     budget : int
         The largest number of score checks, >= 1.
     step : float
@@ -182,7 +285,7 @@ class HillClimb:
     def __init__(
         self,
         start: Points,
-        box: SliderBox,
+        box: Box,
         *,
         budget: int,
         step: float,
@@ -230,7 +333,7 @@ class HillClimb:
     def _move_one_slider(self) -> Points:
         moved = self._best.copy()
         row = self._rng.integers(moved.shape[0])
-        column = self._rng.integers(2)
+        column = self._rng.integers(self._box.n_coordinates)
         moved[row, column] += self._rng.normal(0.0, self._step * self._box.span[column])
         return self._box.snap(moved)
 
@@ -316,14 +419,25 @@ class NoviceTeacher(Teacher):
         moving = np.flatnonzero(distance > self.settle * distance[0])
         end = times[moving[-1]] if moving.size else times[-1]
         picks = [self._rng.uniform(times[0], end)]
+        scale = self._gap_scale(trial)
         for _ in range(trial.n_points - 1):
-            picks.append(picks[-1] + self._rng.uniform(*self.gap))
+            picks.append(picks[-1] + scale * self._rng.uniform(*self.gap))
         frames = np.minimum(np.searchsorted(times, picks), len(times) - 1)
         return self._set_sliders(states[frames], trial.box)
 
-    def _set_sliders(self, aim: Points, box: SliderBox) -> Points:
+    def _gap_scale(self, trial: Trial) -> float:
+        """The gap's seconds are the pendulum's 3 s movement's; a longer one (the arm's
+        10 s reach) stretches them in proportion, as a person's picks spread with it."""
+        return 1.0 if isinstance(trial.box, SliderBox) else float(trial.times[-1]) / 3.0
+
+    def _set_sliders(self, aim: Points, box: Box) -> Points:
         """The slider positions a person reaches when aiming at the states ``aim``."""
-        error = self._rng.normal(0.0, [self.angle_error, self.velocity_error], aim.shape)
+        errors = (
+            [self.angle_error, self.velocity_error]
+            if isinstance(box, SliderBox)
+            else list(box.setting_error)
+        )
+        error = self._rng.normal(0.0, errors, aim.shape)
         return box.snap(aim + error)
 
 
@@ -410,6 +524,9 @@ class OptimalTeacher(Teacher):
     name = "optimal"
 
     def choose_points(self, trial: Trial) -> Points:
+        if isinstance(trial.box, WorkspaceBox):
+            box = trial.box
+            return box.snap(machine_teacher_optimum(box.robot, box.domain(), trial.n_points).points)
         best = optimal_demonstrations(
             n_points=trial.n_points,
             v_max=trial.box.v_max,

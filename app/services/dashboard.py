@@ -21,6 +21,7 @@ from app.analysis.plan import plan_from_design
 from app.db import utcnow
 from app.design import StudyDesign
 from app.models import Event, Participant, Submission
+from app.teaching import get_robot
 
 Status = Literal["completed", "active", "dropped_out"]
 
@@ -350,15 +351,18 @@ def participant_detail(
 
 
 def _submission(s: Submission) -> dict[str, Any]:
+    names = get_robot(s.robot).coordinate_names
+    pendulum = s.robot == "pendulum"
     return {
         "phase": s.phase,
         "skill": s.skill,
         "guided": s.guided,
-        "points": [{"q": q, "qd": qd} for q, qd in s.points],
+        "points": [dict(zip(names, point, strict=True)) for point in s.points],
         "noise": s.noise,
         "abs_det_phibar": s.abs_det_phibar,
         "score": s.score,
-        "theta": {"k": s.theta_k, "d": s.theta_d},
+        # The pendulum's (k, d) as it has always been shown; another robot's rows.
+        "theta": {"k": s.theta_k, "d": s.theta_d} if pendulum else s.theta,
         "e_rmse": s.e_rmse,
         "e_l2": s.e_l2,
         "diverged": s.diverged,

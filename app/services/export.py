@@ -42,7 +42,7 @@ from app.questionnaire_design import (
     SingleChoiceItem,
 )
 from app.services.dashboard import inactivity_cutoff, participant_status
-from app.teaching import PendulumFeatures, get_skill
+from app.teaching import PendulumFeatures
 
 #: Rows fetched from the database per round trip.
 FETCH_ROWS = 1000
@@ -119,6 +119,8 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
 
 
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
+    if design.robot != "pendulum":
+        return _robot_submission_columns(design)
     n = design.points_per_trial
     s = PendulumFeatures().n_features
     points = [
@@ -201,6 +203,108 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("first_move_at", _TIMESTAMP, _UTC, "The first slider move of the phase."),
         Column("sigma", "number", "N m", "The noise standard deviation of the submission."),
         Column("v_max", "number", "rad/s", "The velocity bound V of the box and of Phibar."),
+        Column("lam", "number", "", "The ridge parameter lambda of the learner."),
+        *phi,
+    )
+
+
+def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
+    """The submissions of another robot than the pendulum (the arm): the same table with
+    the robot's columns in place of the pendulum's q_i, qd_i, noise_i, theta_k, theta_d,
+    phi and phibar, and its robot, domain and Theta~'s shape, so that each row can be
+    recomputed from the export alone."""
+    robot, n = design.robot_model, design.points_per_trial
+    outputs, s = robot.theta_shape
+    of = f"({robot.name})"
+    points = [
+        Column(f"{c.name}_{i}", "number", c.unit, f"{c.label.capitalize()} of via point {i} {of}.")
+        for i in range(1, n + 1)
+        for c in robot.coordinates
+    ]
+    noise = [
+        Column(
+            f"noise_{r}_{i}",
+            "number",
+            "N",
+            f"The noise eps ~ N(0, sigma) added to output {r} of the teacher's action at "
+            f"point {i} {of}.",
+        )
+        for i in range(1, n + 1)
+        for r in range(1, outputs + 1)
+    ]
+    theta = [
+        Column(f"theta_{r}_{c}", "number", "", f"Learnt Theta~ row {r}, column {c} {of}.")
+        for r in range(1, outputs + 1)
+        for c in range(1, s + 1)
+    ]
+    domain = [
+        Column(f"{c.name}_{end}", "number", c.unit, f"The domain's {end} of {c.name} {of}.")
+        for c in robot.coordinates
+        for end in ("min", "max")
+    ]
+    features = ", ".join(f"phi row {r}" for r in range(1, s + 1))
+    phi = [
+        Column(f"{name}_{r}_{i}", "number", "", f"{label} row {r} of point {i} {of}.")
+        for name, label in (("phi", "Phi, raw feature"), ("phibar", "Phibar, normalised feature"))
+        for r in range(1, s + 1)
+        for i in range(1, n + 1)
+    ]
+    return (
+        Column("participant_id", "integer", "", "The participant (see participants)."),
+        Column("group", "text", "", "The participant's group."),
+        Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        Column("skill", "text", "", "The skill taught in the phase."),
+        Column("guided", "boolean", "", "Whether the participant could ask for the score."),
+        Column("robot", "text", "", "The learner robot taught (pendulum or arm)."),
+        *points,
+        Column(
+            "abs_det_phibar",
+            "number",
+            "dimensionless, [0, 1]",
+            "sqrt(det((s/N) Phibar Phibar^T)) of the via points.",
+        ),
+        Column(
+            "score",
+            "number",
+            "dimensionless, [0, 100]",
+            "The index: 100 sqrt(det((s/N) Phibar Phibar^T)) over the same of the machine "
+            "teacher's optimal N points in the domain (SPEC section 6).",
+        ),
+        *noise,
+        Column("theta_shape", "text", "", f"The shape of Theta~, rows x columns ({features})."),
+        *theta,
+        Column(
+            "e_rmse",
+            "number",
+            "task-space state units (m, m/s)",
+            "E_RMSE: mean over the rollout's steps of the Euclidean distance between the "
+            "target and the learnt via-point state.",
+        ),
+        Column("e_l2", "number", "as Theta", "E_l2 = ||Theta~ - Theta*||, Frobenius norm."),
+        Column(
+            "diverged",
+            "boolean",
+            "",
+            "The learnt rollout left the divergence bound 1e6 and was held there.",
+        ),
+        Column(
+            "seconds_from_display",
+            "number",
+            "s",
+            "From the trial being shown to the submission; empty if the page never said.",
+        ),
+        Column(
+            "seconds_from_first_move",
+            "number",
+            "s",
+            "From the first move of a via point to the submission; empty if none moved.",
+        ),
+        Column("shown_at", _TIMESTAMP, _UTC, "When the trial was first shown."),
+        Column("submitted_at", _TIMESTAMP, _UTC, "When the submission was stored."),
+        Column("first_move_at", _TIMESTAMP, _UTC, "The first move of a via point."),
+        Column("sigma", "number", "N", "The noise standard deviation of the submission."),
+        Column("v_max", "number", "m/s", "The velocity bound V of the domain and of Phibar."),
+        *domain,
         Column("lam", "number", "", "The ridge parameter lambda of the learner."),
         *phi,
     )
@@ -384,7 +488,34 @@ def _points(points: list[list[float]], n: int, what: str) -> Row:
     return row
 
 
+def _robot_values(row: Any, n: int, design: StudyDesign, what: str) -> Row:
+    """The robot's own cells of a submission of another robot than the pendulum."""
+    robot = design.robot_model
+    outputs, s = robot.theta_shape
+    if row.robot != robot.name:
+        raise ValueError(f"{what} is of the {row.robot}, but the study exports the {robot.name}")
+    if len(row.points) > n:
+        raise ValueError(f"{what} has {len(row.points)} points, but the study exports {n}")
+    names = robot.coordinate_names
+    cells: Row = {}
+    for i in range(1, n + 1):
+        point = row.points[i - 1] if i <= len(row.points) else [None] * len(names)
+        cells |= {f"{name}_{i}": value for name, value in zip(names, point, strict=True)}
+    for i in range(1, n + 1):
+        eps = row.noise[i - 1] if i <= len(row.noise) else [None] * outputs
+        cells |= {f"noise_{r}_{i}": eps[r - 1] for r in range(1, outputs + 1)}
+    cells["theta_shape"] = f"{len(row.theta)}x{len(row.theta[0])}"
+    cells |= _matrix("theta", row.theta, outputs, s, what)
+    for name in names:
+        low, high = row.domain[name]
+        cells |= {f"{name}_min": low, f"{name}_max": high}
+    return cells
+
+
 def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    if design.robot != "pendulum":
+        yield from _robot_submission_rows(session, design)
+        return
     n = design.points_per_trial
     s = PendulumFeatures().n_features
     rows = session.execute(
@@ -418,6 +549,43 @@ def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             "sigma": row.sigma,
             "v_max": row.v_max,
             "lam": row.lam,
+            **_matrix("phi", row.phi, s, n, what),
+            **_matrix("phibar", row.phibar, s, n, what),
+        }
+
+
+def _robot_submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+    n = design.points_per_trial
+    s = design.robot_model.n_features
+    rows = session.execute(
+        select(*Submission.__table__.columns, Participant.group)
+        .join(Participant, Submission.participant_id == Participant.id)
+        .order_by(Submission.participant_id, Submission.phase)
+        .execution_options(yield_per=FETCH_ROWS)
+    )
+    for row in rows:
+        what = f"submission of participant {row.participant_id}, phase {row.phase}"
+        yield {
+            "participant_id": row.participant_id,
+            "group": row.group,
+            "phase": row.phase,
+            "skill": row.skill,
+            "guided": row.guided,
+            "robot": row.robot,
+            "abs_det_phibar": row.abs_det_phibar,
+            "score": row.score,
+            "e_rmse": row.e_rmse,
+            "e_l2": row.e_l2,
+            "diverged": row.diverged,
+            "seconds_from_display": row.seconds_from_display,
+            "seconds_from_first_move": row.seconds_from_first_move,
+            "shown_at": row.shown_at,
+            "submitted_at": row.submitted_at,
+            "first_move_at": row.first_move_at,
+            "sigma": row.sigma,
+            "v_max": row.v_max,
+            "lam": row.lam,
+            **_robot_values(row, n, design, what),
             **_matrix("phi", row.phi, s, n, what),
             **_matrix("phibar", row.phibar, s, n, what),
         }
@@ -600,9 +768,7 @@ def _table(name: str, design: StudyDesign) -> _Table:
     try:
         return tables[name]
     except KeyError:
-        raise UnknownTable(
-            f"unknown table {name!r}; the tables are {', '.join(tables)}"
-        ) from None
+        raise UnknownTable(f"unknown table {name!r}; the tables are {', '.join(tables)}") from None
 
 
 def table_columns(table: str, design: StudyDesign) -> tuple[Column, ...]:
@@ -818,7 +984,53 @@ def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Pat
 # --- codebook -----------------------------------------------------------------------------
 
 
+def _robot_design_section(design: StudyDesign) -> list[str]:
+    """The configuration of a study of another robot than the pendulum (the arm)."""
+    robot = design.robot_model
+    outputs, s = robot.theta_shape
+    bounds = ", ".join(
+        f"{name} in [{lo:g}, {hi:g}]" for name, (lo, hi) in design.via_domain.bounds().items()
+    )
+    reach = (
+        "" if design.via_domain.max_reach is None else f", |p| <= {design.via_domain.max_reach:g} m"
+    )
+    lines = [
+        "## The study's configuration",
+        "",
+        f"- Robot: the {robot.name}. The submissions table has the {robot.name}'s columns "
+        f"(marked ({robot.name})): {', '.join(f'{n}_i' for n in robot.coordinate_names)}, "
+        "noise_r_i, theta_shape, theta_r_c and the domain's _min and _max; a study of the "
+        "pendulum has q_i, qd_i, noise_i, theta_k and theta_d in their place.",
+        f"- Groups: {', '.join(design.groups)}, balanced by permuted blocks of "
+        f"{design.block_size}.",
+        f"- Via points per trial: N = {design.points_per_trial}, in the domain {bounds}{reach}.",
+        f"- Noise of the teacher's actions: eps ~ Normal(0, sigma^2 I) per output, sigma = "
+        f"{design.sigma:g}.",
+        f"- Inactivity timeout: {design.inactivity_timeout_minutes:g} minutes.",
+        f"- Learner: ridge regression for each of the {outputs} output rows, Theta~ = U Phi^T "
+        f"(Phi Phi^T + lambda I)^-1, s = {s} features; rollouts of the skill's duration at "
+        f"dt = {robot.dt:g} s (RK4).",
+        "",
+        "| skill | Theta* (rows) | start | description |",
+        "| --- | --- | --- | --- |",
+    ]
+    for name in design.skills:
+        skill = design.skill(name)
+        rows = "; ".join(", ".join(f"{v:.6g}" for v in row) for row in skill.theta_star_matrix)
+        start = ", ".join(f"{v:g}" for v in skill.x0)
+        lines.append(
+            f"| {name} | [{rows}] | ({start}), {skill.duration:g} s | {skill.description} |"
+        )
+    lines += ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
+    for number, phase in enumerate(design.phases, start=1):
+        guided = ", ".join(phase.guided_groups) or "none"
+        lines.append(f"| {number} | {phase.skill} | {guided} |")
+    return [*lines, "", *_questionnaire_section(design)]
+
+
 def _design_section(design: StudyDesign) -> list[str]:
+    if design.robot != "pendulum":
+        return _robot_design_section(design)
     lines = [
         "## The study's configuration",
         "",
@@ -844,7 +1056,7 @@ def _design_section(design: StudyDesign) -> list[str]:
         "| --- | --- | --- |",
     ]
     for name in design.skills:
-        skill = get_skill(name)
+        skill = design.skill(name)
         k, d = skill.theta_star
         lines.append(f"| {name} | ({k:.6g}, {d:.6g}) | {skill.description} |")
     lines += ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]

@@ -30,6 +30,7 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
+import numpy as np
 from sqlalchemy import Engine, select
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session
@@ -38,7 +39,7 @@ from app.models import Event, Participant, Submission
 from app.services.events import GENESIS_HASH, recomputed_hash
 from app.services.export import read_snapshot
 from app.services.trials import draw_noise
-from app.teaching import evaluate_demonstration, get_skill
+from app.teaching import Domain, Skill, evaluate_demonstration, get_robot
 
 # Stored results come from the same deterministic computation; the tolerance only allows
 # for the last bit a different CPU or numba build may round differently.
@@ -108,36 +109,68 @@ def _all_close(stored: Any, recomputed: Any) -> bool:
     return isinstance(stored, int | float) and _close(float(stored), float(recomputed))
 
 
+def _taught_skill(submission: Submission) -> Skill:
+    """The skill as the submission stored it (a study file may define its own skills)."""
+    target = submission.target
+    return Skill(
+        name=submission.skill,
+        theta_star=tuple(tuple(row) for row in target["theta_star"]),
+        x0=tuple(target["x0"]),
+        duration=float(target["duration"]),
+        robot=submission.robot,
+    )
+
+
+def _stored_domain(submission: Submission) -> Domain:
+    robot = get_robot(submission.robot)
+    names = robot.coordinate_names
+    return Domain(
+        names=names,
+        low=tuple(float(submission.domain[name][0]) for name in names),
+        high=tuple(float(submission.domain[name][1]) for name in names),
+        max_reach=robot.domain().max_reach,
+    )
+
+
 def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[str]:
     try:
-        skill = get_skill(submission.skill)
-    except KeyError:
-        yield f"unknown skill {submission.skill!r}"
+        skill = _taught_skill(submission)
+        domain = _stored_domain(submission)
+    except (KeyError, TypeError, ValueError) as exc:
+        yield f"its skill {submission.skill!r} or domain cannot be read: {exc}"
         return
     points = [[float(value) for value in point] for point in submission.points]
-    expected_noise = draw_noise(noise_seed, submission.phase, skill, points, submission.sigma)
+    pendulum = skill.robot == "pendulum"
+    try:
+        expected_noise = draw_noise(noise_seed, submission.phase, skill, points, submission.sigma)
+        result = evaluate_demonstration(
+            skill,
+            points,
+            submission.noise,
+            v_max=submission.v_max,
+            lam=submission.lam,
+            domain=None if pendulum else domain,
+        )
+    except ValueError as exc:
+        yield f"cannot be recomputed: {exc}"
+        return
     if not _all_close(submission.noise, expected_noise):
         yield (
             f"noise {submission.noise} is not the participant's draw for phase "
             f"{submission.phase} ({expected_noise})"
         )
-    try:
-        result = evaluate_demonstration(
-            skill, points, submission.noise, v_max=submission.v_max, lam=submission.lam
-        )
-    except ValueError as exc:
-        yield f"cannot be recomputed: {exc}"
-        return
+    theta_rows = np.reshape(result.theta, (-1, len(result.phi))).tolist()
     recomputed: dict[str, Any] = {
         "phi": result.phi,
         "phibar": result.phibar,
         "abs_det_phibar": result.abs_det_phibar,
         "score": result.score,
-        "theta_k": result.theta[0],
-        "theta_d": result.theta[1],
+        "theta": theta_rows,
         "e_rmse": result.e_rmse,
         "e_l2": result.e_l2,
     }
+    if pendulum:
+        recomputed |= {"theta_k": result.theta[0], "theta_d": result.theta[1]}
     for name, value in recomputed.items():
         stored = getattr(submission, name)
         if not _all_close(stored, value):
