@@ -114,7 +114,7 @@ def _taught_skill(submission: Submission) -> Skill:
     target = submission.target
     return Skill(
         name=submission.skill,
-        theta_star=tuple(tuple(row) for row in target["theta_star"]),
+        theta_star=tuple(float(value) for row in target["theta_star"] for value in row),
         x0=tuple(target["x0"]),
         duration=float(target["duration"]),
         robot=submission.robot,

@@ -16,6 +16,7 @@ from dataclasses import dataclass
 from datetime import datetime
 
 import numpy as np
+from numpy.typing import NDArray
 from sqlalchemy import bindparam, case, func, select
 from sqlalchemy.orm import Session
 
@@ -46,7 +47,7 @@ from app.teaching import (
 # The learner's ridge parameter (SPEC section 1).
 RIDGE_LAMBDA = 1e-6
 
-Points = Sequence[Sequence[float]]
+Points = Sequence[Sequence[float]] | NDArray[np.float64]
 """Via points, each its coordinates in the robot's order ((q, qd) for the pendulum)."""
 
 

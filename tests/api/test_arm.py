@@ -6,6 +6,8 @@ come from SPEC section 6's formulas (features, ridge, the index), not from app.t
 
 from __future__ import annotations
 
+import csv
+import io
 import math
 from collections.abc import Iterator
 from pathlib import Path
@@ -15,12 +17,14 @@ import numpy as np
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from sqlalchemy import Engine, select
+from sqlalchemy import Engine, select, text
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import ARM_ORDINARY, BASE_URL, app_on, enrol_in_group, submit
 
 from app.config import Settings
 from app.models import Draft, Event, Submission
+from app.services.export import codebook_markdown, iter_table
+from app.services.integrity import verify_database
 
 ARM_STUDY = Path(__file__).resolve().parents[2] / "studies" / "arm.toml"
 COORDINATES = ("px", "py", "pxd", "pyd")
@@ -30,6 +34,7 @@ THETA_A1 = np.array([[-1, 0, -3, 0, 0.8], [0, -1, 0, -3, 1.2]], dtype=float)
 OPTIMUM_VOLUME = 0.1727
 # A point inside the box px, py in [0, 2] but beyond the reach |p| <= 2 m.
 BEYOND_REACH = {"px": 1.8, "py": 1.8, "pxd": 0.0, "pyd": 0.0}
+SAME_SITE = {"Origin": BASE_URL}
 
 
 @pytest.fixture
@@ -198,3 +203,59 @@ def test_the_schema_states_the_arms_points(arm_client: TestClient) -> None:
     points = schemas["ScoreRequest"]["properties"]["points"]
     assert (points["minItems"], points["maxItems"]) == (5, 5)
     assert set(schemas["ArmTrajectory"]["properties"]) >= {*COORDINATES, "q1", "q2"}
+
+
+def test_a_finished_arm_participant_exports_verifies_and_shows(
+    arm_client: TestClient, arm_app: FastAPI, db: sessionmaker[Session], engine: Engine
+) -> None:
+    """One participant through the six phases: the export holds what recomputes each
+    submission, teachlab verify recomputes them (and catches an edit), the experimenter's
+    pages show the arm."""
+    participant = enrol_in_group(arm_client, db, "control")
+    for phase in range(1, 7):
+        submit(arm_client, participant, phase, ARM_ORDINARY)
+    design = arm_app.state.design
+
+    [row, *_] = list(
+        csv.DictReader(io.StringIO("".join(iter_table(engine, "submissions", "csv", design))))
+    )
+    assert (row["robot"], row["skill"], row["theta_shape"]) == ("arm", "A1", "2x5")
+    assert [float(row[f"{name}_3"]) for name in COORDINATES] == [
+        ARM_ORDINARY[2][name] for name in COORDINATES
+    ]
+    assert {"noise_2_5", "theta_2_5", "phi_5_5", "phibar_5_5", "px_min", "pyd_max"} <= set(row)
+    assert not {"q_1", "theta_k"} & set(row)
+    # The export alone recomputes Theta~: ridge on its points and noise (SPEC section 6).
+    phi = np.array([[float(row[f"phi_{r}_{i}"]) for i in range(1, 6)] for r in range(1, 6)])
+    noise = np.array([[float(row[f"noise_{r}_{i}"]) for r in (1, 2)] for i in range(1, 6)])
+    actions = THETA_A1 @ phi + noise.T
+    theta = actions @ phi.T @ np.linalg.inv(phi @ phi.T + float(row["lam"]) * np.eye(5))
+    exported = [[float(row[f"theta_{r}_{c}"]) for c in range(1, 6)] for r in (1, 2)]
+    np.testing.assert_allclose(exported, theta, rtol=1e-6, atol=1e-8)
+    codebook = codebook_markdown(design)
+    assert "Robot: the arm" in codebook and "(arm)" in codebook
+    assert "| A2 | [-3, 0, -1, 0, 3.6; 0, -3, 0, -1, 1.8]" in codebook
+
+    report = verify_database(engine)
+    assert (report.submissions, report.findings) == (6, ())
+    with engine.begin() as connection:
+        connection.execute(text("UPDATE submission SET e_l2 = e_l2 * 2 WHERE phase = 2"))
+    [finding] = verify_database(engine).findings
+    assert finding.table == "submission" and "e_l2" in finding.problem
+
+    token = "test-admin-token-0123456789abcdef"
+    detail = arm_client.get(
+        f"/api/admin/participants/{participant.participant_id}",
+        headers={"Authorization": f"Bearer {token}"},
+    ).json()
+    first = detail["submissions"][0]
+    assert first["points"] == ARM_ORDINARY and np.shape(first["theta"]) == (2, 5)
+    signed_in = arm_client.post(
+        "/admin/login", data={"token": token}, headers=SAME_SITE, follow_redirects=False
+    )
+    assert signed_in.status_code == 303
+    page = arm_client.get(f"/admin/participants/{participant.participant_id}").text
+    assert "(1.20, 0.40) m, (0.50, -0.20) m/s" in page and "Θ̃ (rows)" in page
+    assert "the arm, velocities ±1.5 m/s" in arm_client.get("/admin").text
+    analysis = arm_client.get("/admin/analysis")
+    assert analysis.status_code == 200 and "P1 -&gt; P3 (A1)" in analysis.text
