@@ -149,6 +149,14 @@ def domain_problems(
 ) -> Iterator[Problem]:
     """Why the study's ``domain`` table (``bounds``) is not one the robot can reach."""
     names = robot.coordinate_names
+    if robot.name == DEFAULT_ROBOT and bounds:
+        # The paper's score is 100 |det Phibar| of the box q in [-pi, pi], qd in [-V, V]; a
+        # narrower box would need another optimum, so the pendulum keeps its box.
+        yield (
+            ("domain", next(iter(bounds))),
+            ("the pendulum's box is q in [-pi, pi] and qd in [-v_max, v_max]: set v_max"),
+        )
+        return
     for name, (low, high) in bounds.items():
         if name not in names:
             yield (

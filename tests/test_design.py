@@ -222,6 +222,12 @@ def test_a_study_defines_its_own_skill_beside_the_built_in_ones() -> None:
     assert design.skill("A1").theta_star[:3] == (-1.0, 0.0, -3.0)
 
 
+def test_the_pendulum_keeps_its_box() -> None:
+    text = _paper_text().replace("v_max = 5.0", "v_max = 5.0\ndomain = {qd = [-1.0, 1.0]}")
+    with pytest.raises(DesignError, match=r"line \d+: domain.qd: the pendulum's box"):
+        parse_design(text)
+
+
 def test_the_pendulum_at_another_start_angle() -> None:
     text = _paper_text().replace(
         'skills = ["S1", "S2"]',
