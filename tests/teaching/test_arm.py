@@ -10,7 +10,7 @@ import pytest
 
 from app.teaching import A1, A2, Skill, get_robot, rmse_error, target_rollout
 from app.teaching.robots import forward_kinematics, inverse_kinematics
-from app.teaching.robots.arm import _sincos
+from app.teaching.robots.arm import _LANES, _sincos
 
 from .reference import arm_rk4_reference
 
@@ -107,6 +107,19 @@ def test_batch_and_serial_e_rmse_agree_with_the_stored_rollouts() -> None:
         expected = rmse_error(target.states, ARM.simulate(theta, A1.x0, A1.duration).states)
         assert e_rmse == pytest.approx(expected, rel=1e-12)
     assert not batch_diverged.any()
+
+
+def test_the_batch_kernels_blocks_give_the_serial_numbers_diverged_or_not() -> None:
+    # More controllers than one SIMD block and not a whole number of blocks (the last one
+    # padded), some of them so far off that they diverge: every lane is its serial rollout.
+    target = target_rollout(A2)
+    rng = np.random.default_rng(11)
+    spread = np.repeat([0.1, 30.0], [_LANES, 9])[:, None, None]
+    thetas = A2.theta_star_matrix + spread * rng.normal(size=(_LANES + 9, 2, 5))
+    batch, batch_diverged = ARM.batch_rmse(thetas, target)
+    serial = [ARM.rollout_rmse(theta, target) for theta in thetas]
+    assert [(float(e), bool(d)) for e, d in zip(batch, batch_diverged, strict=True)] == serial
+    assert 0 < batch_diverged.sum() < len(thetas)
 
 
 def test_inverse_kinematics_takes_the_elbow_branch_and_inverts_forward_kinematics() -> None:

@@ -18,13 +18,17 @@ Divergence rule (SPEC section 1 on this robot): a step that takes any of |q1|, |
 |qd1|, |qd2| or the task-space state beyond 1e6 is not taken; the rollout is marked
 diverged and held at its last state inside the bound to the end.
 
-The kernels share one compiled RK4 step (:func:`_step`): a serial one that records every
-state (for the server and the pages), a serial E_RMSE one (one submission) and a batch
-E_RMSE one over controllers that runs without the GIL on chunks in threads (the study),
-all with the same arithmetic. Only the small _sincos is inlined at numba's IR level: each
-IR-inlined copy is typed and optimised again, and inlining the whole step into every kernel
-(with parallel=True for the batch) took about two minutes to compile on a cold cache;
-calls between compiled functions cost little next to a step's eight sines and cosines.
+The serial kernels share one compiled RK4 step (:func:`_step`): one that records every
+state (for the server and the pages) and an E_RMSE one (one submission). The batch E_RMSE
+kernel (the study) integrates blocks of controllers side by side, every quantity a row
+across the block, so its loops run in SIMD lanes (4 controllers per instruction, about 4x
+the serial kernel's throughput); it runs without the GIL on one chunk of controllers per
+core in threads. All of them do the same arithmetic in the same order, so the batch gives
+the serial kernel's numbers bit for bit. Only _sincos (into the evaluation) and the
+evaluation (once, into the batch kernel's loop over a block) are inlined at numba's IR
+level: each IR-inlined copy is typed and optimised again, and inlining the whole step into
+every kernel (with parallel=True for the batch) took about two minutes to compile on a cold
+cache; calls between compiled functions cost little next to a step's eight sines and cosines.
 """
 
 from __future__ import annotations
@@ -77,11 +81,13 @@ def _sincos(x: float) -> tuple[float, float]:
     n = np.rint(x * (2.0 / math.pi))
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
     r2 = r * r
-    sin_poly = 0.0
-    for coefficient in _SIN_TERMS:
+    # Horner from the highest coefficient (not from 0 * r2 + it: the same value, one
+    # dependent multiply-add fewer on the step's critical path).
+    sin_poly = _SIN_TERMS[0]
+    for coefficient in _SIN_TERMS[1:]:
         sin_poly = sin_poly * r2 + coefficient
-    cos_poly = 0.0
-    for coefficient in _COS_TERMS:
+    cos_poly = _COS_TERMS[0]
+    for coefficient in _COS_TERMS[1:]:
         cos_poly = cos_poly * r2 + coefficient
     sin_r = r * sin_poly
     quarter = 0.25 * n
@@ -95,8 +101,7 @@ def _sincos(x: float) -> tuple[float, float]:
 Theta = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
-@numba.njit(cache=True, nogil=True)
-def _evaluate(
+def _evaluate_state(
     q1: float, q2: float, w1: float, w2: float, t: Theta
 ) -> tuple[float, float, float, float, float, float]:
     # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and the joint
@@ -124,6 +129,13 @@ def _evaluate(
     a1 = (m22 * tau1 - m12 * tau2) / det
     a2 = (m11 * tau2 - m12 * tau1) / det
     return px, py, vx, vy, a1, a2
+
+
+_evaluate = numba.njit(cache=True, nogil=True)(_evaluate_state)
+"""The compiled evaluation that the serial kernels call."""
+_evaluate_inlined = numba.njit(nogil=True, inline="always")(_evaluate_state)
+"""The same evaluation inlined into the batch kernel's loop over a block, so it runs in SIMD
+lanes (one inlined copy: numba types and optimises each copy again)."""
 
 
 @numba.njit(cache=True, nogil=True)
@@ -228,6 +240,151 @@ def _rollout_rmse_kernel(
     return acc / n, diverged
 
 
+_LANES = 32
+"""Controllers a block of the batch kernel integrates side by side."""
+
+# The batch kernel's scratch: one row of _LANES values per quantity of the block's controllers
+# (structure of arrays), at constant offsets in one flat array, so that the compiler sees
+# that the loops over the block neither overlap nor depend on each other and runs them in
+# SIMD lanes. The rows, in units of _LANES:
+_THETA = 0  # 10 rows: Theta row by row
+_STATE = 10  # q1, q2, qd1, qd2, qdd1, qdd2, px, py, pxd, pyd of the last step inside the bound
+_DIRECTION = 20  # a stage's (dq1, dq2, dqd1, dqd2): its input is state + coef * direction
+_STAGE = 24  # a stage's output: its input (q1, q2, qd1, qd2), task-space state, (qdd1, qdd2)
+_SAVED = 34  # (v, b), (u, c), (z, d) of stages 2, 3 and 4, 4 rows each (see _rk4_step)
+_SUM = 46  # the sum of the task-space errors so far
+_DIVERGED = 47  # 1.0 once the controller has diverged
+_ROWS = 48
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
+def _block_stage(s: NDArray[np.float64], coef: float) -> None:
+    # One RK4 stage (or the evaluation at the new state) for every controller of the block.
+    for k in range(_LANES):
+        q1 = s[(_STATE + 0) * _LANES + k] + coef * s[(_DIRECTION + 0) * _LANES + k]
+        q2 = s[(_STATE + 1) * _LANES + k] + coef * s[(_DIRECTION + 1) * _LANES + k]
+        w1 = s[(_STATE + 2) * _LANES + k] + coef * s[(_DIRECTION + 2) * _LANES + k]
+        w2 = s[(_STATE + 3) * _LANES + k] + coef * s[(_DIRECTION + 3) * _LANES + k]
+        t = (
+            s[(_THETA + 0) * _LANES + k],
+            s[(_THETA + 1) * _LANES + k],
+            s[(_THETA + 2) * _LANES + k],
+            s[(_THETA + 3) * _LANES + k],
+            s[(_THETA + 4) * _LANES + k],
+            s[(_THETA + 5) * _LANES + k],
+            s[(_THETA + 6) * _LANES + k],
+            s[(_THETA + 7) * _LANES + k],
+            s[(_THETA + 8) * _LANES + k],
+            s[(_THETA + 9) * _LANES + k],
+        )
+        px, py, vx, vy, a1, a2 = _evaluate_inlined(q1, q2, w1, w2, t)
+        s[(_STAGE + 0) * _LANES + k] = q1
+        s[(_STAGE + 1) * _LANES + k] = q2
+        s[(_STAGE + 2) * _LANES + k] = w1
+        s[(_STAGE + 3) * _LANES + k] = w2
+        s[(_STAGE + 4) * _LANES + k] = px
+        s[(_STAGE + 5) * _LANES + k] = py
+        s[(_STAGE + 6) * _LANES + k] = vx
+        s[(_STAGE + 7) * _LANES + k] = vy
+        s[(_STAGE + 8) * _LANES + k] = a1
+        s[(_STAGE + 9) * _LANES + k] = a2
+
+
+@numba.njit(cache=True, nogil=True)
+def _copy_rows(s: NDArray[np.float64], source: int, destination: int, rows: int) -> None:
+    for k in range(rows * _LANES):
+        s[destination * _LANES + k] = s[source * _LANES + k]
+
+
+@numba.njit(cache=True, nogil=True)
+def _block_rmse(
+    s: NDArray[np.float64],
+    start: tuple[float, float, float, float],
+    dt: float,
+    target: NDArray[np.float64],
+) -> None:
+    # E_RMSE of the block's controllers (Theta in the scratch's _THETA rows): the arithmetic
+    # of _rollout_rmse_kernel, value for value, in another order of the loops. The four
+    # evaluations of a step are one loop over the stages, so _evaluate is inlined once.
+    n = target.shape[0] - 1
+    h = 0.5 * dt
+    sixth = dt / 6.0
+    q1, q2, w1, w2 = start
+    for k in range(_LANES):
+        t = (
+            s[(_THETA + 0) * _LANES + k],
+            s[(_THETA + 1) * _LANES + k],
+            s[(_THETA + 2) * _LANES + k],
+            s[(_THETA + 3) * _LANES + k],
+            s[(_THETA + 4) * _LANES + k],
+            s[(_THETA + 5) * _LANES + k],
+            s[(_THETA + 6) * _LANES + k],
+            s[(_THETA + 7) * _LANES + k],
+            s[(_THETA + 8) * _LANES + k],
+            s[(_THETA + 9) * _LANES + k],
+        )
+        state = (q1, q2, w1, w2, *_evaluate(q1, q2, w1, w2, t))
+        for r in range(10):
+            s[(_STATE + r) * _LANES + k] = state[_STATE_FROM_START[r]]
+        s[_SUM * _LANES + k] = 0.0
+        s[_DIVERGED * _LANES + k] = 0.0
+    for i in range(1, n + 1):
+        for stage in range(4):
+            if stage == 0:  # k2 from (q + h qd, qd + h k1)
+                _copy_rows(s, _STATE + 2, _DIRECTION, 4)
+                coef = h
+            elif stage == 1:  # k3 from (q + h v, qd + h b), v = qd + h k1
+                _copy_rows(s, _SAVED + 0, _DIRECTION, 4)
+                coef = h
+            elif stage == 2:  # k4 from (q + dt u, qd + dt c), u = qd + h b
+                _copy_rows(s, _SAVED + 4, _DIRECTION, 4)
+                coef = dt
+            else:  # the new state, q + dt/6 (qd + 2 v + 2 u + z), and its evaluation
+                for r in range(2):
+                    for k in range(_LANES):
+                        w = s[(_STATE + 2 + r) * _LANES + k]
+                        a = s[(_STATE + 4 + r) * _LANES + k]
+                        v = s[(_SAVED + 0 + r) * _LANES + k]
+                        b = s[(_SAVED + 2 + r) * _LANES + k]
+                        u = s[(_SAVED + 4 + r) * _LANES + k]
+                        c = s[(_SAVED + 6 + r) * _LANES + k]
+                        z = s[(_SAVED + 8 + r) * _LANES + k]
+                        d = s[(_SAVED + 10 + r) * _LANES + k]
+                        s[(_DIRECTION + r) * _LANES + k] = w + 2.0 * v + 2.0 * u + z
+                        s[(_DIRECTION + 2 + r) * _LANES + k] = a + 2.0 * b + 2.0 * c + d
+                coef = sixth
+            _block_stage(s, coef)
+            if stage < 3:
+                # Keep the stage's input velocity (v, u or z) and its accelerations.
+                _copy_rows(s, _STAGE + 2, _SAVED + 4 * stage, 2)
+                _copy_rows(s, _STAGE + 8, _SAVED + 4 * stage + 2, 2)
+        tx = target[i, 0]
+        ty = target[i, 1]
+        tvx = target[i, 2]
+        tvy = target[i, 3]
+        for k in range(_LANES):
+            inside = True
+            for r in range(8):
+                inside = inside & (abs(s[(_STAGE + r) * _LANES + k]) <= DIVERGENCE_BOUND)
+            # A step that leaves the bound is not taken: the state is held (see _step).
+            for r in range(10):
+                row = (_STATE + r) * _LANES + k
+                s[row] = s[(_STAGE + _STATE_FROM_STAGE[r]) * _LANES + k] if inside else s[row]
+            diverged_row = _DIVERGED * _LANES + k
+            s[diverged_row] = s[diverged_row] if inside else 1.0
+            ex = s[(_STATE + 6) * _LANES + k] - tx
+            ey = s[(_STATE + 7) * _LANES + k] - ty
+            evx = s[(_STATE + 8) * _LANES + k] - tvx
+            evy = s[(_STATE + 9) * _LANES + k] - tvy
+            s[_SUM * _LANES + k] += math.sqrt(ex * ex + ey * ey + evx * evx + evy * evy)
+
+
+_STATE_FROM_STAGE = (0, 1, 2, 3, 8, 9, 4, 5, 6, 7)
+"""Where each _STATE row is in a stage's output rows (the same order as an initial state
+and its evaluation)."""
+_STATE_FROM_START = _STATE_FROM_STAGE
+
+
 @numba.njit(cache=True, nogil=True)
 def _batch_rmse_kernel(
     thetas: NDArray[np.float64],
@@ -237,13 +394,22 @@ def _batch_rmse_kernel(
     rmse: NDArray[np.float64],
     diverged: NDArray[np.bool_],
 ) -> None:
-    # thetas is (M, 10), Theta row by row per controller. Serial and without the GIL:
+    # thetas is (M, 10), Theta row by row per controller, taken _LANES at a time (the last
+    # block padded with copies of its last controller). Serial and without the GIL:
     # batch_rmse runs it on chunks in threads (a parallel=True kernel took a minute to
-    # compile), and one rollout is _rollout_rmse_kernel's, so both agree bit for bit.
-    for j in range(thetas.shape[0]):
-        row = thetas[j]
-        t = (row[0], row[1], row[2], row[3], row[4], row[5], row[6], row[7], row[8], row[9])
-        rmse[j], diverged[j] = _rollout_rmse_kernel(t, start, dt, target)
+    # compile).
+    n = target.shape[0] - 1
+    s = np.empty(_ROWS * _LANES)
+    m = thetas.shape[0]
+    for lo in range(0, m, _LANES):
+        for k in range(_LANES):
+            row = thetas[min(lo + k, m - 1)]
+            for j in range(10):
+                s[(_THETA + j) * _LANES + k] = row[j]
+        _block_rmse(s, start, dt, target)
+        for k in range(min(_LANES, m - lo)):
+            rmse[lo + k] = s[_SUM * _LANES + k] / n
+            diverged[lo + k] = s[_DIVERGED * _LANES + k] != 0.0
 
 
 def _as_tuple(theta: NDArray[np.float64]) -> Theta:
