@@ -101,11 +101,12 @@ def _sincos(x: float) -> tuple[float, float]:
 Theta = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
-def _evaluate_state(
-    q1: float, q2: float, w1: float, w2: float, t: Theta
-) -> tuple[float, float, float, float, float, float]:
-    # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and the joint
-    # accelerations qdd = M^-1 J^T F with F = Theta phi(x); t is Theta row by row.
+Kinematics = tuple[float, float, float, float, float, float, float, float, float, float]
+"""What depends on the joint angles only: (px, py, J11, J12, J21, J22, M11, M12, M22, det M)."""
+
+
+def _kinematics_of(q1: float, q2: float) -> Kinematics:
+    # The end-effector's position, the Jacobian and the inertia matrix at the angles q.
     s1, c1 = _sincos(q1)
     s2, c2 = _sincos(q2)
     s12 = s1 * c2 + c1 * s2
@@ -116,19 +117,44 @@ def _evaluate_state(
     j22 = L2 * c12
     px = L1 * c1 + L2 * c12
     py = L1 * s1 + L2 * s12
+    m11 = M1 * L1 * L1 + M2 * (L1 * L1 + 2.0 * L1 * L2 * c2 + L2 * L2)
+    m12 = M2 * (L1 * L2 * c2 + L2 * L2)
+    m22 = M2 * L2 * L2
+    det = m11 * m22 - m12 * m12
+    return px, py, j11, j12, j21, j22, m11, m12, m22, det
+
+
+def _dynamics_of(
+    k: Kinematics, w1: float, w2: float, t: Theta
+) -> tuple[float, float, float, float]:
+    # The end-effector's velocity pd = J qd and the joint accelerations qdd = M^-1 J^T F
+    # with F = Theta phi(x); t is Theta row by row.
+    px, py, j11, j12, j21, j22, m11, m12, m22, det = k
     vx = j11 * w1 + j12 * w2
     vy = j21 * w1 + j22 * w2
     fx = t[0] * px + t[1] * py + t[2] * vx + t[3] * vy + t[4]
     fy = t[5] * px + t[6] * py + t[7] * vx + t[8] * vy + t[9]
     tau1 = j11 * fx + j21 * fy
     tau2 = j12 * fx + j22 * fy
-    m11 = M1 * L1 * L1 + M2 * (L1 * L1 + 2.0 * L1 * L2 * c2 + L2 * L2)
-    m12 = M2 * (L1 * L2 * c2 + L2 * L2)
-    m22 = M2 * L2 * L2
-    det = m11 * m22 - m12 * m12
     a1 = (m22 * tau1 - m12 * tau2) / det
     a2 = (m11 * tau2 - m12 * tau1) / det
-    return px, py, vx, vy, a1, a2
+    return vx, vy, a1, a2
+
+
+_kinematics = numba.njit(cache=True, nogil=True)(_kinematics_of)
+_dynamics = numba.njit(cache=True, nogil=True)(_dynamics_of)
+_kinematics_inlined = numba.njit(nogil=True, inline="always")(_kinematics_of)
+_dynamics_inlined = numba.njit(nogil=True, inline="always")(_dynamics_of)
+
+
+def _evaluate_state(
+    q1: float, q2: float, w1: float, w2: float, t: Theta
+) -> tuple[float, float, float, float, float, float]:
+    # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and its joint
+    # accelerations (qdd1, qdd2).
+    k = _kinematics_inlined(q1, q2)
+    vx, vy, a1, a2 = _dynamics_inlined(k, w1, w2, t)
+    return k[0], k[1], vx, vy, a1, a2
 
 
 _evaluate = numba.njit(cache=True, nogil=True)(_evaluate_state)
@@ -146,31 +172,6 @@ def _inside(values: tuple[float, float, float, float, float, float, float, float
     return ok
 
 
-@numba.njit(cache=True, nogil=True)
-def _rk4_step(
-    q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
-) -> tuple[float, float, float, float]:
-    # One classic RK4 step of (q, qd)' = (qd, qdd) from a state whose accelerations (a1, a2)
-    # (stage k1) the caller already has; the test's numpy reference spells out the same.
-    h = 0.5 * dt
-    _, _, _, _, b1, b2 = _evaluate(q1 + h * w1, q2 + h * w2, w1 + h * a1, w2 + h * a2, t)
-    v1 = w1 + h * a1
-    v2 = w2 + h * a2
-    _, _, _, _, c1, c2 = _evaluate(q1 + h * v1, q2 + h * v2, w1 + h * b1, w2 + h * b2, t)
-    u1 = w1 + h * b1
-    u2 = w2 + h * b2
-    _, _, _, _, d1, d2 = _evaluate(q1 + dt * u1, q2 + dt * u2, w1 + dt * c1, w2 + dt * c2, t)
-    z1 = w1 + dt * c1
-    z2 = w2 + dt * c2
-    sixth = dt / 6.0
-    return (
-        q1 + sixth * (w1 + 2.0 * v1 + 2.0 * u1 + z1),
-        q2 + sixth * (w2 + 2.0 * v2 + 2.0 * u2 + z2),
-        w1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1),
-        w2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2),
-    )
-
-
 Step = tuple[float, float, float, float, float, float, float, float, float, float, bool]
 """The joint state (q1, q2, qd1, qd2) after a step, its task-space state (px, py, pxd, pyd),
 its accelerations (qdd1, qdd2) and whether all of it is inside the divergence bound."""
@@ -180,9 +181,36 @@ its accelerations (qdd1, qdd2) and whether all of it is inside the divergence bo
 def _step(
     q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
 ) -> Step:
-    # One step and what the kernels test after it, compiled once for all of them.
-    n1, n2, m1, m2 = _rk4_step(q1, q2, w1, w2, a1, a2, dt, t)
-    px, py, vx, vy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+    # One classic RK4 step of (q, qd)' = (qd, qdd) from a state whose accelerations (a1, a2)
+    # (stage k1) the caller already has, the evaluation at the new state (the next step's
+    # k1) and the divergence test; the test's numpy reference spells out the same. Stage
+    # i's input is (q + c_i v_i, qd + c_i k_(i-1)) with v_2 = qd, v_3 = qd + h k1 = the
+    # velocity input of stage 2, v_4 = that of stage 3. The angles of stages 2 and 3 are
+    # known when the step starts, so their sines and cosines (most of the work) come
+    # first, independent of each other: the processor overlaps them, and one step's
+    # critical path holds two evaluations instead of four (the same values as evaluating
+    # the stages one after the other, bit for bit).
+    h = 0.5 * dt
+    v1 = w1 + h * a1
+    v2 = w2 + h * a2
+    k2 = _kinematics(q1 + h * w1, q2 + h * w2)
+    k3 = _kinematics(q1 + h * v1, q2 + h * v2)
+    _, _, b1, b2 = _dynamics(k2, v1, v2, t)
+    u1 = w1 + h * b1
+    u2 = w2 + h * b2
+    k4 = _kinematics(q1 + dt * u1, q2 + dt * u2)
+    _, _, c1, c2 = _dynamics(k3, u1, u2, t)
+    z1 = w1 + dt * c1
+    z2 = w2 + dt * c2
+    _, _, d1, d2 = _dynamics(k4, z1, z2, t)
+    sixth = dt / 6.0
+    n1 = q1 + sixth * (w1 + 2.0 * v1 + 2.0 * u1 + z1)
+    n2 = q2 + sixth * (w2 + 2.0 * v2 + 2.0 * u2 + z2)
+    m1 = w1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
+    m2 = w2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
+    kn = _kinematics(n1, n2)
+    vx, vy, na1, na2 = _dynamics(kn, m1, m2, t)
+    px, py = kn[0], kn[1]
     inside = _inside((n1, n2, m1, m2, px, py, vx, vy))
     return n1, n2, m1, m2, px, py, vx, vy, na1, na2, inside
 
@@ -251,7 +279,7 @@ _THETA = 0  # 10 rows: Theta row by row
 _STATE = 10  # q1, q2, qd1, qd2, qdd1, qdd2, px, py, pxd, pyd of the last step inside the bound
 _DIRECTION = 20  # a stage's (dq1, dq2, dqd1, dqd2): its input is state + coef * direction
 _STAGE = 24  # a stage's output: its input (q1, q2, qd1, qd2), task-space state, (qdd1, qdd2)
-_SAVED = 34  # (v, b), (u, c), (z, d) of stages 2, 3 and 4, 4 rows each (see _rk4_step)
+_SAVED = 34  # (v, b), (u, c), (z, d) of stages 2, 3 and 4, 4 rows each (see _step)
 _SUM = 46  # the sum of the task-space errors so far
 _DIVERGED = 47  # 1.0 once the controller has diverged
 _ROWS = 48
@@ -495,7 +523,7 @@ class TwoLinkArm(Robot):
         if reason is not None:
             return reason
         reach = self._reach(domain)
-        distance = math.hypot(row[0], row[1])
+        distance = float(np.hypot(row[0], row[1]))
         if distance > reach + _EDGE_SLACK:
             return f"|p| = {distance:.6g} m is beyond the reachable {reach:.6g} m"
         return None
@@ -518,6 +546,25 @@ class TwoLinkArm(Robot):
                 f"[{domain.low[1]:g}, {domain.high[1]:g}] is within the arm's reach of {reach:g} m"
             )
         return None
+
+    def contains(self, points: ArrayLike, domain: Domain) -> NDArray[np.bool_]:
+        """Whether each row lies in ``domain``: :meth:`violation`'s tests on all rows at once
+        (the study draws its sets by rejection, a Python call per point took seconds)."""
+        states = self.as_states(points)
+        low = np.asarray(domain.low) - _EDGE_SLACK
+        high = np.asarray(domain.high) + _EDGE_SLACK
+        in_box = np.all((low <= states) & (states <= high), axis=1)
+        distance = np.hypot(states[:, 0], states[:, 1])
+        inside: NDArray[np.bool_] = in_box & (distance <= self._reach(domain) + _EDGE_SLACK)
+        return inside
+
+    def validate_points(self, points: ArrayLike, domain: Domain) -> NDArray[np.float64]:
+        """The base class's check and message, with the common case (all inside) tested on
+        all rows at once: a submission validates its points several times."""
+        states = self.as_states(points)
+        if np.all(self.contains(states, domain)):
+            return states
+        return super().validate_points(states, domain)
 
     def from_unit_cube(self, u: NDArray[np.float64], domain: Domain) -> NDArray[np.float64]:
         """Onto the box cut by the disc |p| <= reach: px runs over the part of its interval
