@@ -274,7 +274,11 @@ def phibar_volume(robot: Robot, points: ArrayLike, domain: Domain) -> float:
     ValueError
         If a point lies outside ``domain`` (the message says which and why).
     """
-    states = robot.validate_points(points, domain)
+    return _volume_of_valid_points(robot, robot.validate_points(points, domain), domain)
+
+
+def _volume_of_valid_points(robot: Robot, states: NDArray[np.float64], domain: Domain) -> float:
+    # phibar_volume of points already validated (a submission validates them once).
     if states.shape[0] == 0:
         raise ValueError("a demonstration needs at least one point")
     phibar = robot.normalised_features(states, domain)
@@ -337,7 +341,7 @@ def teaching_index(robot: Robot, points: ArrayLike, domain: Domain) -> float:
     """
     states = robot.validate_points(points, domain)
     optimum = machine_teacher_optimum(robot.name, domain, states.shape[0])
-    return min(100.0, 100.0 * phibar_volume(robot, states, domain) / optimum.volume)
+    return min(100.0, 100.0 * _volume_of_valid_points(robot, states, domain) / optimum.volume)
 
 
 def _multistart_optimum(robot: Robot, domain: Domain, n_points: int) -> NDArray[np.float64]:
