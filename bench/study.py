@@ -10,9 +10,11 @@ Prints, each pair measured in the same run:
    pi/2 for S1 with sigma = 0.1, and whether each curve falls as w rises;
 5. the two-link arm (issue 10): one 10 s rollout of the compiled kernel against a
    plain-numpy RK4 of the same equations (goal >= 20x), the server CPU of one arm
-   submission (goal <= 5 ms), and the arm's study of 10,000 random sets x 2 skills x
-   3 sigmas in wall seconds and peak memory (goal < 60 s and < 1 GB on 2 cores) with
-   Spearman's rho of the index against E_RMSE per skill and sigma.
+   submission (goal <= 5 ms) beside the pendulum's (which must not grow), the study's batch
+   kernel against the serial one (CPU per rollout, the same numbers), and the arm's study
+   of 10,000 random sets x 2 skills x 3 sigmas in wall and CPU seconds and peak memory
+   (goal < 60 s and < 1 GB on 2 cores) with Spearman's rho of the index against E_RMSE
+   per skill and sigma.
 
 Run: .venv/bin/python bench/study.py [--trials 500] [--arm-sets 10000] [--only pendulum|arm]
 """
@@ -35,6 +37,7 @@ from app.teaching import (
     A2,
     DIVERGENCE_BOUND,
     S1,
+    Skill,
     batch_rmse,
     evaluate_demonstration,
     get_robot,
@@ -204,22 +207,58 @@ def bench_arm_rollout() -> None:
     )
 
 
-def bench_arm_submission() -> None:
-    """CPU of one arm submission as the server computes it (target rollout and optimum
-    cached, as they are after the first request of a study)."""
+def submission_cpu(skill: Skill, sets: list[np.ndarray], noise: list[np.ndarray]) -> float:
+    """CPU seconds (time.process_time) of one evaluate_demonstration, the mean over the sets."""
+    evaluate_demonstration(skill, sets[0], noise[0])  # compile or load, fill the caches
+    start = time.process_time()
+    for points, eps in zip(sets, noise, strict=True):
+        evaluate_demonstration(skill, points, eps)
+    return (time.process_time() - start) / len(sets)
+
+
+def bench_submissions(count: int = 200) -> None:
+    """Server CPU of one submission of each robot as the server computes it (target rollout
+    and optimum cached, as they are after the first request of a study)."""
     arm = get_robot("arm")
     domain = arm.domain()
     machine_teacher_optimum("arm", domain, 5)
     rng = np.random.default_rng(1)
-    sets = [arm.sample_domain(rng, 5, domain) for _ in range(50)]
-    noise = [rng.normal(0.0, 0.1, size=(5, 2)) for _ in range(50)]
-    evaluate_demonstration(A1, sets[0], noise[0])
-    start = time.process_time()
-    for points, eps in zip(sets, noise, strict=True):
-        evaluate_demonstration(A1, points, eps)
-    per_call = (time.process_time() - start) / len(sets)
+    arm_sets = [arm.sample_domain(rng, 5, domain) for _ in range(count)]
+    arm_noise = [rng.normal(0.0, 0.1, size=(5, 2)) for _ in range(count)]
+    pendulum_sets = [
+        np.column_stack((rng.uniform(-math.pi, math.pi, 2), rng.uniform(-5.0, 5.0, 2)))
+        for _ in range(count)
+    ]
+    pendulum_noise = [rng.normal(0.0, 0.1, size=2) for _ in range(count)]
+    arm_s = submission_cpu(A1, arm_sets, arm_noise)
+    pendulum_s = submission_cpu(S1, pendulum_sets, pendulum_noise)
     print(
-        f"arm, one submission (evaluate_demonstration): {per_call * 1e3:.2f} ms CPU (goal <= 5 ms)"
+        f"one submission (evaluate_demonstration, mean of {count}): arm {arm_s * 1e3:.2f} ms "
+        f"CPU (goal <= 5 ms), pendulum {pendulum_s * 1e3:.2f} ms CPU"
+    )
+
+
+def bench_arm_batch(count: int = 256) -> None:
+    """The study's batch kernel (blocks of controllers in SIMD lanes, one thread per core)
+    against the serial E_RMSE kernel on the same controllers, CPU per rollout."""
+    arm = get_robot("arm")
+    target = target_rollout(A2)
+    rng = np.random.default_rng(2)
+    thetas = A2.theta_star_matrix + rng.normal(0.0, 0.1, size=(count, 2, 5))
+    arm.batch_rmse(thetas[:2], target)
+    arm.rollout_rmse(thetas[0], target)
+    start, cpu_start = time.perf_counter(), time.process_time()
+    batch, _ = arm.batch_rmse(thetas, target)
+    batch_wall, batch_cpu = time.perf_counter() - start, time.process_time() - cpu_start
+    cpu_start = time.process_time()
+    serial = [arm.rollout_rmse(theta, target)[0] for theta in thetas]
+    serial_cpu = time.process_time() - cpu_start
+    same = bool(np.array_equal(batch, serial))
+    print(
+        f"arm, {count} rollouts: batch {batch_cpu / count * 1e3:.2f} ms CPU per rollout "
+        f"({batch_wall:.2f} s wall), serial {serial_cpu / count * 1e3:.2f} ms CPU per rollout, "
+        f"ratio {serial_cpu / batch_cpu:.1f}x; the same E_RMSE bit for bit: "
+        f"{'yes' if same else 'NO'}"
     )
 
 
@@ -262,7 +301,8 @@ def main() -> None:
     args = parser.parse_args()
     if args.only != "pendulum":
         bench_arm_rollout()
-        bench_arm_submission()
+        bench_submissions()
+        bench_arm_batch()
         bench_arm_study(args.arm_sets)
     if args.only == "arm":
         return

@@ -146,6 +146,31 @@ def test_the_domain_says_why_a_point_is_outside() -> None:
         ARM.validate_points([(1.0, 1.0, 0.0, 0.0), (-0.1, 1.0, 0.0, 0.0)], domain)
 
 
+def test_contains_and_validation_agree_with_violation_at_the_edges() -> None:
+    # contains tests all rows at once; it must draw the line where violation does, on the
+    # box's edges and on the reach, within and just beyond the rounding allowance.
+    domain = ARM.domain()
+    rng = np.random.default_rng(4)
+    angle = rng.uniform(0.0, math.pi / 2, 400)
+    offsets = rng.choice([-1e-6, -5e-10, 0.0, 5e-10, 2e-9, 1e-6], size=400)
+    on_reach = np.column_stack(
+        ((2.0 + offsets) * np.cos(angle), (2.0 + offsets) * np.sin(angle), np.zeros((400, 2)))
+    )
+    on_box = rng.uniform(0.2, 1.2, size=(400, 4)) * [1.0, 1.0, 0.0, 0.0]
+    on_box[np.arange(400), rng.integers(0, 4, 400)] = rng.choice(
+        [-2e-9, -5e-10, 0.0, 1.5 + 5e-10, 1.5 + 2e-9, -1.5 - 2e-9], size=400
+    )
+    points = np.vstack((on_reach, on_box))
+    expected = [ARM.violation(row, domain) is None for row in points]
+    assert ARM.contains(points, domain).tolist() == expected
+    assert 0 < sum(expected) < len(expected)
+    outside = int(np.argmin(expected))
+    with pytest.raises(ValueError, match=rf"point {outside + 1} is outside the domain"):
+        ARM.validate_points(points[: outside + 1], domain)
+    inside = points[np.array(expected)]
+    np.testing.assert_array_equal(ARM.validate_points(inside, domain), inside)
+
+
 def test_normalised_features_have_norm_at_most_one_on_the_domain() -> None:
     domain = ARM.domain()
     corners = np.array(list(itertools.product((0.0, 1.0), repeat=4)))
