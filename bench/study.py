@@ -264,7 +264,9 @@ def bench_arm_batch(count: int = 256) -> None:
 
 def bench_arm_study(n_sets: int) -> None:
     config = IndexStudyConfig(skills=(A1, A2), n_sets=n_sets)
-    # The optimum's search is once per study; time it apart from the rollouts.
+    # The optimum's search is once per study; time it apart from the rollouts (anew: the
+    # submissions' part above has cached it).
+    machine_teacher_optimum.cache_clear()
     start = time.perf_counter()
     machine_teacher_optimum("arm", config.study_domain, config.n_points)
     search_s = time.perf_counter() - start
