@@ -26,6 +26,7 @@ from pydantic import (
     model_validator,
 )
 
+from app.comparison_design import ComparisonDesign, ComparisonProblem, PhaseShape, check_comparisons
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
 from app.skill_design import (
@@ -265,6 +266,11 @@ class StudyDesign(BaseModel):
         description="Questionnaires between the phases, in the order they are asked; "
         "those with enabled = false are checked, then left out.",
     )
+    comparisons: tuple[ComparisonDesign, ...] = Field(
+        default=(),
+        description="The changes the analysis tests (app/comparison_design.py); none: the "
+        "paper's four, derived from the phases.",
+    )
 
     @field_validator("external_id_pattern")
     @classmethod
@@ -377,6 +383,10 @@ class StudyDesign(BaseModel):
                     f"phase {number} guides unknown group(s) {unknown}; groups are "
                     f"{list(self.groups)}",
                 )
+        try:
+            check_comparisons(self.comparisons, self.phase_shapes)
+        except ComparisonProblem as exc:
+            raise _InvalidAt(("comparisons", exc.index, *exc.key), str(exc)) from None
         return self._check_questionnaires()
 
     def _check_questionnaires(self) -> StudyDesign:
@@ -404,6 +414,11 @@ class StudyDesign(BaseModel):
     @property
     def phases_total(self) -> int:
         return len(self.phases)
+
+    @property
+    def phase_shapes(self) -> tuple[PhaseShape, ...]:
+        """Each phase's trials and demonstration: one trial of chosen states, as the paper's."""
+        return tuple(PhaseShape() for _ in self.phases)
 
     @property
     def q_range(self) -> tuple[float, float]:

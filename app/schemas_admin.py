@@ -208,6 +208,12 @@ class Contrast(BaseModel):
     later: int
     samples: list[GroupSample]
     test: TwoSampleTest | None
+    earlier_trial: int | None = Field(
+        default=None, description="The trial of phase `earlier`; left out when it is 1."
+    )
+    later_trial: int | None = Field(
+        default=None, description="The trial of phase `later`; left out when it is 1."
+    )
 
 
 class PhaseSummary(BaseModel):

@@ -1,6 +1,6 @@
 """The paper's figure "Difference in teaching quality and learning error".
 
-One row per comparison, one column per measure: bars of each group's mean change with
+One row per comparison, one column per measure the comparisons name: bars of each group's mean change with
 error bars of +- 1 sd, and a bracket with ``*`` (p < 0.05) or ``**`` (p < 0.01) over a
 significant difference, as in the paper. Drawn with matplotlib's Agg backend, so it needs
 no display.
@@ -14,11 +14,16 @@ from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
-from app.analysis.records import MEASURES
+from app.analysis.report import compared_measures
 from app.analysis.stats import Contrast, StudyAnalysis
 
 _BAR_COLOUR = "0.7"
-_LABELS = {"abs_det_phibar": "Change in |det $\\bar{\\Phi}$|", "e_rmse": "Change in $E_{RMSE}$"}
+_LABELS = {
+    "abs_det_phibar": "Change in |det $\\bar{\\Phi}$|",
+    "e_rmse": "Change in $E_{RMSE}$",
+    "e_l2": "Change in $E_{l2}$",
+    "action_error": "Change in action error",
+}
 
 
 def comparison_figure(analysis: StudyAnalysis) -> Figure:
@@ -32,15 +37,20 @@ def comparison_figure(analysis: StudyAnalysis) -> Figure:
     names = list(dict.fromkeys(c.label for c in analysis.comparisons))
     if not names:
         raise ValueError("the study has no comparisons to plot")
-    figure = Figure(figsize=(4.0 * len(MEASURES), 2.8 * len(names)), layout="constrained")
+    measures = compared_measures(analysis)
+    figure = Figure(figsize=(4.0 * len(measures), 2.8 * len(names)), layout="constrained")
     FigureCanvasAgg(figure)
-    axes = figure.subplots(len(names), len(MEASURES), squeeze=False)
+    axes = figure.subplots(len(names), len(measures), squeeze=False)
     for row, name in enumerate(names):
-        for column, measure in enumerate(MEASURES):
+        for column, measure in enumerate(measures):
             contrast = next(
-                c for c in analysis.comparisons if c.label == name and c.measure == measure
+                (c for c in analysis.comparisons if c.label == name and c.measure == measure),
+                None,
             )
-            _draw_bars(axes[row][column], contrast)
+            if contrast is None:  # this comparison is not tested on this measure
+                axes[row][column].set_axis_off()
+            else:
+                _draw_bars(axes[row][column], contrast)
     return figure
 
 

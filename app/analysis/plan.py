@@ -12,6 +12,10 @@ with another phase order gets the analogous comparisons:
 - transfer: every other skill's first phase -> its first phase after the guided one, when
   that is not already the generalisation phase;
 - baseline: every phase before the first guided phase.
+
+Each comparison is tested on both measures of :data:`~app.analysis.records.MEASURES`. A study
+file's ``[[comparisons]]`` replace the derived ones (:func:`plan_from_design`): each names its
+measures and its two trials, and the baseline check then covers the measures they name.
 """
 
 from __future__ import annotations
@@ -20,22 +24,39 @@ from collections.abc import Collection, Sequence
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
+from app.analysis.records import MEASURE_LABELS, MEASURES
+
 if TYPE_CHECKING:
     from app.design import StudyDesign
 
 
 @dataclass(frozen=True)
 class Comparison:
-    """The change ``later - earlier`` of a measure between two phases of one skill."""
+    """The change ``later - earlier`` of each of ``measures`` between two trials.
+
+    ``earlier`` and ``later`` are phase numbers, ``earlier_trial`` and ``later_trial`` the
+    trials within them (1-based); ``skill`` is the skill taught, ``"S1 -> S2"`` when the two
+    trials teach different ones.
+    """
 
     name: str
     skill: str
     earlier: int
     later: int
+    measures: tuple[str, ...] = tuple(MEASURES)
+    earlier_trial: int = 1
+    later_trial: int = 1
 
     @property
     def label(self) -> str:
-        return f"{self.name}: P{self.earlier} -> P{self.later} ({self.skill})"
+        earlier = trial_label(self.earlier, self.earlier_trial)
+        later = trial_label(self.later, self.later_trial)
+        return f"{self.name}: {earlier} -> {later} ({self.skill})"
+
+
+def trial_label(phase: int, trial: int) -> str:
+    """``P3`` for a phase's first trial, ``P3 trial 8`` for another."""
+    return f"P{phase}" if trial == 1 else f"P{phase} trial {trial}"
 
 
 @dataclass(frozen=True)
@@ -50,11 +71,14 @@ class AnalysisPlan:
         The changes compared between the groups.
     baseline_phases : tuple of int
         Phases whose levels are compared between the groups to check the randomisation.
+    baseline_measures : tuple of str
+        The measures of that check.
     """
 
     phase_skills: tuple[str, ...]
     comparisons: tuple[Comparison, ...]
     baseline_phases: tuple[int, ...]
+    baseline_measures: tuple[str, ...] = tuple(MEASURES)
 
     def skill_of(self, phase: int) -> str:
         return self.phase_skills[phase - 1]
@@ -103,8 +127,35 @@ def plan_from_phases(phase_skills: Sequence[str], guided_phases: Collection[int]
 
 
 def plan_from_design(design: StudyDesign) -> AnalysisPlan:
-    """The analysis plan of a study design: its phases' skills and its guided phases."""
-    return plan_from_phases(
+    """The analysis plan of a study design: its ``[[comparisons]]``, or the comparisons its
+    phases' skills and guided phases give (:func:`plan_from_phases`)."""
+    derived = plan_from_phases(
         [phase.skill for phase in design.phases],
         {number for number, phase in enumerate(design.phases, start=1) if phase.guided_groups},
     )
+    if not design.comparisons:
+        return derived
+    comparisons = tuple(
+        Comparison(
+            name=c.name,
+            skill=_skills(derived, c.earlier.phase, c.later.phase),
+            earlier=c.earlier.phase,
+            later=c.later.phase,
+            measures=tuple(c.measures),
+            earlier_trial=c.earlier.trial,
+            later_trial=c.later.trial,
+        )
+        for c in design.comparisons
+    )
+    named = {measure for c in comparisons for measure in c.measures}
+    return AnalysisPlan(
+        derived.phase_skills,
+        comparisons,
+        derived.baseline_phases,
+        tuple(m for m in MEASURE_LABELS if m in named),
+    )
+
+
+def _skills(plan: AnalysisPlan, earlier: int, later: int) -> str:
+    first, second = plan.skill_of(earlier), plan.skill_of(later)
+    return first if first == second else f"{first} -> {second}"

@@ -16,7 +16,16 @@ from typing import TextIO
 
 #: The two measures of every demonstration the analysis compares, with their report labels.
 MEASURES: dict[str, str] = {"abs_det_phibar": "|det Phibar|", "e_rmse": "E_RMSE"}
+#: Every measure a comparison may name (app/comparison_design.py), in the report's order.
+MEASURE_LABELS: dict[str, str] = {
+    **MEASURES,
+    "e_l2": "E_l2",
+    "action_error": "action error",
+}
 
+#: The columns of an exported ``submissions`` CSV that the analysis reads when they are there
+#: (a table of an older export has none of them).
+OPTIONAL_COLUMNS: tuple[str, ...] = ("trial", "e_l2", "action_error")
 #: The columns of an exported ``submissions`` CSV that the analysis reads.
 REQUIRED_COLUMNS: tuple[str, ...] = (
     "participant_id",
@@ -53,6 +62,12 @@ class SubmissionRecord:
         The learner's reproduction error ``E_RMSE`` (eq. rmse).
     diverged : bool
         Whether the learnt rollout left the divergence bound.
+    trial : int
+        Trial number within the phase, 1-based.
+    e_l2 : float or None
+        The learner's parameter error ``E_l2`` (eq. l2norm); None where the source lacks it.
+    action_error : float or None
+        The action error of an actions trial (SPEC section 7); None for a states trial.
     """
 
     participant_id: str
@@ -61,6 +76,14 @@ class SubmissionRecord:
     abs_det_phibar: float
     e_rmse: float
     diverged: bool
+    trial: int = 1
+    e_l2: float | None = None
+    action_error: float | None = None
+
+    def measure(self, name: str) -> float | None:
+        """The value of the measure ``name`` (a key of :data:`MEASURE_LABELS`), if recorded."""
+        value: float | None = getattr(self, name)
+        return value
 
 
 def read_submissions_csv(path: Path) -> list[SubmissionRecord]:
@@ -105,6 +128,11 @@ def _parse(stream: TextIO, name: str) -> Iterator[SubmissionRecord]:
             abs_det_phibar=_finite(row, "abs_det_phibar", name, line),
             e_rmse=_finite(row, "e_rmse", name, line),
             diverged=_flag(row, name, line),
+            trial=_whole(row, "trial", name, line) if row.get("trial") else 1,
+            e_l2=_finite(row, "e_l2", name, line) if row.get("e_l2") else None,
+            action_error=(
+                _finite(row, "action_error", name, line) if row.get("action_error") else None
+            ),
         )
 
 
@@ -116,16 +144,20 @@ def _cell(row: dict[str, str | None], column: str, name: str, line: int) -> str:
 
 
 def _phase(row: dict[str, str | None], name: str, line: int) -> int:
-    text = _cell(row, "phase", name, line)
+    return _whole(row, "phase", name, line)
+
+
+def _whole(row: dict[str, str | None], column: str, name: str, line: int) -> int:
+    text = _cell(row, column, name, line)
     try:
-        phase = int(text)
+        number = int(text)
     except ValueError:
         raise SubmissionsFileError(
-            f"{name}, line {line}: phase must be a whole number, got {text!r}"
+            f"{name}, line {line}: {column} must be a whole number, got {text!r}"
         ) from None
-    if phase < 1:
-        raise SubmissionsFileError(f"{name}, line {line}: phase must be >= 1, got {phase}")
-    return phase
+    if number < 1:
+        raise SubmissionsFileError(f"{name}, line {line}: {column} must be >= 1, got {number}")
+    return number
 
 
 def _finite(row: dict[str, str | None], column: str, name: str, line: int) -> float:
@@ -150,28 +182,32 @@ def _flag(row: dict[str, str | None], name: str, line: int) -> bool:
     raise SubmissionsFileError(f"{name}, line {line}: diverged must be true or false, got {text!r}")
 
 
+#: A trial of the study: its phase and its number within the phase.
+TrialKey = tuple[int, int]
+
+
 def records_by_participant(
     records: Iterable[SubmissionRecord],
-) -> dict[str, dict[int, SubmissionRecord]]:
-    """Index records by participant and phase.
+) -> dict[str, dict[TrialKey, SubmissionRecord]]:
+    """Index records by participant and trial, ``(phase, trial)``.
 
     Raises
     ------
     ValueError
-        When a participant has two records for one phase or appears in two groups.
+        When a participant has two records for one trial or appears in two groups.
     """
-    table: dict[str, dict[int, SubmissionRecord]] = {}
+    table: dict[str, dict[TrialKey, SubmissionRecord]] = {}
     for record in records:
-        phases = table.setdefault(record.participant_id, {})
-        if record.phase in phases:
-            raise ValueError(
-                f"participant {record.participant_id} has two submissions for phase {record.phase}"
-            )
-        other = next(iter(phases.values()), None)
+        trials = table.setdefault(record.participant_id, {})
+        key = (record.phase, record.trial)
+        if key in trials:
+            where = f"phase {record.phase}" + (f" trial {record.trial}" if record.trial != 1 else "")
+            raise ValueError(f"participant {record.participant_id} has two submissions for {where}")
+        other = next(iter(trials.values()), None)
         if other is not None and other.group != record.group:
             raise ValueError(
                 f"participant {record.participant_id} appears in groups {other.group!r} "
                 f"and {record.group!r}"
             )
-        phases[record.phase] = record
+        trials[key] = record
     return table

@@ -13,7 +13,7 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from app.analysis.records import MEASURES
+from app.analysis.records import MEASURE_LABELS, MEASURES
 from app.analysis.stats import OUTLIER_SDS, Contrast, GroupSample, StudyAnalysis, Summary
 
 FIGURE_NAME = "comparisons.png"
@@ -30,9 +30,26 @@ class Table:
     rows: tuple[tuple[str, ...], ...]
 
 
+#: A contrast's trial keys, written only for a trial other than a phase's first (as in the
+#: study file, where ``trial`` defaults to 1), so a study of one trial per phase reads as before.
+_TRIAL_KEYS = ("earlier_trial", "later_trial")
+
+
 def analysis_json(analysis: StudyAnalysis) -> dict[str, Any]:
     """The analysis as plain JSON types (no NaN: undefined values are ``None``)."""
-    return asdict(analysis)
+    data = asdict(analysis)
+    for contrast in data["baselines"] + data["comparisons"]:
+        for key in _TRIAL_KEYS:
+            if contrast[key] in (None, 1):
+                del contrast[key]
+    return data
+
+
+def compared_measures(analysis: StudyAnalysis) -> tuple[str, ...]:
+    """The measures the comparisons test, in the report's order; both of :data:`MEASURES`
+    for a study without comparisons (its chart shows that there are none on either)."""
+    named = {c.measure for c in analysis.comparisons}
+    return tuple(m for m in MEASURE_LABELS if m in named) or tuple(MEASURES)
 
 
 def _number(value: float | None, digits: int = 3) -> str:
@@ -106,7 +123,7 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
         tuple(
             (
                 f"P{b.later} ({b.skill})",
-                MEASURES[b.measure],
+                MEASURE_LABELS[b.measure],
                 *(_mean_sd(s.summary) for s in b.samples),
                 *_test_cells(b),
                 _removed(b.samples),
@@ -130,7 +147,7 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
         tuple(
             (
                 c.label,
-                MEASURES[c.measure],
+                MEASURE_LABELS[c.measure],
                 *(_mean_sd(s.summary) for s in c.samples),
                 *_test_cells(c),
                 _removed(c.samples),
@@ -145,7 +162,7 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
         f"Values outside mean ± {OUTLIER_SDS:g} sd of their group, removed before the test.",
         ("contrast", "measure", "group", "participant", "value"),
         tuple(
-            (c.label, MEASURES[c.measure], s.group, o.participant_id, f"{o.value:.6g}")
+            (c.label, MEASURE_LABELS[c.measure], s.group, o.participant_id, f"{o.value:.6g}")
             for c in analysis.baselines + analysis.comparisons
             for s in c.samples
             for o in s.removed

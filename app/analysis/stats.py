@@ -17,7 +17,7 @@ import numpy as np
 import numpy.typing as npt
 
 from app.analysis.plan import AnalysisPlan, Comparison
-from app.analysis.records import MEASURES, SubmissionRecord, records_by_participant
+from app.analysis.records import MEASURES, SubmissionRecord, TrialKey, records_by_participant
 
 #: The paper's outlier rule: values beyond this many sd from their group's mean are removed.
 OUTLIER_SDS = 3.0
@@ -169,8 +169,8 @@ class GroupSample:
     """One group's values of a contrast after the outlier rule.
 
     ``summary`` describes the kept values, ``removed`` the outliers, ``n_missing`` the
-    group's participants who lack a phase the contrast needs and ``n_diverged`` the kept
-    participants with a diverged rollout in one of its phases.
+    group's participants who lack a trial the contrast needs (or its measure there) and
+    ``n_diverged`` the kept participants with a diverged rollout in one of its trials.
     """
 
     group: str
@@ -182,9 +182,11 @@ class GroupSample:
 
 @dataclass(frozen=True)
 class Contrast:
-    """A measure compared between the groups: a change between two phases or one level.
+    """A measure compared between the groups: a change between two trials or one level.
 
-    ``earlier`` is ``None`` for a level (the baseline check of one phase ``later``).
+    ``earlier`` and ``later`` are phases, ``earlier_trial`` and ``later_trial`` the trials
+    within them; ``earlier`` is ``None`` for a level (the baseline check of one phase
+    ``later``). :func:`app.analysis.report.analysis_json` writes a trial only when it is not 1.
     """
 
     name: str
@@ -195,6 +197,8 @@ class Contrast:
     later: int
     samples: tuple[GroupSample, ...]
     test: TwoSampleTest | None
+    earlier_trial: int | None = None
+    later_trial: int = 1
 
 
 @dataclass(frozen=True)
@@ -244,7 +248,7 @@ def phase_summaries(
 
 
 def contrast(
-    table: dict[str, dict[int, SubmissionRecord]],
+    table: dict[str, dict[TrialKey, SubmissionRecord]],
     measure: str,
     groups: Sequence[str],
     later: int,
@@ -254,24 +258,33 @@ def contrast(
     label: str,
     skill: str,
     n_sd: float = OUTLIER_SDS,
+    later_trial: int = 1,
+    earlier_trial: int = 1,
 ) -> Contrast:
     """Compare ``measure`` at phase ``later`` (minus phase ``earlier`` if given) between groups.
 
     Per group the values are ``x[later] - x[earlier]`` (or ``x[later]``) of every participant
-    who has the phases; values outside the group's ``mean +- n_sd * sd`` are removed
-    (:func:`outlier_mask`) before the groups are tested, ``groups[0] - groups[1]``.
+    who has the two trials (``later_trial`` of phase ``later``, ``earlier_trial`` of phase
+    ``earlier``) with the measure recorded; values outside the group's ``mean +- n_sd * sd``
+    are removed (:func:`outlier_mask`) before the groups are tested, ``groups[0] - groups[1]``.
     """
-    needed = (later,) if earlier is None else (earlier, later)
+    later_key = (later, later_trial)
+    earlier_key = None if earlier is None else (earlier, earlier_trial)
+    needed = (later_key,) if earlier_key is None else (earlier_key, later_key)
     samples: list[GroupSample] = []
     kept_values: list[npt.NDArray[np.float64]] = []
     for group in groups:
-        members = {pid: phases for pid, phases in table.items() if _group_of(phases) == group}
-        complete = {pid: p for pid, p in members.items() if all(n in p for n in needed)}
+        members = {pid: trials for pid, trials in table.items() if _group_of(trials) == group}
+        complete = {
+            pid: trials
+            for pid, trials in members.items()
+            if all(key in trials and trials[key].measure(measure) is not None for key in needed)
+        }
         ids = sorted(complete)
         values = np.array(
             [
-                getattr(complete[pid][later], measure)
-                - (0.0 if earlier is None else getattr(complete[pid][earlier], measure))
+                _value(complete[pid][later_key], measure)
+                - (0.0 if earlier_key is None else _value(complete[pid][earlier_key], measure))
                 for pid in ids
             ],
             dtype=np.float64,
@@ -294,15 +307,33 @@ def contrast(
         )
         kept_values.append(values[~mask])
     test = two_sample_test(kept_values[0], kept_values[1]) if len(groups) == 2 else None
-    return Contrast(name, label, measure, skill, earlier, later, tuple(samples), test)
+    return Contrast(
+        name,
+        label,
+        measure,
+        skill,
+        earlier,
+        later,
+        tuple(samples),
+        test,
+        earlier_trial=None if earlier is None else earlier_trial,
+        later_trial=later_trial,
+    )
 
 
-def _group_of(phases: dict[int, SubmissionRecord]) -> str:
-    return next(iter(phases.values())).group
+def _value(record: SubmissionRecord, measure: str) -> float:
+    value = record.measure(measure)
+    if value is None:  # excluded by the caller, which counts the participant as missing
+        raise ValueError(f"{measure} is not recorded for participant {record.participant_id}")
+    return value
+
+
+def _group_of(trials: dict[TrialKey, SubmissionRecord]) -> str:
+    return next(iter(trials.values())).group
 
 
 def compare(
-    table: dict[str, dict[int, SubmissionRecord]],
+    table: dict[str, dict[TrialKey, SubmissionRecord]],
     comparison: Comparison,
     measure: str,
     groups: Sequence[str],
@@ -319,6 +350,8 @@ def compare(
         label=comparison.label,
         skill=comparison.skill,
         n_sd=n_sd,
+        later_trial=comparison.later_trial,
+        earlier_trial=comparison.earlier_trial,
     )
 
 
@@ -368,12 +401,12 @@ def analyse(
             n_sd=n_sd,
         )
         for phase in plan.baseline_phases
-        for measure in MEASURES
+        for measure in plan.baseline_measures
     )
     comparisons = tuple(
         compare(table, comparison, measure, groups, n_sd)
         for comparison in plan.comparisons
-        for measure in MEASURES
+        for measure in comparison.measures
     )
     return StudyAnalysis(
         groups=tuple(groups),

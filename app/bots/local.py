@@ -100,6 +100,7 @@ def evaluate_submissions(
         return _evaluate_robot_submissions(submissions, design, lam)
     features = PendulumFeatures()
     e_rmse = np.empty(len(submissions))
+    e_l2 = np.empty(len(submissions))
     diverged = np.empty(len(submissions), dtype=bool)
     for skill_name in {s.skill for s in submissions}:
         skill = get_skill(skill_name)
@@ -110,6 +111,7 @@ def evaluate_submissions(
             F = features.transform(submissions[i].points)
             thetas.append(RidgeLearner(lam=lam).fit(F, F @ theta_star + submissions[i].eps).coef_)
         e_rmse[rows], diverged[rows] = batch_rmse(np.array(thetas), target_rollout(skill))
+        e_l2[rows] = np.linalg.norm(np.array(thetas) - theta_star, axis=1)
     return [
         SubmissionRecord(
             participant_id=s.participant_id,
@@ -118,6 +120,7 @@ def evaluate_submissions(
             abs_det_phibar=abs_det_phibar(s.points, v_max),
             e_rmse=float(e_rmse[i]),
             diverged=bool(diverged[i]),
+            e_l2=float(e_l2[i]),
         )
         for i, s in enumerate(submissions)
     ]

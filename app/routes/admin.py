@@ -24,7 +24,7 @@ from fastapi.security import APIKeyCookie, HTTPBearer
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import StudyAnalysis
-from app.analysis.report import analysis_json, report_tables
+from app.analysis.report import analysis_json, compared_measures, report_tables
 from app.config import Settings
 from app.db import SessionDep, utcnow
 from app.rate_limit import ClientRateLimit
@@ -398,7 +398,10 @@ _BINARY = {"schema": {"type": "string", "format": "binary"}}
 _TEXT = {"schema": {"type": "string"}}
 
 
-@api.get("/analysis", response_model=Analysis, responses=_NOTHING_YET)
+# Unset: a contrast's trial keys, written only where a trial is not 1 (analysis_json).
+@api.get(
+    "/analysis", response_model=Analysis, response_model_exclude_unset=True, responses=_NOTHING_YET
+)
 def analysis(study: AnalysisDep) -> dict[str, Any]:
     """SPEC section 5 over the live data: per-phase summaries, baselines, comparisons."""
     return analysis_json(study)
@@ -490,6 +493,7 @@ def analysis_page(request: Request, session: SessionDep, design: DesignDep) -> R
             "design": design,
             "tables": report_tables(study) if study is not None else (),
             "has_figure": study is not None and bool(study.comparisons),
+            "measures": compared_measures(study) if study is not None else (),
         },
     )
 

@@ -194,13 +194,14 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
             Submission.abs_det_phibar,
             Submission.e_rmse,
             Submission.diverged,
+            Submission.e_l2,
         )
         .join(Submission.participant)
         .order_by(Submission.participant_id, Submission.phase)
     )
     return [
-        SubmissionRecord(str(pid), group, phase, abs_det, e_rmse, bool(diverged))
-        for pid, group, phase, abs_det, e_rmse, diverged in rows
+        SubmissionRecord(str(pid), group, phase, abs_det, e_rmse, bool(diverged), e_l2=e_l2)
+        for pid, group, phase, abs_det, e_rmse, diverged, e_l2 in rows
     ]
 
 

@@ -5,7 +5,17 @@ import { drawIntervalChart, formatNumber } from "./admin-chart.js";
 const root = document.getElementById("analysis");
 const svg = document.getElementById("comparison-chart");
 const buttons = root.querySelectorAll("[data-measure]");
-const LABELS = { abs_det_phibar: "change in |det Φ̄|", e_rmse: "change in E_RMSE" };
+const LABELS = {
+  abs_det_phibar: "change in |det Φ̄|",
+  e_rmse: "change in E_RMSE",
+  e_l2: "change in E_l2",
+  action_error: "change in the action error",
+};
+
+// "P3", or "P3.8" for trial 8 of phase 3 (the analysis leaves a trial of 1 out).
+function position(phase, trial) {
+  return trial ? `P${phase}.${trial}` : `P${phase}`;
+}
 
 function testLine(test) {
   if (!test) return "no test (fewer than two values in a group)";
@@ -34,7 +44,9 @@ function draw(analysis, measure) {
     });
   }
   drawIntervalChart(svg, {
-    categories: contrasts.map((c) => `${c.name} P${c.earlier}→P${c.later}`),
+    categories: contrasts.map(
+      (c) => `${c.name} ${position(c.earlier, c.earlier_trial)}→${position(c.later, c.later_trial)}`,
+    ),
     series: analysis.groups.map((g) => ({ key: g, label: g })),
     values,
     mode: "bar",
@@ -53,7 +65,7 @@ async function main() {
     return;
   }
   const analysis = await response.json();
-  let measure = "abs_det_phibar";
+  let measure = buttons[0].dataset.measure;
   draw(analysis, measure);
   for (const button of buttons) {
     button.addEventListener("click", () => {
