@@ -77,7 +77,8 @@ def _line(extra: str, needle: str) -> int:
             "phase 7 is not a phase of the study (1..6)",
         ),
         (
-            'name = "x"\nmeasure = "e_rmse"\nearlier = {phase = 1, trial = 2}\nlater = {phase = 3}\n',
+            'name = "x"\nmeasure = "e_rmse"\nearlier = {phase = 1, trial = 2}\n'
+            "later = {phase = 3}\n",
             "earlier = ",
             "comparisons[0].earlier.trial",
             "phase 1 has 1 trial, so trial 2 does not exist",

@@ -1,9 +1,9 @@
 """The paper's figure "Difference in teaching quality and learning error".
 
-One row per comparison, one column per measure the comparisons name: bars of each group's mean change with
-error bars of +- 1 sd, and a bracket with ``*`` (p < 0.05) or ``**`` (p < 0.01) over a
-significant difference, as in the paper. Drawn with matplotlib's Agg backend, so it needs
-no display.
+One row per comparison, one column per measure the comparisons name: bars of each group's
+mean change with error bars of +- 1 sd, and a bracket with ``*`` (p < 0.05) or ``**``
+(p < 0.01) over a significant difference, as in the paper. Drawn with matplotlib's Agg
+backend, so it needs no display.
 """
 
 from __future__ import annotations

@@ -201,7 +201,8 @@ def records_by_participant(
         trials = table.setdefault(record.participant_id, {})
         key = (record.phase, record.trial)
         if key in trials:
-            where = f"phase {record.phase}" + (f" trial {record.trial}" if record.trial != 1 else "")
+            trial = f" trial {record.trial}" if record.trial != 1 else ""
+            where = f"phase {record.phase}{trial}"
             raise ValueError(f"participant {record.participant_id} has two submissions for {where}")
         other = next(iter(trials.values()), None)
         if other is not None and other.group != record.group:

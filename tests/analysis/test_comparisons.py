@@ -85,7 +85,8 @@ def test_the_analysis_tests_each_comparison_on_its_own_measures() -> None:
     ]
     retention = analysis.comparisons[0]
     target, control = (s.summary for s in retention.samples)
-    assert target.mean == pytest.approx(-1.0, abs=0.15) and control.mean == pytest.approx(0, abs=0.15)
+    assert target.mean == pytest.approx(-1.0, abs=0.15)
+    assert control.mean == pytest.approx(0.0, abs=0.15)
     assert retention.test is not None and retention.test.df == 18 and retention.test.stars == "**"
     assert {(b.later, b.measure) for b in analysis.baselines} == {
         (1, "e_rmse"),
