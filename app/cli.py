@@ -503,6 +503,11 @@ def _add_export(sub: argparse._SubParsersAction) -> None:
         "database, streamed so that a large study fits in memory.",
     )
     p.add_argument("--out", type=Path, required=True, metavar="DIR", help="folder for the files")
+    p.add_argument(
+        "--include-previews",
+        action="store_true",
+        help="also export the experimenter's previews (marked in participants.preview)",
+    )
     _add_database_option(p)
     _add_study_file_option(p)
     p.set_defaults(run=_run_export)
@@ -513,7 +518,10 @@ def _run_export(args: argparse.Namespace) -> int:
 
     design = _study_design(args)
     with _study_database(args) as engine:
-        return _write_outputs(args.out, lambda: write_export(engine, design, args.out))
+        return _write_outputs(
+            args.out,
+            lambda: write_export(engine, design, args.out, include_previews=args.include_previews),
+        )
 
 
 def _add_analyse(sub: argparse._SubParsersAction) -> None:

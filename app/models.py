@@ -21,6 +21,7 @@ from sqlalchemy import (
     Integer,
     String,
     UniqueConstraint,
+    false,
 )
 from sqlalchemy.orm import Mapped, mapped_column, relationship
 
@@ -53,6 +54,9 @@ class Participant(Base):
     last_seen_at: Mapped[datetime] = mapped_column(index=True)
     completed_at: Mapped[datetime | None]
     completion_code: Mapped[str | None] = mapped_column(String(32))
+    # A walk through the study the experimenter started from the dashboard ("preview as
+    # <group>"): it holds no place in the group balance and counts in no result.
+    is_preview: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
     submissions: Mapped[list[Submission]] = relationship(
         back_populates="participant", order_by="Submission.phase"

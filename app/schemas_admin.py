@@ -99,6 +99,7 @@ class ParticipantRecord(BaseModel):
     last_seen_at: datetime
     completed_at: datetime | None
     completion_code: str | None
+    preview: bool = Field(description="A preview the experimenter started from the dashboard.")
 
 
 class Theta(BaseModel):

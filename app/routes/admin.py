@@ -5,9 +5,10 @@ Every ``/admin...`` page and ``/api/admin/...`` endpoint needs the admin token, 
 it the API answers 401 and a page redirects to the sign-in form. A participant's token is
 a different secret and opens nothing here.
 
-Requests that change state with the cookie (signing out) must come from this site's own
-pages: besides SameSite=Strict, ``app.security.CrossSiteGuard`` refuses them when their
-``Origin`` is another site's, so no other page can post a form here as the experimenter.
+Requests that change state with the cookie (signing out, starting a preview) must come from
+this site's own pages: besides SameSite=Strict, ``app.security.CrossSiteGuard`` refuses them
+when their ``Origin`` is another site's, so no other page can post a form here as the
+experimenter.
 """
 
 from __future__ import annotations
@@ -28,7 +29,7 @@ from app.analysis.report import analysis_json, compared_measures, report_tables
 from app.config import Settings
 from app.db import SessionDep, utcnow
 from app.rate_limit import ClientRateLimit
-from app.routes.api import DesignDep
+from app.routes.api import DesignDep, set_participant_cookie
 from app.schemas import ErrorMessage
 from app.schemas_admin import Analysis, ParticipantDetail, Progress, Results
 from app.services import dashboard
@@ -40,6 +41,7 @@ from app.services.admin_auth import (
 )
 from app.services.admin_sessions import end_session, session_ended
 from app.services.export import MEDIA_TYPES, TABLES, UnknownTable, iter_table, iter_zip
+from app.services.previews import start_preview
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
 
@@ -320,6 +322,21 @@ def dashboard_page(request: Request, design: DesignDep) -> Response:
     )
 
 
+@pages.post("/previews", dependencies=[Depends(require_admin_page)])
+def preview(
+    request: Request,
+    session: SessionDep,
+    design: DesignDep,
+    group: Annotated[str, Form(max_length=32)],
+) -> Response:
+    """Walk the study as a participant of ``group`` would, in this browser (a preview)."""
+    enrolment = start_preview(session, design, group=group, now=utcnow())
+    response = RedirectResponse("/", status_code=status.HTTP_303_SEE_OTHER)
+    set_participant_cookie(request, response, enrolment.token)
+    _no_store(response)
+    return response
+
+
 @pages.get("/find", dependencies=[Depends(require_admin_page)])
 def find_participant(
     session: SessionDep, q: Annotated[str, Query(min_length=1, max_length=128)]
@@ -431,6 +448,15 @@ def analysis_figure(study: AnalysisDep) -> Response:
     )
 
 
+IncludePreviews = Annotated[
+    bool,
+    Query(
+        description="Also export the experimenter's previews (marked in participants.preview); "
+        "left out by default."
+    ),
+]
+
+
 def _attachment(filename: str) -> dict[str, str]:
     return {
         "Content-Disposition": f'attachment; filename="{filename}"',
@@ -450,11 +476,21 @@ def _attachment(filename: str) -> dict[str, str]:
     },
 )
 def export_table(
-    request: Request, table: TableName, file_format: Literal["csv", "json"], design: DesignDep
+    request: Request,
+    table: TableName,
+    file_format: Literal["csv", "json"],
+    design: DesignDep,
+    include_previews: IncludePreviews = False,
 ) -> StreamingResponse:
     """One table (participants, submissions, events, summary) as CSV or JSON, streamed."""
     try:
-        chunks = iter_table(request.app.state.engine, table, file_format, design)
+        chunks = iter_table(
+            request.app.state.engine,
+            table,
+            file_format,
+            design,
+            include_previews=include_previews,
+        )
     except UnknownTable as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
     return StreamingResponse(
@@ -472,11 +508,13 @@ def export_table(
         }
     },
 )
-def export_zip(request: Request, design: DesignDep) -> StreamingResponse:
+def export_zip(
+    request: Request, design: DesignDep, include_previews: IncludePreviews = False
+) -> StreamingResponse:
     """Every table as CSV and JSON with codebook.md, in one zip, streamed."""
     stamp = utcnow().strftime("%Y%m%dT%H%M%SZ")
     return StreamingResponse(
-        iter_zip(request.app.state.engine, design),
+        iter_zip(request.app.state.engine, design, include_previews=include_previews),
         media_type=MEDIA_TYPES["zip"],
         headers=_attachment(f"teachlab-export-{stamp}.zip"),
     )

@@ -83,6 +83,19 @@ async def get_design(request: Request) -> StudyDesign:
 DesignDep = Annotated[StudyDesign, Depends(get_design)]
 
 
+def set_participant_cookie(request: Request, response: Response, token: str) -> None:
+    """Hand the browser the participant's token as the cookie the pages and the API read."""
+    response.set_cookie(
+        PARTICIPANT_COOKIE,
+        token,
+        max_age=COOKIE_MAX_AGE_SECONDS,
+        path="/",
+        httponly=True,
+        samesite="lax",
+        secure=request.url.scheme == "https",
+    )
+
+
 def _token_from(request: Request) -> str | None:
     scheme, _, credentials = request.headers.get("authorization", "").partition(" ")
     if scheme.lower() == "bearer" and credentials.strip():
@@ -291,15 +304,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         )
         if not enrolment.created:
             response.status_code = status.HTTP_200_OK
-        response.set_cookie(
-            PARTICIPANT_COOKIE,
-            enrolment.token,
-            max_age=COOKIE_MAX_AGE_SECONDS,
-            path="/",
-            httponly=True,
-            samesite="lax",
-            secure=request.url.scheme == "https",
-        )
+        set_participant_cookie(request, response, enrolment.token)
         return ParticipantCreated(
             token=enrolment.token,
             phase=enrolment.participant.current_phase,

@@ -26,17 +26,19 @@ from pathlib import Path
 from typing import Annotated
 
 import jinja2
-from fastapi import APIRouter, Depends, Request
+from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
-from app.db import SessionDep
+from app.db import SessionDep, utcnow
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
-from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
+from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state, set_participant_cookie
 from app.schemas import ParticipantState, QuestionnaireStep
 from app.script_messages import script_messages
 from app.services.errors import NotAuthenticated
+from app.services.participants import authenticate
+from app.services.previews import PreviewView, jump_preview, preview_view
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 TEMPLATES_DIR = REPO_ROOT / "templates"
@@ -67,6 +69,16 @@ def _state_or_none(
 
 
 MaybeStateDep = Annotated[ParticipantState | None, Depends(_state_or_none)]
+
+
+def _preview_or_none(
+    token: MaybeTokenDep, session: SessionDep, design: DesignDep
+) -> PreviewView | None:
+    return preview_view(session, token, design)
+
+
+# The preview bar of an experimenter's preview; None (no bar) for every participant.
+PreviewDep = Annotated[PreviewView | None, Depends(_preview_or_none)]
 
 
 @dataclass(frozen=True)
@@ -158,10 +170,11 @@ def _render(
     design: StudyDesign,
     template: str,
     scripts: Sequence[str],
+    preview: PreviewView | None = None,
     **context: object,
 ) -> HTMLResponse:
     """Render ``template`` in the page's language, with the messages of its ``scripts``
-    (groups of app.script_messages)."""
+    (groups of app.script_messages) and, for a preview, the preview bar."""
     language = page_language(request, design)
     headers = {**NO_STORE, "Content-Language": html_language(language)}
     if design.languages:
@@ -170,6 +183,7 @@ def _render(
     context = {
         **context,
         "html_lang": html_language(language),
+        "preview": preview,
         "script_messages": script_messages(scripts, translations(language)),
     }
     return templates_in(language).TemplateResponse(request, template, context, headers=headers)
@@ -206,7 +220,9 @@ def declined_page(request: Request, design: DesignDep) -> Response:
 
 
 @router.get("/instructions", name="instructions_page")
-def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
+def instructions_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
     """The interactive walk-through: the robot, a via point to set, the task."""
     if state is None:
         return _redirect(request, "consent_page")
@@ -218,6 +234,7 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
         design,
         "instructions.html",
         ["instructions"],
+        preview,
         skill=design.phase(1).skill,
         v_max=design.v_max,
         sliders=sliders,
@@ -230,7 +247,9 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
 
 
 @router.get("/study", name="study_page")
-def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
+def study_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
     """The participant's current trial, with their saved sliders."""
     if state is None:
         return _redirect(request, "consent_page")
@@ -245,6 +264,7 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
         design,
         "study.html",
         ["study", "guidance"] if state.guided else ["study"],
+        preview,
         trial=state,
         v_max=design.v_max,
         sliders=sliders,
@@ -253,17 +273,23 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
 
 
 @router.get("/questionnaire", name="questionnaire_page")
-def questionnaire_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
+def questionnaire_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
     """The questionnaire due now, one question per line, with the answers saved so far."""
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, QuestionnaireStep):
         return _redirect(request, _where_is(state))
-    return _render(request, design, "questionnaire.html", ["questionnaire"], step=state.step)
+    return _render(
+        request, design, "questionnaire.html", ["questionnaire"], preview, step=state.step
+    )
 
 
 @router.get("/done", name="done_page")
-def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
+def done_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
     """The completion code, or the recruiter's completion link with the code in it."""
     if state is None:
         return _redirect(request, "consent_page")
@@ -277,9 +303,25 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
         design,
         "done.html",
         ["done"],
+        preview,
         completion_code=state.completion_code,
         phases_total=state.phases_total,
     )
+
+
+@router.post("/preview/jump", name="preview_jump")
+def preview_jump(
+    request: Request,
+    token: MaybeTokenDep,
+    session: SessionDep,
+    design: DesignDep,
+    phase: Annotated[int, Form(ge=1)],
+) -> Response:
+    """A preview's jump: a new preview of its group at ``phase``, in this browser."""
+    jumped = jump_preview(session, authenticate(session, token), design, phase=phase, now=utcnow())
+    response = _redirect(request, "consent_page")
+    set_participant_cookie(request, response, jumped.token)
+    return response
 
 
 @router.get("/favicon.ico", name="favicon")

@@ -3,7 +3,8 @@
 Progress is counted in the database (``GROUP BY``), so it stays cheap for a study of
 thousands. A participant who has not finished is *active* while their last request is
 younger than the design's inactivity timeout and *dropped out* after it, the same rule
-that frees their place in the group balance.
+that frees their place in the group balance. The experimenter's previews
+(:mod:`app.services.previews`) are left out of every number here.
 """
 
 from __future__ import annotations
@@ -21,6 +22,7 @@ from app.analysis.plan import plan_from_design
 from app.db import utcnow
 from app.design import StudyDesign
 from app.models import Event, Participant, Submission
+from app.services.previews import real_participants
 from app.teaching import get_robot
 
 Status = Literal["completed", "active", "dropped_out"]
@@ -100,7 +102,9 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
             func.count(Participant.completed_at),
             func.sum(case((active, 1), else_=0)),
             func.sum(case((unfinished & (Participant.last_seen_at < cutoff), 1), else_=0)),
-        ).group_by(Participant.group)
+        )
+        .where(real_participants())
+        .group_by(Participant.group)
     ).all()
     groups = tuple(design.groups) + tuple(
         sorted({row[0] for row in per_group} - set(design.groups))
@@ -115,13 +119,14 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
     in_phase = _count_by_group_and_phase(
         session,
         select(Participant.group, Participant.current_phase, func.count())
-        .where(active)
+        .where(active, real_participants())
         .group_by(Participant.group, Participant.current_phase),
     )
     submitted = _count_by_group_and_phase(
         session,
         select(Participant.group, Submission.phase, func.count())
         .join(Submission.participant)
+        .where(real_participants())
         .group_by(Participant.group, Submission.phase),
     )
     phases = tuple(
@@ -135,7 +140,10 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
         for number, phase in enumerate(design.phases, start=1)
     )
     recent_rows = session.scalars(
-        select(Participant).order_by(Participant.last_seen_at.desc()).limit(RECENT_LIMIT)
+        select(Participant)
+        .where(real_participants())
+        .order_by(Participant.last_seen_at.desc())
+        .limit(RECENT_LIMIT)
     ).all()
     recent = tuple(
         RecentParticipant(
@@ -185,7 +193,8 @@ class Results:
 
 
 def submission_records(session: Session) -> list[SubmissionRecord]:
-    """Every submission as the analysis reads it (participant ids as strings)."""
+    """Every participant's submission as the analysis reads it (participant ids as strings;
+    previews left out)."""
     rows = session.execute(
         select(
             Submission.participant_id,
@@ -197,6 +206,7 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
             Submission.e_l2,
         )
         .join(Submission.participant)
+        .where(real_participants())
         .order_by(Submission.participant_id, Submission.phase)
     )
     return [
@@ -222,6 +232,7 @@ def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
             *(func.avg(column).label(f"mean_{m}") for m, column in columns.items()),
         )
         .join(Submission.participant)
+        .where(real_participants())
         .group_by(Submission.phase, Participant.group)
         .subquery()
     )
@@ -238,6 +249,7 @@ def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
         .select_from(Submission)
         .join(Participant, Submission.participant_id == Participant.id)
         .join(cells, (cells.c.phase == Submission.phase) & (cells.c.group == Participant.group))
+        .where(real_participants())
         .group_by(*cells.c)
     )
     return {(row.phase, row.group): row._asdict() for row in session.execute(spread)}
@@ -340,6 +352,7 @@ def participant_detail(
             "last_seen_at": participant.last_seen_at,
             "completed_at": participant.completed_at,
             "completion_code": participant.completion_code,
+            "preview": participant.is_preview,
         },
         "submissions": [_submission(s) for s in participant.submissions],
         "score_checks": score_checks,

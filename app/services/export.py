@@ -6,6 +6,9 @@ phase's |det Phibar|, E_RMSE and diverged flag). Every export streams: rows are 
 as plain column tuples with ``yield_per`` (a server-side cursor on PostgreSQL; SQLite reads
 its cursor lazily) and written out in batches, so memory does not grow with the study.
 
+The experimenter's previews (:mod:`app.services.previews`) are left out of every table
+unless ``include_previews`` asks for them; the participants table marks them (``preview``).
+
 An export reads one consistent snapshot (:func:`read_snapshot`) without taking the write
 lock, so participants keep submitting while a large study is exported. The routes wrap
 :func:`iter_table` and :func:`iter_zip` in a ``StreamingResponse``;
@@ -27,7 +30,7 @@ from itertools import groupby
 from pathlib import Path
 from typing import Any
 
-from sqlalchemy import Engine, select
+from sqlalchemy import ColumnElement, Engine, or_, select
 from sqlalchemy.orm import Session
 
 from app.db import reading, utcnow
@@ -42,6 +45,7 @@ from app.questionnaire_design import (
     SingleChoiceItem,
 )
 from app.services.dashboard import inactivity_cutoff, participant_status
+from app.services.previews import real_participants
 from app.teaching import PendulumFeatures
 
 #: Rows fetched from the database per round trip.
@@ -115,6 +119,13 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
             "completed_at", _TIMESTAMP, _UTC, "When the last phase was submitted; empty if not."
         ),
         Column("completion_code", "text", "", "The code shown at the end (e.g. for Prolific)."),
+        Column(
+            "preview",
+            "boolean",
+            "",
+            "A preview the experimenter walked from the dashboard, not a participant; "
+            "exported only when asked for (include_previews).",
+        ),
     )
 
 
@@ -425,7 +436,22 @@ def _answer_columns(design: StudyDesign) -> tuple[Column, ...]:
 # --- rows ---------------------------------------------------------------------------------
 
 
-def _participant_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _participants_in(include_previews: bool) -> tuple[ColumnElement[bool], ...]:
+    """The WHERE clauses of a query of participants: none, or every one but the previews."""
+    return () if include_previews else (real_participants(),)
+
+
+def _rows_in(column: Any, include_previews: bool) -> tuple[ColumnElement[bool], ...]:
+    """The WHERE clauses of a table whose ``column`` names a participant (or none)."""
+    if include_previews:
+        return ()
+    counted = select(Participant.id).where(real_participants())
+    return (or_(column.is_(None), column.in_(counted)),)
+
+
+def _participant_rows(
+    session: Session, design: StudyDesign, include_previews: bool
+) -> Iterator[Row]:
     cutoff = inactivity_cutoff(design, utcnow())
     rows = session.execute(
         select(
@@ -441,7 +467,9 @@ def _participant_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             Participant.last_seen_at,
             Participant.completed_at,
             Participant.completion_code,
+            Participant.is_preview,
         )
+        .where(*_participants_in(include_previews))
         .order_by(Participant.id)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -460,6 +488,7 @@ def _participant_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             "last_seen_at": row.last_seen_at,
             "completed_at": row.completed_at,
             "completion_code": row.completion_code,
+            "preview": row.is_preview,
         }
 
 
@@ -512,15 +541,18 @@ def _robot_values(row: Any, n: int, design: StudyDesign, what: str) -> Row:
     return cells
 
 
-def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _submission_rows(
+    session: Session, design: StudyDesign, include_previews: bool
+) -> Iterator[Row]:
     if design.robot != "pendulum":
-        yield from _robot_submission_rows(session, design)
+        yield from _robot_submission_rows(session, design, include_previews)
         return
     n = design.points_per_trial
     s = PendulumFeatures().n_features
     rows = session.execute(
         select(*Submission.__table__.columns, Participant.group)
         .join(Participant, Submission.participant_id == Participant.id)
+        .where(*_participants_in(include_previews))
         .order_by(Submission.participant_id, Submission.phase)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -554,12 +586,15 @@ def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
         }
 
 
-def _robot_submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _robot_submission_rows(
+    session: Session, design: StudyDesign, include_previews: bool
+) -> Iterator[Row]:
     n = design.points_per_trial
     s = design.robot_model.n_features
     rows = session.execute(
         select(*Submission.__table__.columns, Participant.group)
         .join(Participant, Submission.participant_id == Participant.id)
+        .where(*_participants_in(include_previews))
         .order_by(Submission.participant_id, Submission.phase)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -591,7 +626,9 @@ def _robot_submission_rows(session: Session, design: StudyDesign) -> Iterator[Ro
         }
 
 
-def _event_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _event_rows(
+    session: Session, design: StudyDesign, include_previews: bool
+) -> Iterator[Row]:
     rows = session.execute(
         select(
             Event.id,
@@ -603,6 +640,7 @@ def _event_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             Event.prev_hash,
             Event.hash,
         )
+        .where(*_rows_in(Event.participant_id, include_previews))
         .order_by(Event.id)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -619,7 +657,7 @@ def _event_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
         }
 
 
-def _answer_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _answer_rows(session: Session, design: StudyDesign, include_previews: bool) -> Iterator[Row]:
     """One row per answered item, in the participants' order and the items' order.
 
     Answers to a questionnaire no longer in the study file are exported too (in the
@@ -638,6 +676,7 @@ def _answer_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             QuestionnaireResponse.answers,
             QuestionnaireResponse.submitted_at,
         )
+        .where(*_rows_in(QuestionnaireResponse.participant_id, include_previews))
         .order_by(QuestionnaireResponse.participant_id, QuestionnaireResponse.submitted_at)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -654,7 +693,9 @@ def _answer_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             }
 
 
-def _answers_by_participant(session: Session, design: StudyDesign) -> dict[int, Row]:
+def _answers_by_participant(
+    session: Session, design: StudyDesign, include_previews: bool
+) -> dict[int, Row]:
     """The summary's answer cells of every participant who answered anything."""
     if not design.questionnaires:
         return {}
@@ -664,7 +705,7 @@ def _answers_by_participant(session: Session, design: StudyDesign) -> dict[int, 
             QuestionnaireResponse.participant_id,
             QuestionnaireResponse.questionnaire,
             QuestionnaireResponse.answers,
-        )
+        ).where(*_rows_in(QuestionnaireResponse.participant_id, include_previews))
     )
     for participant_id, questionnaire, answers in rows:
         row = cells.setdefault(participant_id, {})
@@ -673,7 +714,7 @@ def _answers_by_participant(session: Session, design: StudyDesign) -> dict[int, 
     return cells
 
 
-def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
+def _summary_rows(session: Session, design: StudyDesign, include_previews: bool) -> Iterator[Row]:
     rows = session.execute(
         select(
             Participant.id,
@@ -685,6 +726,7 @@ def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             Submission.diverged,
         )
         .outerjoin(Submission, Submission.participant_id == Participant.id)
+        .where(*_participants_in(include_previews))
         .order_by(Participant.id, Submission.phase)
         .execution_options(yield_per=FETCH_ROWS)
     )
@@ -693,7 +735,7 @@ def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
         _summary_answer_column(q, item) for q in design.questionnaires for item in q.items
     ]
     # Answers are few (a handful of rows per participant) next to the submissions.
-    answers = _answers_by_participant(session, design)
+    answers = _answers_by_participant(session, design, include_previews)
     for participant_id, group in groupby(rows, key=lambda row: row.id):
         submitted = list(group)
         first = submitted[0]
@@ -718,7 +760,7 @@ def _summary_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
 @dataclass(frozen=True)
 class _Table:
     columns: Callable[[StudyDesign], tuple[Column, ...]]
-    rows: Callable[[Session, StudyDesign], Iterator[Row]]
+    rows: Callable[[Session, StudyDesign, bool], Iterator[Row]]
     description: str
 
 
@@ -880,8 +922,16 @@ def read_snapshot(engine: Engine) -> Iterator[Session]:
             yield session
 
 
-def iter_table(engine: Engine, table: str, file_format: str, design: StudyDesign) -> Iterator[str]:
-    """Stream ``table`` as ``"csv"`` or ``"json"`` text chunks from one snapshot.
+def iter_table(
+    engine: Engine,
+    table: str,
+    file_format: str,
+    design: StudyDesign,
+    *,
+    include_previews: bool = False,
+) -> Iterator[str]:
+    """Stream ``table`` as ``"csv"`` or ``"json"`` text chunks from one snapshot (the
+    previews' rows too with ``include_previews``).
 
     The table name and format are checked at once (UnknownTable, ValueError), before the
     first chunk is asked for, so a route can answer 404 instead of failing mid-stream.
@@ -894,7 +944,7 @@ def iter_table(engine: Engine, table: str, file_format: str, design: StudyDesign
 
     def chunks() -> Iterator[str]:
         with read_snapshot(engine) as session:
-            yield from encoder(names, spec.rows(session, design))
+            yield from encoder(names, spec.rows(session, design, include_previews))
 
     return chunks()
 
@@ -928,7 +978,9 @@ def _counting(rows: Iterator[Row], counts: dict[str, int], table: str) -> Iterat
         yield row
 
 
-def iter_zip(engine: Engine, design: StudyDesign) -> Iterator[bytes]:
+def iter_zip(
+    engine: Engine, design: StudyDesign, *, include_previews: bool = False
+) -> Iterator[bytes]:
     """Stream a zip of every table as CSV and JSON, and ``codebook.md``, from one snapshot.
 
     The zip is written to a non-seekable sink (sizes follow each member in a data
@@ -944,16 +996,19 @@ def iter_zip(engine: Engine, design: StudyDesign) -> Iterator[bytes]:
         for table, spec in tables_of(design).items():
             names = [column.name for column in spec.columns(design)]
             for file_format, encoder in _ENCODERS.items():
-                rows = _counting(spec.rows(session, design), counts, table)
+                rows = _counting(spec.rows(session, design, include_previews), counts, table)
                 with bundle.open(f"{table}.{file_format}", "w") as member:
                     for chunk in encoder(names, rows):
                         member.write(chunk.encode("utf-8"))
                         yield sink.drain()
-        bundle.writestr("codebook.md", codebook_markdown(design, counts))
+        codebook = codebook_markdown(design, counts, include_previews=include_previews)
+        bundle.writestr("codebook.md", codebook)
     yield sink.drain()
 
 
-def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Path]:
+def write_export(
+    engine: Engine, design: StudyDesign, out_dir: Path, *, include_previews: bool = False
+) -> list[Path]:
     """Write every table as CSV and JSON, ``codebook.md`` and ``export.zip`` into ``out_dir``.
 
     The files are what the routes serve, read from one snapshot and streamed to disk; the
@@ -967,12 +1022,14 @@ def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Pat
             names = [column.name for column in spec.columns(design)]
             for file_format, encoder in _ENCODERS.items():
                 path = out_dir / f"{table}.{file_format}"
-                rows = _counting(spec.rows(session, design), counts, table)
+                rows = _counting(spec.rows(session, design, include_previews), counts, table)
                 with path.open("w", encoding="utf-8", newline="") as stream:
                     stream.writelines(encoder(names, rows))
                 written.append(path)
     codebook = out_dir / "codebook.md"
-    codebook.write_text(codebook_markdown(design, counts), encoding="utf-8")
+    codebook.write_text(
+        codebook_markdown(design, counts, include_previews=include_previews), encoding="utf-8"
+    )
     written.append(codebook)
     bundle = out_dir / "export.zip"
     with zipfile.ZipFile(bundle, "w", compression=zipfile.ZIP_DEFLATED) as archive:
@@ -982,6 +1039,17 @@ def write_export(engine: Engine, design: StudyDesign, out_dir: Path) -> list[Pat
 
 
 # --- codebook -----------------------------------------------------------------------------
+
+_PREVIEWS_LEFT_OUT = (
+    "Previews (the experimenter's walks through the study from the dashboard) are left out "
+    "of every table, their events too: the events' hash chain then skips their rows, so "
+    "check the chain with teachlab verify on the database or on an export with previews."
+)
+_PREVIEWS_INCLUDED = (
+    "Previews (the experimenter's walks through the study from the dashboard) are included: "
+    "participants.preview is true for them; leave out their participant_id's to analyse "
+    "the participants alone."
+)
 
 
 def _robot_design_section(design: StudyDesign) -> list[str]:
@@ -1090,10 +1158,16 @@ def _questionnaire_section(design: StudyDesign) -> list[str]:
     return lines
 
 
-def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = None) -> str:
+def codebook_markdown(
+    design: StudyDesign,
+    row_counts: dict[str, int] | None = None,
+    *,
+    include_previews: bool = False,
+) -> str:
     """``codebook.md``: the study's configuration and every column of every table.
 
-    ``row_counts`` (table -> rows), when given, is stated under each table.
+    ``row_counts`` (table -> rows), when given, is stated under each table; the export's
+    treatment of previews (``include_previews``) is said at the top.
     """
     lines = [
         "# teachlab export: codebook",
@@ -1108,6 +1182,8 @@ def codebook_markdown(design: StudyDesign, row_counts: dict[str, int] | None = N
         "spreadsheet shows it instead of running it as a formula; drop that apostrophe to "
         "get the text back. Numbers are never changed, and the JSON files keep every text "
         "exactly as stored.",
+        "",
+        _PREVIEWS_INCLUDED if include_previews else _PREVIEWS_LEFT_OUT,
         "",
         *_design_section(design),
     ]

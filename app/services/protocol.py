@@ -118,8 +118,8 @@ def reclaim_slot(
     Their group is fixed, so holding such a slot again makes them count in the balance
     once more, and the next arrival opens or takes another slot instead of this one.
     """
-    if participant.completed_at is not None:
-        return None
+    if participant.completed_at is not None or participant.is_preview:
+        return None  # a preview never holds a place in the balance
     lock_for_update(session, ASSIGNMENT_LOCK)
     holds = select(AssignmentSlot.slot).where(AssignmentSlot.participant_id == participant.id)
     if session.scalar(holds) is not None:

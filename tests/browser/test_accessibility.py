@@ -327,4 +327,23 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     page.locator("img.figure").wait_for()
     page.wait_for_function("document.querySelector('img.figure').complete")
     checker.check(page, "24-analysis")
+
+    # Preview as a group that is guided somewhere: its bar, and a jump to its guided phase.
+    group, phase = next(
+        (group, number)
+        for number, trial in enumerate(site.design.phases, start=1)
+        for group in trial.guided_groups
+    )
+    page.goto(server.url("/admin"))
+    page.get_by_role("button", name=f"Preview as {group}").click()
+    page.wait_for_url(server.url("/instructions"))
+    bar = page.get_by_role("complementary", name=f"Preview as {group}")
+    expect(bar).to_be_visible()
+    checker.check(page, "25-preview-bar")
+    bar.get_by_label("Jump to").select_option(str(phase))
+    bar.get_by_role("button", name="Go").click()
+    page.wait_for_url(server.url("/study"))
+    expect(page.get_by_role("button", name="Check score")).to_be_visible()
+    expect(page.get_by_label("Jump to")).to_have_value(str(phase))
+    checker.check(page, "26-preview-guided-trial")
     checker.assert_clean()
