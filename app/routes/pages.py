@@ -72,9 +72,10 @@ MaybeStateDep = Annotated[ParticipantState | None, Depends(_state_or_none)]
 
 
 def _preview_or_none(
-    token: MaybeTokenDep, session: SessionDep, design: DesignDep
+    state: MaybeStateDep, token: MaybeTokenDep, session: SessionDep, design: DesignDep
 ) -> PreviewView | None:
-    return preview_view(session, token, design)
+    # A visitor who is no participant is sent elsewhere before any bar is drawn.
+    return None if state is None else preview_view(session, token, design)
 
 
 # The preview bar of an experimenter's preview; None (no bar) for every participant.
