@@ -164,6 +164,8 @@ def test_previews_are_left_out_of_the_counts_the_analysis_and_the_export_unless_
     assert bundle.read("participants.csv").decode().count("true") == 1
     detail = client.get(f"/api/admin/participants/{marked[0]['participant_id']}", headers=bearer)
     assert detail.json()["participant"]["preview"] is True
+    page = client.get(f"/admin/participants/{marked[0]['participant_id']}", headers=bearer)
+    assert "a preview (counted nowhere)" in page.text
 
     report = verify_database(engine)
     assert report.findings == () and report.submissions == 2
