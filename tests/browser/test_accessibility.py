@@ -4,10 +4,10 @@ axe-core (bundled by axe-playwright-python) runs in Chromium on each page, in ea
 person meets it, for every study file shipped in studies/: the consent page (and its
 message when the box is not ticked), each step of the instructions, a trial that is not
 guided (and its confirmation dialog), a guided trial with its score shown, the completion
-page; the experimenter's sign-in form (and its refusal), dashboard, a participant's page
-and the analysis page. Each is checked at laptop and at phone size, and no rule of the tags
-WCAG_TAGS may be violated. Screenshots of every check go to
-test-artifacts/accessibility/<study>/.
+page; the experimenter's sign-in form (and its refusal), dashboard, a participant's page,
+the analysis page and a preview's trial with its preview bar. Each is checked at laptop and
+at phone size, and no rule of the tags WCAG_TAGS may be violated. Screenshots of every check
+go to test-artifacts/accessibility/<study>/.
 
 The API documentation (/docs) is left out: it is Swagger UI, third-party markup and style
 sheets that teachlab serves but does not write.
@@ -328,7 +328,8 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     page.wait_for_function("document.querySelector('img.figure').complete")
     checker.check(page, "24-analysis")
 
-    # Preview as a group that is guided somewhere: its bar, and a jump to its guided phase.
+    # Preview as a group that is guided somewhere: its bar, and a jump to its guided phase,
+    # where that group sees the score.
     group, phase = next(
         (group, number)
         for number, trial in enumerate(site.design.phases, start=1)
@@ -339,11 +340,10 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     page.wait_for_url(server.url("/instructions"))
     bar = page.get_by_role("complementary", name=f"Preview as {group}")
     expect(bar).to_be_visible()
-    checker.check(page, "25-preview-bar")
     bar.get_by_label("Jump to").select_option(str(phase))
     bar.get_by_role("button", name="Go").click()
     page.wait_for_url(server.url("/study"))
     expect(page.get_by_role("button", name="Check score")).to_be_visible()
     expect(page.get_by_label("Jump to")).to_have_value(str(phase))
-    checker.check(page, "26-preview-guided-trial")
+    checker.check(page, "25-preview-guided-trial")  # the bar, on the page axe checks most
     checker.assert_clean()
