@@ -334,7 +334,8 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "shown, client_time), focus, blur, trial_shown, "
             "slider_move, score_check (payload: points and score), submission, questionnaire "
             "(payload: questionnaire, after_phases and the answers), completed, "
-            "slot_released, slot_reclaimed",
+            "slot_released, slot_reclaimed, preview_started (a preview of payload.group "
+            "begins at this phase)",
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),
