@@ -275,20 +275,15 @@ def contrast(
     kept_values: list[npt.NDArray[np.float64]] = []
     for group in groups:
         members = {pid: trials for pid, trials in table.items() if _group_of(trials) == group}
-        complete = {
-            pid: trials
-            for pid, trials in members.items()
-            if all(key in trials and trials[key].measure(measure) is not None for key in needed)
-        }
+        changes: dict[str, float] = {}
+        for pid, trials in members.items():
+            later_value = _measured(trials, later_key, measure)
+            earlier_value = 0.0 if earlier_key is None else _measured(trials, earlier_key, measure)
+            if later_value is not None and earlier_value is not None:
+                changes[pid] = later_value - earlier_value
+        complete = {pid: members[pid] for pid in changes}
         ids = sorted(complete)
-        values = np.array(
-            [
-                _value(complete[pid][later_key], measure)
-                - (0.0 if earlier_key is None else _value(complete[pid][earlier_key], measure))
-                for pid in ids
-            ],
-            dtype=np.float64,
-        )
+        values = np.array([changes[pid] for pid in ids], dtype=np.float64)
         mask = outlier_mask(values, n_sd)
         kept_ids = [pid for pid, out in zip(ids, mask, strict=True) if not out]
         diverged = sum(any(complete[pid][n].diverged for n in needed) for pid in kept_ids)
@@ -321,11 +316,12 @@ def contrast(
     )
 
 
-def _value(record: SubmissionRecord, measure: str) -> float:
-    value = record.measure(measure)
-    if value is None:  # excluded by the caller, which counts the participant as missing
-        raise ValueError(f"{measure} is not recorded for participant {record.participant_id}")
-    return value
+def _measured(
+    trials: dict[TrialKey, SubmissionRecord], key: TrialKey, measure: str
+) -> float | None:
+    """The participant's ``measure`` in trial ``key``; None without that trial or value."""
+    record = trials.get(key)
+    return None if record is None else record.measure(measure)
 
 
 def _group_of(trials: dict[TrialKey, SubmissionRecord]) -> str:
