@@ -174,3 +174,45 @@ def test_pendulum_submissions_upgrade_to_the_robots_schema_without_loss(
             assert (row.v_max, row.score, row.submitted_at) == (4.0, 25.0, now)
     finally:
         engine.dispose()
+
+
+def test_participants_gain_the_preview_flag_without_losing_what_refers_to_them(
+    database_url: str,
+) -> None:
+    """0007 adds participant.is_preview in place: rebuilding the table would cascade-delete
+    every draft, submission and event of the participants (their foreign keys are on)."""
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0006")
+    engine = create_db_engine(database_url)
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (id, token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at) VALUES (1, 't', '{}', 'target', :now, 7, 1, :now, :now, :now)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    "INSERT INTO draft (participant_id, phase, points, updated_at) "
+                    "VALUES (1, 1, '[[0.5, 1.0]]', :now)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.connect() as connection:
+            assert connection.execute(text("SELECT is_preview FROM participant")).all() == [
+                (False,)
+            ]
+            assert connection.execute(text("SELECT count(*) FROM draft")).scalar() == 1
+    finally:
+        engine.dispose()
