@@ -592,6 +592,18 @@ def _effect_size(text: str) -> float:
     return value
 
 
+def _day_seconds(text: str) -> float:
+    try:
+        value = float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"expected a number of seconds, got {text!r}") from None
+    if not 0.0 < value <= 86400.0:
+        raise argparse.ArgumentTypeError(
+            f"a day of the pilot must last more than 0 and at most 86400 seconds, got {text}"
+        )
+    return value
+
+
 def _teacher_name(text: str) -> str:
     # Imported when the option is parsed, so that `teachlab --help` does not load numpy.
     from app.bots.teachers import TEACHERS
@@ -645,6 +657,13 @@ def _add_pilot(sub: argparse._SubParsersAction) -> None:
         "TEACHLAB_ADMIN_TOKEN); only with --url",
     )
     p.add_argument("--concurrency", type=_positive_int, default=8, help="bots at once")
+    p.add_argument(
+        "--day-seconds",
+        type=_day_seconds,
+        default=None,
+        help="how long a day of the study's return-visit delays lasts, in seconds (e.g. 0.01: "
+        "a week's break takes 0.07 s); in-process only, and only for a study with [[sessions]]",
+    )
     p.add_argument("--out", type=Path, default=Path("pilot-out"), help="folder for the report")
     _add_power_options(p)
     p.add_argument("--no-progress", action="store_true", help="hide the progress bar")
@@ -672,6 +691,15 @@ def _run_pilot(args: argparse.Namespace) -> int:
     admin_token = args.admin_token or (
         settings.admin_token.get_secret_value() if settings.admin_token else None
     )
+    if args.day_seconds is not None and (args.url or not design.sessions):
+        raise CommandError(
+            "--day-seconds shortens the return-visit delays of an in-process pilot: "
+            + (
+                "a server's delays are its own study file's"
+                if args.url
+                else "this study has no [[sessions]], so there is nothing to shorten"
+            )
+        )
     if args.url and not admin_token:
         raise CommandError(
             "--url needs the server's admin token: --admin-token or TEACHLAB_ADMIN_TOKEN"
@@ -703,6 +731,7 @@ def _run_pilot(args: argparse.Namespace) -> int:
                 work_dir=Path(work_dir),
                 concurrency=args.concurrency,
                 progress=progress,
+                day_seconds=args.day_seconds,
             )
     except httpx.HTTPError as exc:
         raise CommandError(f"cannot talk to {args.url or 'the app'}: {exc}") from None

@@ -28,6 +28,7 @@ from pydantic import (
 
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
+from app.session_design import SessionDesign, session_problem
 from app.skill_design import (
     DEFAULT_ROBOT,
     FiniteNumber,
@@ -265,6 +266,11 @@ class StudyDesign(BaseModel):
         description="Questionnaires between the phases, in the order they are asked; "
         "those with enabled = false are checked, then left out.",
     )
+    sessions: tuple[SessionDesign, ...] = Field(
+        default=(),
+        description="Return visits after the first session, in order (app.session_design); "
+        "none: the study runs in one sitting.",
+    )
 
     @field_validator("external_id_pattern")
     @classmethod
@@ -377,6 +383,8 @@ class StudyDesign(BaseModel):
                     f"phase {number} guides unknown group(s) {unknown}; groups are "
                     f"{list(self.groups)}",
                 )
+        if problem := session_problem(self.sessions, self.phases_total):
+            raise _InvalidAt(*problem)
         return self._check_questionnaires()
 
     def _check_questionnaires(self) -> StudyDesign:

@@ -19,8 +19,8 @@ from fastapi.staticfiles import StaticFiles
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.config import Settings, get_settings
-from app.db import create_db_engine
-from app.design import design_from_settings
+from app.db import create_db_engine, utcnow
+from app.design import StudyDesign, design_from_settings
 from app.routes import admin, api, docs, health, media, pages
 from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
@@ -244,8 +244,9 @@ def _error_answer(description: str) -> dict[str, Any]:
     return {"description": description, "content": content}
 
 
-def create_app(settings: Settings | None = None) -> FastAPI:
-    """The teachlab app for ``settings`` (the environment's when omitted)."""
+def create_app(settings: Settings | None = None, design: StudyDesign | None = None) -> FastAPI:
+    """The teachlab app for ``settings`` (the environment's when omitted), running
+    ``design`` (the settings' study file when omitted; a pilot shortens its delays)."""
     settings = settings or get_settings()
     install_log_redaction()  # the sign-in link's ?token= never reaches the access log
     app = FastAPI(
@@ -257,7 +258,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         redoc_url=None,
     )
     app.state.settings = settings
-    app.state.design = design_from_settings(settings.study_file)
+    app.state.clock = utcnow  # what "now" is for the participant API; a test may set it
+    app.state.design = design or design_from_settings(settings.study_file)
     app.state.engine = create_db_engine(
         settings.database_url,
         busy_timeout_seconds=settings.sqlite_busy_timeout_seconds,

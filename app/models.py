@@ -91,6 +91,8 @@ class Submission(Base):
         ForeignKey("participant.id", ondelete="CASCADE"), index=True
     )
     phase: Mapped[int] = mapped_column(Integer)
+    # The visit it was made in (1 in a study of one sitting): its noise stream depends on it.
+    session: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     skill: Mapped[str] = mapped_column(String(64))
     # The skill as taught, so that a skill the study file defined recomputes from the
     # database alone: {"theta_star": rows, "x0": start state, "duration": seconds}.
@@ -205,3 +207,28 @@ class QuestionnaireDraft(Base):
     questionnaire: Mapped[str] = mapped_column(String(48), primary_key=True)
     answers: Mapped[dict[str, Any]] = mapped_column(JSON)
     updated_at: Mapped[datetime]
+
+
+class ReturnVisit(Base):
+    """A participant's visit after their first: when it opens and closes, and their return.
+
+    Made when the previous session ends. ``return_key`` is the key of the participant's
+    return link (``/return/<key>``); the dashboard shows it so that the experimenter can
+    send it, so it is kept as it is, like a token the participant has yet to receive. It
+    signs in only this participant, and only until they complete the study or are closed.
+    ``late`` and ``closed_at`` record a return after ``closes_at`` and what the study's
+    rule made of it.
+    """
+
+    __tablename__ = "return_visit"
+
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
+    )
+    session: Mapped[int] = mapped_column(Integer, primary_key=True, autoincrement=False)
+    return_key: Mapped[str] = mapped_column(String(64), unique=True)
+    opens_at: Mapped[datetime]
+    closes_at: Mapped[datetime]
+    returned_at: Mapped[datetime | None]
+    late: Mapped[bool | None] = mapped_column(Boolean)
+    closed_at: Mapped[datetime | None]

@@ -124,7 +124,28 @@ class QuestionnaireStep(BaseModel):
     draft: dict[str, Any] = Field(description="The answers as last saved, by item name.")
 
 
-Step = Annotated[TrialStep | QuestionnaireStep, Field(discriminator="kind")]
+class WaitStep(BaseModel):
+    """Between sessions: the next one opens at ``opens_at`` and closes at ``closes_at`` (UTC)."""
+
+    kind: Literal["wait"] = "wait"
+    session: int = Field(description="The session to come back for (2, 3, ...).")
+    opens_at: datetime
+    closes_at: datetime
+    return_path: str = Field(
+        description="The return link's path (/return/<key>): it signs the participant in "
+        "again from any browser."
+    )
+
+
+class ClosedStep(BaseModel):
+    """The participant came back after the window of a session whose study closes then."""
+
+    kind: Literal["closed"] = "closed"
+    session: int
+    closes_at: datetime
+
+
+Step = Annotated[TrialStep | QuestionnaireStep | WaitStep | ClosedStep, Field(discriminator="kind")]
 
 
 class ParticipantState(BaseModel):
@@ -143,12 +164,25 @@ class ParticipantState(BaseModel):
         description="The via points as last saved in the current phase (by coordinate "
         "name), or null."
     )
-    completion_code: str | None = Field(description="Set once the study is completed.")
+    completion_code: str | None = Field(
+        description="Set once the study is completed (or closed to a late return)."
+    )
     completion_url: str | None = Field(
         description="The recruiter's completion link, when the study has one and is completed."
     )
     step: Step | None = Field(
-        description="What comes now: a trial or a questionnaire; null once completed."
+        description="What comes now: a trial, a questionnaire, the wait for the next "
+        "session, or the end of a late return (closed); null once completed."
+    )
+    session: int = Field(description="The session the participant is in or waits for.")
+    sessions_total: int = Field(description="1 for a study of one sitting.")
+
+
+class ReturnRequest(_Body):
+    key: str = Field(
+        min_length=1,
+        max_length=128,
+        description="The key of the return link, or the recruiter's participant id.",
     )
     robot: str = Field(description="The learner robot of the study: pendulum or arm.")
 

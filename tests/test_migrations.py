@@ -23,6 +23,7 @@ TABLES = {
     "admin_session_end",
     "questionnaire_response",
     "questionnaire_draft",
+    "return_visit",
     "alembic_version",
 }
 

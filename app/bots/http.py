@@ -12,6 +12,7 @@ the request and the server's message.
 from __future__ import annotations
 
 import asyncio
+from datetime import UTC, datetime
 from typing import Any
 
 import httpx
@@ -26,6 +27,10 @@ PLAYBACK_FPS = 60
 
 RATE_LIMIT_RETRIES = 5
 """How often a bot waits out a 429 (Retry-After) before it gives up."""
+
+
+#: Steps a bot passes on its way to the next trial: a questionnaire, the wait for a session.
+WAYPOINTS = ("questionnaire", "wait")
 
 
 class PilotError(RuntimeError):
@@ -139,12 +144,16 @@ class HttpSession:
         return cls(client, response.json()["token"], playbacks, answer_rng)
 
     async def next_trial(self) -> Trial | None:
-        """The current trial, after answering every questionnaire that comes before it."""
+        """The current trial, after answering every questionnaire that comes before it and
+        waiting out the break before a return visit; None once the study is over."""
         state = checked(await self._send("GET", "/api/participants/me"), 200).json()
-        while (step := state.get("step")) is not None and step["kind"] == "questionnaire":
-            await self._answer(step)
+        while (step := state.get("step")) is not None and step["kind"] in WAYPOINTS:
+            if step["kind"] == "questionnaire":
+                await self._answer(step)
+            else:
+                await self._come_back(step)
             state = checked(await self._send("GET", "/api/participants/me"), 200).json()
-        if state["completed"]:
+        if state["completed"] or (step is not None and step["kind"] == "closed"):
             return None
         times, states = await self._playbacks.get(state["skill"])
         domain = state["domain"]
@@ -186,6 +195,18 @@ class HttpSession:
             json={"phase": trial.phase, "points": self._as_json(points)},
         )
         checked(response, 201)
+
+    async def _come_back(self, step: dict[str, Any]) -> None:
+        """Come back halfway through the next session's window, through the return link, as
+        from another browser (the link's key gives a new token)."""
+        opens_at, closes_at = (
+            datetime.fromisoformat(step[key]) for key in ("opens_at", "closes_at")
+        )
+        halfway = opens_at + (closes_at - opens_at) / 2
+        await asyncio.sleep(max(0.0, (halfway - datetime.now(UTC)).total_seconds()))
+        key = step["return_path"].removeprefix("/return/")
+        response = await send(self._client, "POST", "/api/participants/return", json={"key": key})
+        self._auth = {"Authorization": f"Bearer {checked(response, 200).json()['token']}"}
 
     async def _answer(self, step: dict[str, Any]) -> None:
         """Random valid answers to the questionnaire ``step``, saved once as a draft (as the

@@ -145,18 +145,24 @@ def run_pilot(
     work_dir: Path | None = None,
     concurrency: int = 8,
     progress: Callable[[int], None] | None = None,
+    day_seconds: float | None = None,
 ) -> PilotData:
     """Run a pilot in-process on a fresh database in ``work_dir``, or against ``url``.
 
     ``admin_token`` is needed with ``url`` to read the results back; in-process the pilot
-    makes its own.
+    makes its own. ``day_seconds`` (in-process only) makes each day of the study's
+    return-visit delays last that many seconds, so that the bots' breaks between sessions
+    are waited out in moments.
 
     Raises
     ------
     ValueError
-        When ``url`` is given without ``admin_token``, or neither ``url`` nor ``work_dir``.
+        When ``url`` is given without ``admin_token``, or neither ``url`` nor ``work_dir``,
+        or ``day_seconds`` with ``url``.
     """
     if url is not None:
+        if day_seconds is not None:
+            raise ValueError("day_seconds shortens an in-process pilot's delays, not a server's")
         if not admin_token:
             raise ValueError("a pilot against a server needs its admin token to read results")
         return asyncio.run(
@@ -164,7 +170,9 @@ def run_pilot(
         )
     if work_dir is None:
         raise ValueError("an in-process pilot needs a folder for its database")
-    return asyncio.run(_in_process(work_dir, teacher, n_participants, seed, concurrency, progress))
+    return asyncio.run(
+        _in_process(work_dir, teacher, n_participants, seed, concurrency, progress, day_seconds)
+    )
 
 
 async def _against_url(
@@ -192,10 +200,13 @@ async def _in_process(
     seed: int,
     concurrency: int,
     progress: Callable[[int], None] | None,
+    day_seconds: float | None = None,
 ) -> PilotData:
     from app.config import get_settings
     from app.db import migrate_to_head
+    from app.design import design_from_settings
     from app.main import create_app
+    from app.session_design import with_day_seconds
 
     work_dir.mkdir(parents=True, exist_ok=True)
     database_url = f"sqlite:///{work_dir / 'pilot.db'}"
@@ -208,7 +219,10 @@ async def _in_process(
         }
     )
     migrate_to_head(database_url)
-    app = create_app(settings)
+    design = design_from_settings(settings.study_file)
+    if day_seconds is not None:
+        design = with_day_seconds(design, day_seconds)
+    app = create_app(settings, design)
     try:
         transport = httpx.ASGITransport(app=app)
         async with httpx.AsyncClient(

@@ -40,6 +40,7 @@ from app.services.admin_auth import (
 )
 from app.services.admin_sessions import end_session, session_ended
 from app.services.export import MEDIA_TYPES, TABLES, UnknownTable, iter_table, iter_zip
+from app.services.return_visits import return_links_csv, return_visit_rows
 
 TEMPLATES = Jinja2Templates(directory=Path(__file__).resolve().parents[2] / "templates")
 
@@ -296,9 +297,13 @@ def logout(request: Request, token: TokenDep, session: SessionDep) -> Response:
     return response
 
 
+def _public_base(request: Request) -> str:
+    return (_settings(request).public_url or str(request.base_url)).rstrip("/")
+
+
 def study_links(request: Request) -> dict[str, str]:
     """The link to give participants: plain, with Prolific's parameters, with any id."""
-    base = (_settings(request).public_url or str(request.base_url)).rstrip("/")
+    base = _public_base(request)
     return {
         "Plain": f"{base}/",
         "Prolific": f"{base}/?{PROLIFIC_QUERY}",
@@ -307,8 +312,11 @@ def study_links(request: Request) -> dict[str, str]:
 
 
 @pages.get("", dependencies=[Depends(require_admin_page)])
-def dashboard_page(request: Request, design: DesignDep) -> Response:
+def dashboard_page(request: Request, design: DesignDep, session: SessionDep) -> Response:
     """The live dashboard (its numbers come from the JSON endpoints, polled)."""
+    returns = None
+    if design.sessions:
+        returns = return_visit_rows(session, request.app.state.clock(), _public_base(request))
     return _page(
         request,
         "dashboard.html",
@@ -316,6 +324,7 @@ def dashboard_page(request: Request, design: DesignDep) -> Response:
             "design": design,
             "links": study_links(request),
             "refresh_seconds": DASHBOARD_REFRESH_SECONDS,
+            "return_visits": returns,
         },
     )
 
@@ -425,6 +434,21 @@ def analysis_figure(study: AnalysisDep) -> Response:
         comparison_figure_png(study),
         media_type="image/png",
         headers=NO_STORE,
+    )
+
+
+@api.get(
+    "/return-visits.csv",
+    response_class=Response,
+    responses={200: {"description": "The return links to send.", "content": {"text/csv": _TEXT}}},
+)
+def return_links(request: Request, session: SessionDep) -> Response:
+    """Who is expected back (waiting, due, overdue) per session, with their return links."""
+    rows = return_visit_rows(session, request.app.state.clock(), _public_base(request))
+    return Response(
+        return_links_csv(rows),
+        media_type=MEDIA_TYPES["csv"],
+        headers=_attachment("return-visits.csv"),
     )
 
 

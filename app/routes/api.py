@@ -15,20 +15,24 @@ simulation never blocks the event loop.
 # time (per design) and FastAPI must see them as types, not as names to look up.
 
 import json
+from collections.abc import Callable
+from datetime import datetime
 from functools import lru_cache
 from typing import Annotated, Any, cast
 
 from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
 from fastapi import Path as UrlPath
+from fastapi.responses import PlainTextResponse
 from fastapi.security import APIKeyCookie, HTTPBearer
 from sqlalchemy.orm import Session
 
 from app.db import SessionDep, begin_reading, utcnow
-from app.design import StudyDesign
+from app.design import Outcome, StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
     ClientEventFields,
+    ClosedStep,
     DemonstrationOutcome,
     ErrorMessage,
     ParticipantCreate,
@@ -39,21 +43,24 @@ from app.schemas import (
     QuestionnaireAnswersRequest,
     QuestionnaireStep,
     QuestionnaireSubmitted,
+    ReturnRequest,
     RobotDescription,
     ScoreResponse,
     Trajectory,
     TrialStep,
     ViaPointFields,
+    WaitStep,
     request_bodies,
     trajectory_model,
 )
-from app.services.errors import NotFound
+from app.services.errors import Conflict, NotFound
 from app.services.participants import (
     authenticate,
     create_participant,
     current_draft,
     record_client_event,
     require_token,
+    return_with_key,
     save_draft,
 )
 from app.services.protocol import current_phase_design, is_guided_now, mark_seen_after_reading
@@ -63,7 +70,9 @@ from app.services.questionnaires import (
     save_answers_draft,
     submit_questionnaire,
 )
+from app.services.sessions import SessionState, session_state, start_due_session
 from app.services.trials import score_points, submit_demonstration
+from app.services.visit_calendar import CALENDAR_MEDIA_TYPE, return_calendar
 from app.teaching import Skill, downsample_rollout, target_rollout
 from app.teaching.pendulum import frame_indices
 
@@ -81,6 +90,17 @@ async def get_design(request: Request) -> StudyDesign:
 
 
 DesignDep = Annotated[StudyDesign, Depends(get_design)]
+
+Clock = Callable[[], datetime]
+
+
+async def request_time(request: Request) -> datetime:
+    """Now, by the app's clock (``app.state.clock``, UTC): a test sets it, none waits."""
+    clock: Clock = request.app.state.clock
+    return clock()
+
+
+NowDep = Annotated[datetime, Depends(request_time)]
 
 
 def _token_from(request: Request) -> str | None:
@@ -183,8 +203,10 @@ def participant_state(
 ) -> ParticipantState:
     """Where ``participant`` is: phase, skill, guidance, the box and the saved sliders."""
     completed = participant.completed_at is not None
+    visits = session_state(session, participant, design)
     draft = None if completed else current_draft(session, participant)
-    code = participant.completion_code if completed else None
+    code = participant.completion_code if completed or visits.closed else None
+    outcome: Outcome = "closed" if visits.closed else "completed"
     skill = current_phase_design(participant, design).skill
     guided = is_guided_now(participant, design)
     return ParticipantState(
@@ -197,9 +219,11 @@ def participant_state(
         domain=design.via_domain.bounds(),
         draft=None if draft is None else [_named(point, design) for point in draft],
         completion_code=code,
-        completion_url=None if code is None else design.completion_link(code),
-        step=None if completed else _step(session, participant, design, skill, guided),
+        completion_url=None if code is None else design.outcome_link(outcome, code),
+        step=None if completed else _step(session, participant, design, skill, guided, visits),
         robot=design.robot,
+        session=visits.session,
+        sessions_total=visits.sessions_total,
     )
 
 
@@ -208,10 +232,24 @@ def _named(point: tuple[float, ...], design: StudyDesign) -> dict[str, float]:
 
 
 def _step(
-    session: Session, participant: Participant, design: StudyDesign, skill: str, guided: bool
-) -> TrialStep | QuestionnaireStep:
+    session: Session,
+    participant: Participant,
+    design: StudyDesign,
+    skill: str,
+    guided: bool,
+    visits: SessionState,
+) -> TrialStep | QuestionnaireStep | WaitStep | ClosedStep:
     questionnaire = pending_questionnaire(session, participant, design)
     if questionnaire is None:
+        if visits.visit is not None and visits.closed:
+            return ClosedStep(session=visits.session, closes_at=visits.visit.closes_at)
+        if visits.visit is not None and visits.waiting:
+            return WaitStep(
+                session=visits.session,
+                opens_at=visits.visit.opens_at,
+                closes_at=visits.visit.closes_at,
+                return_path=f"/return/{visits.visit.return_key}",
+            )
         return TrialStep(phase=participant.current_phase, skill=skill, guided=guided)
     return QuestionnaireStep(
         name=questionnaire.name,
@@ -223,14 +261,23 @@ def _step(
 
 
 def read_participant_state(
-    session: Session, token: str | None, design: StudyDesign
+    session: Session, token: str | None, design: StudyDesign, now: datetime | None = None
 ) -> ParticipantState:
-    """The state of the participant holding ``token``, read without the write lock."""
-    now = utcnow()
+    """The state of the participant holding ``token``, read without the write lock.
+
+    A participant waiting for a session that has opened starts it here (a short write):
+    asking where they are is what a returning participant's page does first.
+    """
+    now = now or utcnow()
     begin_reading(session)
     participant = authenticate(session, token)
     state = participant_state(session, participant, design)
     session.commit()
+    if isinstance(state.step, WaitStep) and now >= state.step.opens_at:
+        participant = authenticate(session, token)
+        start_due_session(session, participant, design, now)
+        state = participant_state(session, participant, design)
+        session.commit()
     mark_seen_after_reading(session, participant, design, now)
     return state
 
@@ -274,6 +321,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         response: Response,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> ParticipantCreated:
         """Start the study after consent; the token comes back in the body and as a cookie."""
         # Here and not as a dependency: one that took the body too would validate it again
@@ -287,19 +335,11 @@ def participant_router(design: StudyDesign) -> APIRouter:
             external_id=consent.external_id,
             enrolment_key=consent.enrolment_key,
             recruiter_params=consent.recruiter_params,
-            now=utcnow(),
+            now=now,
         )
         if not enrolment.created:
             response.status_code = status.HTTP_200_OK
-        response.set_cookie(
-            PARTICIPANT_COOKIE,
-            enrolment.token,
-            max_age=COOKIE_MAX_AGE_SECONDS,
-            path="/",
-            httponly=True,
-            samesite="lax",
-            secure=request.url.scheme == "https",
-        )
+        set_participant_cookie(request, response, enrolment.token)
         return ParticipantCreated(
             token=enrolment.token,
             phase=enrolment.participant.current_phase,
@@ -307,9 +347,11 @@ def participant_router(design: StudyDesign) -> APIRouter:
         )
 
     @own.get("/participants/me", operation_id="my_state")
-    def my_state(token: TokenDep, session: SessionDep, design: DesignDep) -> ParticipantState:
+    def my_state(
+        token: TokenDep, session: SessionDep, design: DesignDep, now: NowDep
+    ) -> ParticipantState:
         """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
-        return read_participant_state(session, token, design)
+        return read_participant_state(session, token, design, now)
 
     @own.put(
         "/participants/me/draft",
@@ -323,6 +365,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> None:
         """Save the sliders' current values so that a reload or a second tab restores them."""
         draft = cast(PhasePointsBody, body)
@@ -332,7 +375,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             design,
             phase=draft.phase,
             points=_as_tuples(draft.points, design),
-            now=utcnow(),
+            now=now,
         )
 
     @own.post(
@@ -348,6 +391,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> None:
         """Log a page view, focus change, trial display or slider move."""
         event = cast(ClientEventFields, body)
@@ -359,7 +403,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             phase=event.phase,
             detail=event.detail,
             max_detail_bytes=request.app.state.settings.max_event_detail_bytes,
-            now=utcnow(),
+            now=now,
         )
 
     @own.post(
@@ -373,11 +417,12 @@ def participant_router(design: StudyDesign) -> APIRouter:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> ScoreResponse:
         """100 |det Phibar| of the points; only in a guided trial."""
         participant = authenticate(session, token)
         points = _as_tuples(cast(PointsBody, body).points, design)
-        score = score_points(session, participant, design, points, utcnow())
+        score = score_points(session, participant, design, points, now)
         return ScoreResponse(score=score)
 
     @own.post(
@@ -396,6 +441,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> DemonstrationOutcome:
         """Submit the phase's via points (once); the answer says what comes next."""
         demonstration = cast(PhasePointsBody, body)
@@ -406,7 +452,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             design,
             phase=demonstration.phase,
             points=_as_tuples(demonstration.points, design),
-            now=utcnow(),
+            now=now,
         )
         if not outcome.created:
             response.status_code = status.HTTP_200_OK
@@ -440,6 +486,8 @@ def participant_router(design: StudyDesign) -> APIRouter:
 
     if design.questionnaires:
         _questionnaire_routes(own, design)
+    if design.sessions:
+        _return_visit_routes(router, own)
     router.include_router(own)
     return router
 
@@ -472,6 +520,7 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> None:
         """Save the answers given so far (finished or not) so that a reload restores them."""
         save_answers_draft(
@@ -480,7 +529,7 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
             design,
             name=name,
             answers=body.answers,
-            now=utcnow(),
+            now=now,
         )
 
     @own.post(
@@ -503,6 +552,7 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
         token: TokenDep,
         session: SessionDep,
         design: DesignDep,
+        now: NowDep,
     ) -> QuestionnaireSubmitted:
         """Submit the questionnaire's answers (once); a 422 names the item at fault."""
         outcome = submit_questionnaire(
@@ -511,12 +561,76 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
             design,
             name=name,
             answers=body.answers,
-            now=utcnow(),
+            now=now,
         )
         if not outcome.created:
             response.status_code = status.HTTP_200_OK
         return QuestionnaireSubmitted(
             name=outcome.name, answers=outcome.answers, submitted_at=outcome.submitted_at
+        )
+
+
+def set_participant_cookie(request: Request, response: Response, token: str) -> None:
+    """The token as the browser keeps it (HTTP only, same site, secure over HTTPS)."""
+    response.set_cookie(
+        PARTICIPANT_COOKIE,
+        token,
+        max_age=COOKIE_MAX_AGE_SECONDS,
+        path="/",
+        httponly=True,
+        samesite="lax",
+        secure=request.url.scheme == "https",
+    )
+
+
+def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
+    """Signing in again from a return link, and the return window as a calendar file."""
+
+    @router.post(
+        "/participants/return",
+        operation_id="return_visit",
+        responses={404: _refusal("no participant between sessions has this key")},
+    )
+    def return_visit(
+        body: ReturnRequest,
+        request: Request,
+        response: Response,
+        session: SessionDep,
+        design: DesignDep,
+        now: NowDep,
+    ) -> ParticipantCreated:
+        """Sign in with the return link's key (or the recruiter id): a new token."""
+        enrolment = return_with_key(session, design, body.key, now)
+        set_participant_cookie(request, response, enrolment.token)
+        return ParticipantCreated(
+            token=enrolment.token,
+            phase=enrolment.participant.current_phase,
+            phases_total=design.phases_total,
+        )
+
+    @own.get(
+        "/participants/me/calendar.ics",
+        operation_id="return_calendar",
+        response_class=PlainTextResponse,
+        responses={
+            200: {"content": {CALENDAR_MEDIA_TYPE: {}}, "description": "an iCalendar file"},
+            409: _refusal("not between two sessions"),
+        },
+    )
+    def calendar(
+        request: Request, token: TokenDep, session: SessionDep, design: DesignDep, now: NowDep
+    ) -> Response:
+        """The next session's window as an event to add to a calendar (.ics)."""
+        state = read_participant_state(session, token, design, now)
+        if not isinstance(state.step, WaitStep):
+            raise Conflict("there is no session to come back for now")
+        link = str(request.base_url).rstrip("/") + state.step.return_path
+        return Response(
+            return_calendar(
+                state.step.session, state.step.opens_at, state.step.closes_at, link, now
+            ),
+            media_type=CALENDAR_MEDIA_TYPE,
+            headers={"Content-Disposition": 'attachment; filename="return-visit.ics"'},
         )
 
 

@@ -33,10 +33,17 @@ from fastapi.templating import Jinja2Templates
 from app.db import SessionDep
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
-from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
-from app.schemas import ParticipantState, QuestionnaireStep
+from app.routes.api import (
+    DesignDep,
+    MaybeTokenDep,
+    NowDep,
+    read_participant_state,
+    set_participant_cookie,
+)
+from app.schemas import ClosedStep, ParticipantState, QuestionnaireStep, TrialStep, WaitStep
 from app.script_messages import script_messages
-from app.services.errors import NotAuthenticated
+from app.services.errors import NotAuthenticated, NotFound
+from app.services.participants import return_with_key
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 TEMPLATES_DIR = REPO_ROOT / "templates"
@@ -58,10 +65,10 @@ router = APIRouter(include_in_schema=False)
 
 
 def _state_or_none(
-    token: MaybeTokenDep, session: SessionDep, design: DesignDep
+    token: MaybeTokenDep, session: SessionDep, design: DesignDep, now: NowDep
 ) -> ParticipantState | None:
     try:
-        return read_participant_state(session, token, design)
+        return read_participant_state(session, token, design, now)
     except NotAuthenticated:
         return None
 
@@ -120,10 +127,12 @@ def _redirect(request: Request, page: str) -> RedirectResponse:
 
 def _where_is(state: ParticipantState) -> str:
     """The page of where the participant is: a newcomer has not started phase 1 yet."""
-    if state.completed:
+    if state.completed or isinstance(state.step, ClosedStep):
         return "done_page"
     if isinstance(state.step, QuestionnaireStep):
         return "questionnaire_page"
+    if isinstance(state.step, WaitStep):
+        return "wait_page"
     if state.phase == 1 and state.draft is None:
         return "instructions_page"
     return "study_page"
@@ -210,7 +219,7 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
     """The interactive walk-through: the robot, a via point to set, the task."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed or isinstance(state.step, QuestionnaireStep):
+    if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     return _render(
@@ -234,7 +243,7 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
     """The participant's current trial, with their saved sliders."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed or isinstance(state.step, QuestionnaireStep):
+    if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     starts = [(point["q"], point["qd"]) for point in state.draft or [] if "q" in point]
@@ -267,9 +276,8 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
     """The completion code, or the recruiter's completion link with the code in it."""
     if state is None:
         return _redirect(request, "consent_page")
-    if not state.completed:
-        due = isinstance(state.step, QuestionnaireStep)
-        return _redirect(request, "questionnaire_page" if due else "study_page")
+    if _where_is(state) != "done_page":
+        return _redirect(request, _where_is(state))
     if state.completion_url is not None:
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(
@@ -279,7 +287,50 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
         ["done"],
         completion_code=state.completion_code,
         phases_total=state.phases_total,
+        closed=state.step if isinstance(state.step, ClosedStep) else None,
     )
+
+
+@router.get("/wait", name="wait_page")
+def wait_page(request: Request, state: MaybeStateDep, design: DesignDep, now: NowDep) -> Response:
+    """Between sessions: when to come back, the return link and a calendar file."""
+    if state is None:
+        return _redirect(request, "consent_page")
+    if not isinstance(state.step, WaitStep):
+        return _redirect(request, _where_is(state))
+    return _render(
+        request,
+        design,
+        "wait.html",
+        [],
+        step=state.step,
+        sessions_total=state.sessions_total,
+        early=now < state.step.opens_at and _came_back(request),
+        return_link=str(request.base_url).rstrip("/") + state.step.return_path,
+    )
+
+
+def _came_back(request: Request) -> bool:
+    """Whether the page was reached from a return link rather than the session's end."""
+    return request.query_params.get("from") == "return"
+
+
+@router.get("/return/{key}", name="return_page")
+def return_page(
+    key: str, request: Request, session: SessionDep, design: DesignDep, now: NowDep
+) -> Response:
+    """A return link: signs the participant in again (a new cookie) and shows where they are."""
+    try:
+        enrolment = return_with_key(session, design, key, now)
+    except NotFound:
+        page = _render(request, design, "return_refused.html", [])
+        page.status_code = 404
+        return page
+    response = RedirectResponse(
+        str(request.url_for("wait_page")) + "?from=return", status_code=303, headers=NO_STORE
+    )
+    set_participant_cookie(request, response, enrolment.token)
+    return response
 
 
 @router.get("/favicon.ico", name="favicon")

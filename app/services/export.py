@@ -118,6 +118,24 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
     )
 
 
+def _session_column(design: StudyDesign) -> tuple[Column, ...]:
+    """A study over several visits says which visit each trial was made in."""
+    if not design.sessions:
+        return ()
+    firsts = ", ".join(
+        f"session {n + 2} from P{visit.phases[0]}" for n, visit in enumerate(design.sessions)
+    )
+    return (
+        Column(
+            "session",
+            "integer",
+            "",
+            f"The visit the trial was made in: session 1 from P1, {firsts}. Session s > 1 "
+            "draws its noise from numpy.random.default_rng([noise_seed, phase, s]).",
+        ),
+    )
+
+
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     if design.robot != "pendulum":
         return _robot_submission_columns(design)
@@ -159,6 +177,7 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("participant_id", "integer", "", "The participant (see participants)."),
         Column("group", "text", "", "The participant's group."),
         Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        *_session_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
         Column("guided", "boolean", "", "Whether the participant could ask for the score."),
         *points,
@@ -530,6 +549,7 @@ def _submission_rows(session: Session, design: StudyDesign) -> Iterator[Row]:
             "participant_id": row.participant_id,
             "group": row.group,
             "phase": row.phase,
+            **({"session": row.session} if design.sessions else {}),
             "skill": row.skill,
             "guided": row.guided,
             **_points(row.points, n, what),

@@ -142,7 +142,9 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
     points = [[float(value) for value in point] for point in submission.points]
     pendulum = skill.robot == "pendulum"
     try:
-        expected_noise = draw_noise(noise_seed, submission.phase, skill, points, submission.sigma)
+        expected_noise = draw_noise(
+            noise_seed, submission.phase, skill, points, submission.sigma, submission.session
+        )
         result = evaluate_demonstration(
             skill,
             points,

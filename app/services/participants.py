@@ -22,6 +22,7 @@ from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
 from app.services.protocol import mark_seen, require_current_phase, take_slot
+from app.services.sessions import participant_by_return_key, require_session_open
 from app.services.trials import Points, validate_points
 
 TOKEN_BYTES = 32
@@ -151,6 +152,28 @@ def _repeated_enrolment(
     return Enrolment(participant, token, created=False)
 
 
+def return_with_key(session: Session, design: StudyDesign, key: str, now: datetime) -> Enrolment:
+    """Sign a participant back in from their return link (or, for a recruiter's
+    participant, their recruiter id), with a new token; commits.
+
+    A return visit may come from another browser, days later, without the cookie: the
+    link's key stands for the token, which is renewed (the old one stops working).
+    """
+    participant = participant_by_return_key(session, design, key)
+    token = secrets.token_urlsafe(TOKEN_BYTES)
+    participant.token_hash = hash_token(token)
+    append_event(
+        session,
+        participant_id=participant.id,
+        kind="return_link",
+        phase=None,
+        payload=None,
+        created_at=now,
+    )
+    session.commit()
+    return Enrolment(participant, token, created=False)
+
+
 _BY_TOKEN_HASH = select(Participant).where(Participant.token_hash == bindparam("token_hash"))
 
 
@@ -189,6 +212,7 @@ def save_draft(
     """Keep the sliders' values of the current phase so that a reload restores them."""
     validate_points(points, design)
     require_current_phase(participant, phase)
+    require_session_open(session, participant, design)
     draft = session.get(Draft, participant.id)
     values = [[float(value) for value in point] for point in points]
     if draft is None:

@@ -27,7 +27,7 @@ from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
 from app.design import PhaseDesign, StudyDesign
-from app.models import AssignmentSlot, Participant
+from app.models import AssignmentSlot, Participant, ReturnVisit
 from app.services.errors import Conflict
 from app.services.events import append_event
 
@@ -59,11 +59,15 @@ def inactivity_cutoff(design: StudyDesign, now: datetime) -> datetime:
 def release_inactive_slots(session: Session, design: StudyDesign, now: datetime) -> list[int]:
     """Free the slots of participants silent for longer than the timeout; their ids."""
     cutoff = inactivity_cutoff(design, now)
-    stale = session.execute(
+    query = (
         select(AssignmentSlot, Participant.id)
         .join(Participant, AssignmentSlot.participant_id == Participant.id)
         .where(Participant.completed_at.is_(None), Participant.last_seen_at < cutoff)
-    ).all()
+    )
+    # Away between sessions is not gone: who finished a session keeps their place.
+    if design.sessions:
+        query = query.where(Participant.id.not_in(select(ReturnVisit.participant_id)))
+    stale = session.execute(query).all()
     for slot, _ in stale:
         slot.participant_id = None
         slot.released_at = now

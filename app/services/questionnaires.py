@@ -37,6 +37,7 @@ from app.questionnaire_design import (
 from app.services.errors import Conflict, InvalidInput, NotFound
 from app.services.events import append_event
 from app.services.protocol import mark_seen, new_completion_code, require_active
+from app.services.sessions import open_next_session
 
 Answers = dict[str, Any]
 
@@ -311,6 +312,8 @@ def submit_questionnaire(
         payload={"questionnaire": name, "after_phases": done, "answers": values},
         created_at=now,
     )
+    if pending_questionnaire(session, participant, design) is None:
+        open_next_session(session, participant, design, done, now)
     if done == design.phases_total and pending_questionnaire(session, participant, design) is None:
         participant.completed_at = now
         participant.completion_code = new_completion_code()

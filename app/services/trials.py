@@ -35,6 +35,8 @@ from app.services.protocol import (
     require_guided,
 )
 from app.services.questionnaires import require_no_questionnaire_due
+from app.services.sessions import open_next_session, require_session_open
+from app.session_design import SessionPlan
 from app.teaching import (
     PendulumFeatures,
     Skill,
@@ -95,6 +97,7 @@ def score_points(
     validate_points(points, design)
     require_guided(participant, design)
     require_no_questionnaire_due(session, participant, design)
+    require_session_open(session, participant, design)
     score = points_score(points, design)
     append_event(
         session,
@@ -110,14 +113,17 @@ def score_points(
 
 
 def draw_noise(
-    noise_seed: int, phase: int, skill: Skill, points: Points, sigma: float
+    noise_seed: int, phase: int, skill: Skill, points: Points, sigma: float, session: int = 1
 ) -> list[float] | list[list[float]]:
     """The eps_i of the teacher's actions in ``phase``: the participant's own stream.
 
     One number per point for the pendulum (as it has always been drawn); for a robot with
-    several outputs one row per point, eps_i ~ N(0, sigma^2 I).
+    several outputs one row per point, eps_i ~ N(0, sigma^2 I). A return visit (``session``
+    2, 3, ...) draws from a stream of its own, ``default_rng([noise_seed, phase, session])``;
+    session 1 keeps the one-sitting stream.
     """
-    rng = np.random.default_rng([noise_seed, phase])
+    entropy = [noise_seed, phase] if session == 1 else [noise_seed, phase, session]
+    rng = np.random.default_rng(entropy)
     if skill.robot == "pendulum":
         features = PendulumFeatures().transform(np.asarray(points, dtype=float))
         _, eps = teacher_actions(np.asarray(skill.theta_star), features, sigma, rng)
@@ -212,12 +218,14 @@ def submit_demonstration(
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
     require_no_questionnaire_due(session, participant, design)
+    require_session_open(session, participant, design)
     skill_name = current_phase_design(participant, design).skill
     guided = is_guided_now(participant, design)
+    visit = SessionPlan.of(design).session_of(phase)
     session.commit()
 
     skill = design.skill(skill_name)
-    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma)
+    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma, visit)
     result = evaluate_demonstration(
         skill,
         np.asarray(points, dtype=float),
@@ -239,10 +247,12 @@ def submit_demonstration(
         return _outcome(existing, participant, design, created=False)
     require_current_phase(participant, phase)
     require_no_questionnaire_due(session, participant, design)
+    require_session_open(session, participant, design)
     shown_at, first_move_at = _first_shown_and_moved(session, participant, phase)
     submission = Submission(
         participant_id=participant.id,
         phase=phase,
+        session=visit,
         skill=skill_name,
         target={
             "theta_star": skill.theta_star_matrix.tolist(),
@@ -285,6 +295,8 @@ def submit_demonstration(
         created_at=now,
     )
     advance(participant, design, now)
+    if not design.questionnaires_after(phase):
+        open_next_session(session, participant, design, phase, now)
     mark_seen(session, participant, design, now)
     if participant.completed_at is not None:
         append_event(

@@ -86,6 +86,8 @@ def test_state_follows_the_paper_design_and_hides_the_group(
         "step": {"kind": "trial", "phase": 1, "skill": "S1", "guided": False},
         # Issue 10: the study's robot, for pages and clients that teach any robot.
         "robot": "pendulum",
+        "session": 1,
+        "sessions_total": 1,
     }
     assert "group" not in str(body) and "control" not in str(body)
 

@@ -1,0 +1,220 @@
+"""Return visits over the API: the wait, early, in the window, late (both rules), return links."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from datetime import datetime
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi import FastAPI
+from fastapi.testclient import TestClient
+from return_study import SetClock, write_study
+from sqlalchemy import Engine, select
+from sqlalchemy.orm import Session, sessionmaker
+from study_client import BASE_URL, ORDINARY, Enrolled, app_on, enrol
+
+from app.config import Settings
+from app.models import Event, Participant, ReturnVisit, Submission
+from app.services.events import first_broken_event
+from app.services.integrity import verify_database
+from app.services.trials import draw_noise
+
+ME = "/api/participants/me"
+
+
+@pytest.fixture(params=["allowed"])
+def late_rule(request: pytest.FixtureRequest) -> str:
+    return request.param
+
+
+@pytest.fixture
+def clock() -> SetClock:
+    return SetClock()
+
+
+@pytest.fixture
+def web_app(
+    settings: Settings, engine: Engine, tmp_path: Path, late_rule: str, clock: SetClock
+) -> Iterator[FastAPI]:
+    study = settings.model_copy(update={"study_file": write_study(tmp_path, late_rule)})
+    application = app_on(study, engine)
+    application.state.clock = clock
+    yield application
+    application.state.engine.dispose()
+
+
+def _state(client: TestClient, who: Enrolled) -> dict:
+    response = client.get(ME, headers=who.headers)
+    assert response.status_code == 200, response.text
+    return response.json()
+
+
+def _submit(client: TestClient, who: Enrolled, phase: int, expected: int = 201) -> dict:
+    response = client.post(
+        f"{ME}/demonstrations", json={"phase": phase, "points": ORDINARY}, headers=who.headers
+    )
+    assert response.status_code == expected, response.text
+    return response.json()
+
+
+def _through_session_one(client: TestClient, db: sessionmaker[Session]) -> Enrolled:
+    who = enrol(client, db, external_id="prolific-0001")
+    _submit(client, who, 1)
+    return who
+
+
+def test_a_finished_session_waits_for_the_next_with_its_window_and_return_link(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = enrol(client, db)
+    first = _state(client, who)
+    assert (first["session"], first["sessions_total"]) == (1, 2)
+    finished_at = clock.now
+    outcome = _submit(client, who, 1)
+    assert outcome == {"next_phase": 2, "completed": False, "completion_code": None}
+
+    state = _state(client, who)
+    step = state["step"]
+    assert (state["session"], state["completed"], state["phase"]) == (2, False, 2)
+    assert step["kind"] == "wait" and step["session"] == 2
+    opens, closes = (datetime.fromisoformat(step[key]) for key in ("opens_at", "closes_at"))
+    assert (opens - finished_at).days == 7 and (closes - opens).days == 3
+    assert opens.utcoffset().total_seconds() == 0  # the server keeps UTC
+    assert step["return_path"].startswith("/return/")
+    # A reload during the wait shows the same wait; trials of session 2 are refused.
+    assert _state(client, who) == state
+    refused = _submit(client, who, 2, expected=409)
+    assert "session 2 opens at" in refused["detail"]
+    draft = client.put(f"{ME}/draft", json={"phase": 2, "points": ORDINARY}, headers=who.headers)
+    assert draft.status_code == 409
+
+
+def test_coming_back_early_shows_the_date_and_in_the_window_goes_on(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    clock.advance(days=6, hours=23)
+    early = _state(client, who)["step"]
+    assert early["kind"] == "wait"
+    clock.advance(hours=2)
+    state = _state(client, who)
+    assert state["step"] == {"kind": "trial", "phase": 2, "skill": "S2", "guided": False}
+    outcome = _submit(client, who, 2)
+    assert outcome["completed"] is True and outcome["completion_code"]
+    with db() as session:
+        visit = session.scalars(select(ReturnVisit)).one()
+        assert visit.late is False and visit.returned_at == clock.now
+        assert visit.closed_at is None
+        sessions = dict(session.execute(select(Submission.phase, Submission.session)).all())
+        assert sessions == {1: 1, 2: 2}
+        kinds = session.scalars(select(Event.kind).order_by(Event.id)).all()
+        assert "session_finished" in kinds and "session_returned" in kinds
+        assert first_broken_event(session) is None
+
+
+def test_session_two_has_its_own_noise_stream_and_session_one_keeps_todays(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock, engine: Engine
+) -> None:
+    who = _through_session_one(client, db)
+    clock.advance(days=8)
+    _state(client, who)
+    _submit(client, who, 2)
+    with db() as session:
+        rows = session.scalars(select(Submission).order_by(Submission.phase)).all()
+        seed = session.scalars(select(Participant.noise_seed)).one()
+        points = [(p["q"], p["qd"]) for p in ORDINARY]
+        one_sitting = [draw_noise(seed, row.phase, row.skill, points, row.sigma) for row in rows]
+        assert rows[0].noise == one_sitting[0]
+        assert rows[1].noise == draw_noise(seed, 2, "S2", points, rows[1].sigma, session=2)
+        assert not np.allclose(rows[1].noise, one_sitting[1])
+    assert verify_database(engine).findings == ()
+
+
+@pytest.mark.parametrize("late_rule", ["allowed"], indirect=True)
+def test_a_late_return_is_recorded_as_late_and_allowed(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    clock.advance(days=11)
+    state = _state(client, who)
+    assert state["step"]["kind"] == "trial"
+    _submit(client, who, 2)
+    with db() as session:
+        visit = session.scalars(select(ReturnVisit)).one()
+        assert visit.late is True and visit.closed_at is None
+
+
+@pytest.mark.parametrize("late_rule", ["closed"], indirect=True)
+def test_a_late_return_to_a_closing_study_ends_with_the_closed_outcome(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    clock.advance(days=10, minutes=1)
+    state = _state(client, who)
+    assert state["step"]["kind"] == "closed" and state["step"]["session"] == 2
+    assert state["completed"] is False and state["completion_code"]
+    assert _state(client, who) == state  # it stays closed
+    assert "closed" in _submit(client, who, 2, expected=409)["detail"]
+    with db() as session:
+        visit = session.scalars(select(ReturnVisit)).one()
+        assert visit.late is True and visit.closed_at == clock.now
+    # The return link no longer signs in.
+    assert client.post("/api/participants/return", json={"key": "prolific-0001"}).status_code == 404
+
+
+def test_the_return_link_and_the_recruiter_id_sign_in_from_another_browser(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    path = _state(client, who)["step"]["return_path"]
+    key = path.removeprefix("/return/")
+    clock.advance(days=8)
+    with TestClient(client.app, base_url=BASE_URL) as other_browser:
+        page = other_browser.get(path, follow_redirects=False)
+        assert page.status_code == 303
+        assert other_browser.cookies.get("teachlab_participant")
+        followed = other_browser.get(page.headers["location"])
+        assert followed.url.path == "/study"
+    # The key gave a new token: the old one is gone.
+    assert client.get(ME, headers=who.headers).status_code == 401
+    by_id = client.post("/api/participants/return", json={"key": "prolific-0001"})
+    assert by_id.status_code == 200, by_id.text
+    again = client.post("/api/participants/return", json={"key": key})
+    token = again.json()["token"]
+    assert client.get(ME, headers={"Authorization": f"Bearer {token}"}).json()["session"] == 2
+    for wrong in ("nobody", "x" * 40):
+        refused = client.post("/api/participants/return", json={"key": wrong})
+        assert refused.status_code == 404
+    assert client.get("/return/nobody").status_code == 404
+
+
+def test_a_participant_in_session_one_has_no_return_link(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    enrol(client, db, external_id="prolific-0002")
+    refused = client.post("/api/participants/return", json={"key": "prolific-0002"})
+    assert refused.status_code == 404
+
+
+def test_the_calendar_file_holds_the_window_in_utc_and_the_return_link(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    step = _state(client, who)["step"]
+    response = client.get(f"{ME}/calendar.ics", headers=who.headers)
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/calendar")
+    assert "attachment" in response.headers["content-disposition"]
+    text = response.text
+    assert text.startswith("BEGIN:VCALENDAR\r\n") and text.endswith("END:VCALENDAR\r\n")
+    unfolded = text.replace("\r\n ", "")
+    opens = datetime.fromisoformat(step["opens_at"]).strftime("%Y%m%dT%H%M%SZ")
+    closes = datetime.fromisoformat(step["closes_at"]).strftime("%Y%m%dT%H%M%SZ")
+    assert f"\r\nDTSTART:{opens}\r\n" in unfolded and f"\r\nDTEND:{closes}\r\n" in unfolded
+    assert f"URL:{BASE_URL}{step['return_path']}\r\n" in unfolded
+    assert all(len(line.encode()) <= 75 for line in text.split("\r\n"))
+    clock.advance(days=7, seconds=1)
+    _state(client, who)
+    assert client.get(f"{ME}/calendar.ics", headers=who.headers).status_code == 409
