@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import io
+import zipfile
 from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
@@ -218,3 +220,68 @@ def test_the_calendar_file_holds_the_window_in_utc_and_the_return_link(
     clock.advance(days=7, seconds=1)
     _state(client, who)
     assert client.get(f"{ME}/calendar.ics", headers=who.headers).status_code == 409
+
+
+def test_the_dashboard_lists_who_is_due_overdue_and_back_with_a_csv_of_links(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock, settings: Settings
+) -> None:
+    assert settings.admin_token is not None
+    bearer = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    overdue = _through_session_one(client, db)  # prolific-0001: its window is days 7 to 10
+    clock.advance(days=5)
+    back, due = enrol(client, db, external_id="prolific-0003"), enrol(client, db)
+    _submit(client, back, 1)  # both: days 12 to 15
+    _submit(client, due, 1)
+    clock.advance(days=3)
+    waiting = enrol(client, db)
+    _submit(client, waiting, 1)  # days 15 to 18
+    clock.advance(days=4)  # day 12
+    _state(client, back)  # it comes back
+    with db() as session:
+        keys = {v.participant_id: v.return_key for v in session.scalars(select(ReturnVisit))}
+
+    page = client.get("/admin", headers=bearer)
+    assert page.status_code == 200
+    expected = ((overdue, "overdue"), (back, "returned"), (due, "due"), (waiting, "waiting"))
+    for who, status in expected:
+        assert (
+            f'<tr data-status="{status}"><td><a href="/admin/participants/{who.participant_id}"'
+            in page.text
+        )
+    assert f"{BASE_URL}/return/{keys[waiting.participant_id]}" in page.text
+
+    response = client.get("/api/admin/return-visits.csv", headers=bearer)
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/csv")
+    rows = [line.split(",") for line in response.text.strip().split("\n")]
+    assert rows[0] == [
+        "session", "status", "participant_id", "external_id", "group", "opens_at",
+        "closes_at", "return_link",
+    ]  # fmt: skip
+    by_id = {int(row[2]): row for row in rows[1:]}
+    assert set(by_id) == {who.participant_id for who in (overdue, due, waiting)}  # not `back`
+    assert by_id[overdue.participant_id][1:4] == [
+        "overdue",
+        str(overdue.participant_id),
+        "prolific-0001",
+    ]
+    assert by_id[waiting.participant_id][-1] == f"{BASE_URL}/return/{keys[waiting.participant_id]}"
+    assert client.get("/api/admin/return-visits.csv").status_code == 401
+
+
+def test_the_export_and_codebook_give_each_trial_its_session(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock, settings: Settings
+) -> None:
+    assert settings.admin_token is not None
+    bearer = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    who = _through_session_one(client, db)
+    clock.advance(days=7, minutes=1)
+    _state(client, who)
+    _submit(client, who, 2)
+    table = client.get("/api/admin/export/submissions.json", headers=bearer).json()
+    assert [(row["phase"], row["session"]) for row in table] == [(1, 1), (2, 2)]
+    with zipfile.ZipFile(
+        io.BytesIO(client.get("/api/admin/export.zip", headers=bearer).content)
+    ) as archive:
+        codebook = archive.read("codebook.md").decode()
+    assert "session" in codebook and "session 2 from P2" in codebook
