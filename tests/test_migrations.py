@@ -175,3 +175,51 @@ def test_pendulum_submissions_upgrade_to_the_robots_schema_without_loss(
             assert (row.v_max, row.score, row.submitted_at) == (4.0, 25.0, now)
     finally:
         engine.dispose()
+
+
+def test_submissions_stored_before_return_visits_belong_to_session_one(
+    database_url: str,
+) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0005")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, skill, guided, points, noise, sigma, v_max, lam, phi, phibar, "
+        "abs_det_phibar, score, theta_k, theta_d, e_rmse, e_l2, diverged, submitted_at"
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at) VALUES ('t', '{}', 'target', :now, 7, 2, :now, :now, :now)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}) VALUES (1, 1, 'S1', false, '[]', '[]', "
+                    "0.1, 5.0, 1e-6, '[]', '[]', 0.5, 50.0, 1.0, 0.1, 0.2, 0.3, false, :now)"
+                ),
+                {"now": "2026-12-01 10:05:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.connect() as connection:
+            rows = connection.execute(text("SELECT phase, session FROM submission")).all()
+            visits = connection.execute(text("SELECT count(*) FROM return_visit")).scalar()
+        assert [tuple(row) for row in rows] == [(1, 1)] and visits == 0
+        command.downgrade(config, "0006")
+        with engine.connect() as connection:
+            assert "return_visit" not in inspect(connection).get_table_names()
+            names = {c["name"] for c in inspect(connection).get_columns("submission")}
+            assert "session" not in names
+    finally:
+        engine.dispose()
