@@ -20,6 +20,7 @@ from pydantic import (
     ConfigDict,
     Field,
     StrictBool,
+    WithJsonSchema,
     create_model,
     field_validator,
     model_validator,
@@ -27,7 +28,14 @@ from pydantic import (
 from pydantic.config import JsonDict
 
 from app.design import StudyDesign
-from app.questionnaire_design import QuestionnaireItem
+from app.questionnaire_design import (
+    LikertItem,
+    MultipleChoiceItem,
+    NumberItem,
+    QuestionnaireDesign,
+    QuestionnaireItem,
+    SingleChoiceItem,
+)
 
 FiniteFloat = Annotated[float, Field(strict=True, allow_inf_nan=False)]
 
@@ -382,6 +390,8 @@ class RequestBodies:
     demonstration: type[PhasePointsBody]
     draft: type[PhasePointsBody]
     client_event: type[ClientEventFields]
+    #: The submission body of each questionnaire, by name.
+    questionnaires: dict[str, type[QuestionnaireAnswersRequest]]
 
 
 def _bounded(low: float, high: float, description: str) -> Any:
@@ -476,6 +486,55 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         client_event=create_model(
             "ClientEvent", __base__=ClientEventFields, phase=(phase | None, None)
         ),
+        questionnaires={q.name: _questionnaire_body(q) for q in design.questionnaires},
+    )
+
+
+def _answer_schema(item: QuestionnaireItem) -> JsonDict:
+    """The JSON Schema of an answer to ``item``, as the service checks it."""
+    schema: JsonDict
+    if isinstance(item, SingleChoiceItem):
+        schema = {"type": "string", "enum": list(item.options)}
+    elif isinstance(item, MultipleChoiceItem):
+        schema = {
+            "type": "array",
+            "items": {"type": "string", "enum": list(item.options)},
+            "uniqueItems": True,
+            "minItems": 1 if item.required else 0,
+            "maxItems": len(item.options),
+        }
+    elif isinstance(item, LikertItem):
+        schema = {"type": "integer", "enum": list(item.values)}
+    elif isinstance(item, NumberItem):
+        kind = "integer" if item.integer else "number"
+        schema = {"type": kind, "minimum": item.min, "maximum": item.max}
+    else:
+        # A required text must hold more than white space.
+        schema = {"type": "string", "maxLength": item.max_length}
+        if item.required:
+            schema["pattern"] = r"\S"
+    if not item.required:
+        schema = {"anyOf": [schema, {"type": "null"}]}
+    return {**schema, "description": item.text}
+
+
+def _questionnaire_body(questionnaire: QuestionnaireDesign) -> type[QuestionnaireAnswersRequest]:
+    """The submission body of ``questionnaire``: each item's answer with its type.
+
+    The schema is exact; the service checks the answers itself (app.services.questionnaires),
+    so that a 422 names the item and says what it takes.
+    """
+    answers: JsonDict = {
+        "type": "object",
+        "properties": {item.name: _answer_schema(item) for item in questionnaire.items},
+        "required": [item.name for item in questionnaire.items if item.required],
+        "additionalProperties": False,
+        "description": f"The answers to {questionnaire.title!r}, by item name.",
+    }
+    exact = Annotated[dict[str, Any], WithJsonSchema(answers)]
+    name = "".join(part.title() for part in questionnaire.name.split("_"))
+    return create_model(
+        f"{name}Answers", __base__=QuestionnaireAnswersRequest, answers=(exact, ...)
     )
 
 

@@ -27,6 +27,7 @@ from pathlib import Path
 from typing import Any
 
 import hypothesis
+import numpy as np
 import pytest
 import schemathesis
 from fastapi import FastAPI
@@ -38,6 +39,7 @@ from sqlalchemy.orm import sessionmaker
 from study_client import BASE_URL, Enrolled, app_on, enrol_in_group, ordinary_points, submit
 
 import app.models  # noqa: F401 (registers the tables)
+from app.bots.answers import random_answers
 from app.config import Settings
 from app.db import Base, create_db_engine, reading
 from app.design import StudyDesign, load_design
@@ -122,9 +124,24 @@ def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
         db = sessionmaker(reading(web_app.state.engine), expire_on_commit=False)
         participant = enrol_in_group(client, db, group)
         for earlier in range(1, phase):
+            _answer_questionnaires_due(client, participant)
             submit(client, participant, earlier, _points(design))
     yield Served(web_app, participant, ADMIN_HEADERS)
     web_app.state.engine.dispose()
+
+
+def _answer_questionnaires_due(client: TestClient, participant: Enrolled) -> None:
+    """Answer (validly, at random) the questionnaires that stand before the next trial."""
+    rng = np.random.default_rng(0)
+    while (step := _state(client, participant)["step"])["kind"] == "questionnaire":
+        answers = {"answers": random_answers(step["items"], rng)}
+        path = f"/api/participants/me/questionnaires/{step['name']}"
+        response = client.post(path, json=answers, headers=participant.headers)
+        assert response.status_code == 201, response.text
+
+
+def _state(client: TestClient, participant: Enrolled) -> dict[str, Any]:
+    return client.get("/api/participants/me", headers=participant.headers).json()
 
 
 def _schema_of(study_file: Path) -> Any:

@@ -22,7 +22,6 @@ from typing import Annotated, Any, cast
 
 from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
 from fastapi import Path as UrlPath
-from fastapi.responses import PlainTextResponse
 from fastapi.security import APIKeyCookie, HTTPBearer
 from sqlalchemy.orm import Session
 
@@ -485,18 +484,22 @@ def participant_router(design: StudyDesign) -> APIRouter:
         return trajectory_response(name, design, fps)
 
     if design.questionnaires:
-        _questionnaire_routes(own, design)
+        _questionnaire_routes(own, design, bodies.questionnaires)
     if design.sessions:
         _return_visit_routes(router, own)
     router.include_router(own)
     return router
 
 
-def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
+def _questionnaire_routes(
+    own: APIRouter, design: StudyDesign, submissions: dict[str, type[Any]]
+) -> None:
     """Drafts and submissions of the study's questionnaires (a study without has neither).
 
-    The answers' body is checked item by item by the service, against the questionnaire
-    the path names, so that the 422 names the item (``answers.<item>``).
+    A draft may hold unfinished answers, so its body is any answers; each questionnaire's
+    submission has a route of its own whose body the schema states exactly (each item's
+    type, the required ones). Either is checked item by item by the service, so that the
+    422 names the item (``answers.<item>``).
     """
     names = {"enum": [questionnaire.name for questionnaire in design.questionnaires]}
     QuestionnaireName = Annotated[
@@ -532,22 +535,28 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
             now=now,
         )
 
+    for questionnaire, body_type in submissions.items():
+        _submission_route(own, questionnaire, body_type)
+
+
+def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
+    """``POST /participants/me/questionnaires/<name>``, its body exact for the questionnaire."""
+    AnswersBody = body_type
+
     @own.post(
-        "/participants/me/questionnaires/{name}",
-        operation_id="submit_questionnaire",
+        f"/participants/me/questionnaires/{name}",
+        operation_id=f"submit_questionnaire_{name}",
         status_code=status.HTTP_201_CREATED,
         responses={
             200: {
                 "model": QuestionnaireSubmitted,
                 "description": "a repeat of a submitted questionnaire with the same answers",
             },
-            404: _refusal("not a questionnaire of the study"),
             409: _refusal("not this questionnaire's turn, or other answers to one submitted"),
         },
     )
     def post_questionnaire(
-        name: QuestionnaireName,
-        body: QuestionnaireAnswersRequest,
+        body: AnswersBody,  # type: ignore[valid-type]
         response: Response,
         token: TokenDep,
         session: SessionDep,
@@ -560,7 +569,7 @@ def _questionnaire_routes(own: APIRouter, design: StudyDesign) -> None:
             authenticate(session, token),
             design,
             name=name,
-            answers=body.answers,
+            answers=cast(QuestionnaireAnswersRequest, body).answers,
             now=now,
         )
         if not outcome.created:
@@ -611,9 +620,12 @@ def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
     @own.get(
         "/participants/me/calendar.ics",
         operation_id="return_calendar",
-        response_class=PlainTextResponse,
+        response_class=Response,
         responses={
-            200: {"content": {CALENDAR_MEDIA_TYPE: {}}, "description": "an iCalendar file"},
+            200: {
+                "content": {CALENDAR_MEDIA_TYPE: {"schema": {"type": "string"}}},
+                "description": "an iCalendar file (RFC 5545) of the next session's window",
+            },
             409: _refusal("not between two sessions"),
         },
     )

@@ -74,7 +74,10 @@ def test_the_study_goes_questionnaire_trial_questionnaire_trial_questionnaire(
     stored = _answer(client, someone, "about", ANSWERS["about"])
     # Multiple choices come back in the options' order; the optional text is left out.
     assert stored["answers"] == {
-        "hand": "Left", "languages": ["Python", "C"], "robots": 2, "age": 30
+        "hand": "Left",
+        "languages": ["Python", "C"],
+        "robots": 2,
+        "age": 30,
     }
     assert _step(client, someone) == {"kind": "trial", "phase": 1, "skill": "S1", "guided": False}
 
@@ -241,14 +244,33 @@ def test_the_export_has_the_answers_long_and_wide_and_the_codebook_codes_them(
     assert "| remark | text | Anything else? | free text, at most 20 characters; empty" in codebook
 
 
-def test_the_schema_names_the_study_questionnaires_and_a_study_without_has_no_routes(
+def test_the_schema_gives_each_questionnaire_its_exact_body_and_a_study_without_no_routes(
     client: TestClient, settings: Settings, engine: Engine
 ) -> None:
-    paths = client.get("/openapi.json").json()["paths"]
-    submit = paths["/api/participants/me/questionnaires/{name}"]["post"]
-    (name,) = submit["parameters"]
-    assert name["schema"]["enum"] == ["about", "load", "goodbye"]
-    assert {"200", "201", "404", "409", "422"} <= set(submit["responses"])
+    schema = client.get("/openapi.json").json()
+    paths = schema["paths"]
+    for name in ("about", "load", "goodbye"):
+        submit = paths[f"/api/participants/me/questionnaires/{name}"]["post"]
+        assert {"200", "201", "409", "422"} <= set(submit["responses"])
+    # Each submission's body is exact: every item's answer with its type.
+    about = paths["/api/participants/me/questionnaires/about"]["post"]
+    ref = about["requestBody"]["content"]["application/json"]["schema"]["$ref"]
+    answers = schema["components"]["schemas"][ref.rsplit("/", 1)[1]]["properties"]["answers"]
+    assert answers["required"] == ["hand", "languages", "robots", "age"]
+    assert answers["additionalProperties"] is False
+    items = answers["properties"]
+    assert items["hand"]["enum"] == ["Right", "Left", "Both"]
+    assert items["languages"]["items"]["enum"] == ["Python", "C", "None of these"]
+    assert items["languages"]["uniqueItems"] and items["languages"]["minItems"] == 1
+    assert (items["robots"]["type"], items["robots"]["enum"]) == ("integer", [1, 2, 3, 4, 5])
+    assert (items["age"]["type"], items["age"]["minimum"], items["age"]["maximum"]) == (
+        "integer",
+        18,
+        99,
+    )
+    assert items["remark"]["anyOf"] == [{"type": "string", "maxLength": 20}, {"type": "null"}]
+    (draft_name,) = paths["/api/participants/me/answers/{name}"]["put"]["parameters"]
+    assert draft_name["schema"]["enum"] == ["about", "load", "goodbye"]
     assert "/api/participants/me/answers/{name}" in paths
     paper = app_on(settings, engine)
     with TestClient(paper, base_url=BASE_URL) as paper_client:

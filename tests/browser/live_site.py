@@ -7,6 +7,7 @@ conftest.py pytest put on the path first.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import socket
 import sqlite3
@@ -102,3 +103,21 @@ def serving(folder: Path, **settings: str) -> Iterator[LiveServer]:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+# A study day of a study file served by a browser test: a week's break takes 0.7 s.
+TEST_DAY_SECONDS = 0.1
+
+
+def with_short_days(study_file: Path, folder: Path, day_seconds: float = TEST_DAY_SECONDS) -> Path:
+    """A copy of ``study_file`` in ``folder`` whose return visits' delays are in days of
+    ``day_seconds`` (the server runs in another process: its clock cannot be set)."""
+
+    def shortened(match: re.Match[str]) -> str:
+        return f"{match.group(1)} = {float(match.group(2)) * day_seconds / 86400!r}"
+
+    text = study_file.read_text(encoding="utf-8")
+    text = re.sub(r"(?m)^(after_days|window_days)\s*=\s*([0-9.]+)", shortened, text)
+    copy = folder / study_file.name
+    copy.write_text(text, encoding="utf-8")
+    return copy

@@ -17,17 +17,21 @@ from __future__ import annotations
 
 import math
 import re
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
 import httpx
+import numpy as np
 import pytest
 from axe_playwright_python.base import AXE_SCRIPT, AxeResults
-from live_site import LiveServer, serving
+from live_site import LiveServer, serving, with_short_days
 from playwright.sync_api import Page, ViewportSize, expect
 
+from app.bots.answers import random_answers
 from app.design import StudyDesign, default_design, load_design
 from app.routes.api import PARTICIPANT_COOKIE
 
@@ -68,7 +72,8 @@ def site(
         yield StudySite(study_file.stem, design, request.getfixturevalue("live_server"))
         return
     folder = tmp_path_factory.mktemp(f"study-{study_file.stem}")
-    with serving(folder, TEACHLAB_STUDY_FILE=str(study_file)) as server:
+    served = with_short_days(study_file, folder) if design.sessions else study_file
+    with serving(folder, TEACHLAB_STUDY_FILE=str(served)) as server:
         yield StudySite(study_file.stem, design, server)
 
 
@@ -85,9 +90,23 @@ class ApiParticipant:
     client: httpx.Client
 
     def state(self) -> dict[str, Any]:
-        response = self.client.get("/api/participants/me")
-        assert response.status_code == 200, response.text
-        return response.json()
+        """Where the participant is, past the questionnaires and the breaks between sessions
+        that stand before the next trial (answered at random, waited out)."""
+        while True:
+            response = self.client.get("/api/participants/me")
+            assert response.status_code == 200, response.text
+            state: dict[str, Any] = response.json()
+            step = state["step"]
+            if step is None or step["kind"] not in ("questionnaire", "wait"):
+                return state
+            if step["kind"] == "wait":
+                opens_at = datetime.fromisoformat(step["opens_at"])
+                time.sleep(max(0.0, (opens_at - datetime.now(UTC)).total_seconds()) + 0.05)
+                continue
+            answers = random_answers(step["items"], np.random.default_rng(self.id))
+            path = f"/api/participants/me/questionnaires/{step['name']}"
+            answered = self.client.post(path, json={"answers": answers})
+            assert answered.status_code == 201, answered.text
 
     def submit(self, phase: int, design: StudyDesign) -> None:
         body = {"phase": phase, "points": _points(design, phase)}
@@ -258,6 +277,11 @@ def test_the_participant_pages_pass_the_wcag_rules(
 
     page.get_by_label("I have read the information above").check()
     page.get_by_role("button", name="Start the study").click()
+    if site.design.questionnaires_after(0):
+        page.wait_for_url(server.url("/questionnaire"))
+        checker.check(page, "01-questionnaire")
+        _answer_in_page(page, server)
+        page.goto(server.url("/instructions"))
     page.wait_for_url(server.url("/instructions"))
     step = page.locator("[data-step]:not([hidden])")
     expect(step.get_by_role("button", name="Replay")).to_be_enabled()
@@ -293,6 +317,18 @@ def test_the_participant_pages_pass_the_wcag_rules(
         expect(done.locator("#completion-code")).to_be_visible()
         checker.check(done, "08-done")
     checker.assert_clean()
+
+
+def _answer_in_page(page: Page, server: LiveServer) -> None:
+    """Submit the questionnaires due with the page's own cookie (their page is checked)."""
+    rng = np.random.default_rng(0)
+    while (step := page.request.get(server.url("/api/participants/me")).json()["step"])[
+        "kind"
+    ] == "questionnaire":
+        answers = {"answers": random_answers(step["items"], rng)}
+        path = f"/api/participants/me/questionnaires/{step['name']}"
+        posted = page.request.post(server.url(path), data=answers)
+        assert posted.status == 201, posted.text()
 
 
 # --- the experimenter's pages -----------------------------------------------------------------
