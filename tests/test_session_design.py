@@ -92,7 +92,7 @@ def test_delays_may_be_fractions_and_a_pilot_shortens_them() -> None:
             "sessions[0].late: Input should be 'allowed' or 'closed'",
         ),
         (
-            ("phases = [3, 4]\nafter_days = 7\nwindow_days = 3\nlate_rule = \"closed\"",),
+            ('phases = [3, 4]\nafter_days = 7\nwindow_days = 3\nlate_rule = "closed"',),
             17,
             "sessions[0].late_rule: Extra inputs are not permitted",
         ),

@@ -620,6 +620,7 @@ def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
     @own.get(
         "/participants/me/calendar.ics",
         operation_id="return_calendar",
+        name="return_calendar",
         response_class=Response,
         responses={
             200: {

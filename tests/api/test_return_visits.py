@@ -40,7 +40,11 @@ def clock() -> SetClock:
 def web_app(
     settings: Settings, engine: Engine, tmp_path: Path, late_rule: str, clock: SetClock
 ) -> Iterator[FastAPI]:
-    study = settings.model_copy(update={"study_file": write_study(tmp_path, late_rule)})
+    # "closed-link": the closed rule, with the recruiter's code for that outcome.
+    rule, _, link = late_rule.partition("-")
+    extra = '\n[completion]\nclosed = {code = "C2CLOSED"}\n' if link else ""
+    study_file = write_study(tmp_path, rule, extra)
+    study = settings.model_copy(update={"study_file": study_file})
     application = app_on(study, engine)
     application.state.clock = clock
     yield application
@@ -162,7 +166,15 @@ def test_a_late_return_to_a_closing_study_ends_with_the_closed_outcome(
     with db() as session:
         visit = session.scalars(select(ReturnVisit)).one()
         assert visit.late is True and visit.closed_at == clock.now
-    # The return link no longer signs in.
+    # The page says so (no [completion] closed link here), and the return link no longer signs in.
+    page = client.get("/done", headers=who.headers)
+    assert page.status_code == 200 and "Session 2 closed on" in page.text
+    assert state["completion_code"] in page.text
+    assert (
+        client.get("/study", headers=who.headers, follow_redirects=False)
+        .headers["location"]
+        .endswith("/done")
+    )
     assert client.post("/api/participants/return", json={"key": "prolific-0001"}).status_code == 404
 
 
@@ -285,3 +297,17 @@ def test_the_export_and_codebook_give_each_trial_its_session(
     ) as archive:
         codebook = archive.read("codebook.md").decode()
     assert "session" in codebook and "session 2 from P2" in codebook
+
+
+@pytest.mark.parametrize("late_rule", ["closed-link"], indirect=True)
+def test_a_closed_return_is_sent_to_the_recruiters_closed_code(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock
+) -> None:
+    who = _through_session_one(client, db)
+    clock.advance(days=12)
+    state = _state(client, who)
+    assert state["step"]["kind"] == "closed"
+    closed_link = "https://app.prolific.com/submissions/complete?cc=C2CLOSED"
+    assert state["completion_url"] == closed_link
+    page = client.get("/done", headers=who.headers, follow_redirects=False)
+    assert (page.status_code, page.headers["location"]) == (303, closed_link)

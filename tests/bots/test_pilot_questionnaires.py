@@ -61,12 +61,14 @@ def test_the_pilot_answers_the_questionnaires_and_completes(
     finally:
         engine.dispose()
     assert len(participants) == BOTS and all(p.completed_at for p in participants)
-    assert sorted(r.questionnaire for r in responses) == ["background"] * BOTS + [
-        "nasa_tlx"
-    ] * BOTS
+    assert sorted(r.questionnaire for r in responses) == ["background"] * BOTS + ["nasa_tlx"] * BOTS
     tlx = next(r for r in responses if r.questionnaire == "nasa_tlx").answers
     assert set(tlx) == {
-        "mental_demand", "physical_demand", "temporal_demand", "performance", "effort",
+        "mental_demand",
+        "physical_demand",
+        "temporal_demand",
+        "performance",
+        "effort",
         "frustration",
     }
     assert all(value % 5 == 0 and 0 <= value <= 100 for value in tlx.values())

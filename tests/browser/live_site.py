@@ -18,6 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -121,3 +122,30 @@ def with_short_days(study_file: Path, folder: Path, day_seconds: float = TEST_DA
     copy = folder / study_file.name
     copy.write_text(text, encoding="utf-8")
     return copy
+
+
+@contextmanager
+def serving_in_thread(folder: Path, app: Any) -> Iterator[LiveServer]:
+    """``app`` (already on a migrated database in ``folder``) served by uvicorn in a thread of
+    this process, so that a test can set its clock (``app.state.clock``) instead of waiting."""
+    import threading
+
+    import uvicorn
+
+    port = _free_port()
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    base_url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + SERVER_START_SECONDS
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            pytest.fail("the in-process server did not start")
+        time.sleep(0.05)
+    token = app.state.settings.admin_token.get_secret_value()
+    try:
+        yield LiveServer(base_url, {}, folder / "study.db", token)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
