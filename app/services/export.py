@@ -329,6 +329,17 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     )
 
 
+def _return_visit_events(design: StudyDesign) -> str:
+    if not design.sessions:
+        return ""
+    return (
+        ", session_finished (payload: the session ended, when the next opens and closes), "
+        "return_link (signed in again from a return link or recruiter id), session_returned "
+        "(payload: session, late, the study's late rule), session_closed (a late return the "
+        "study's rule closed)"
+    )
+
+
 def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
     return (
         Column("event_id", "integer", "", "Position in the append-only log."),
@@ -342,7 +353,7 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "shown, client_time), focus, blur, trial_shown, "
             "slider_move, score_check (payload: points and score), submission, questionnaire "
             "(payload: questionnaire, after_phases and the answers), completed, "
-            "slot_released, slot_reclaimed",
+            "slot_released, slot_reclaimed" + _return_visit_events(design),
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),

@@ -296,7 +296,7 @@ def test_the_export_and_codebook_give_each_trial_its_session(
         io.BytesIO(client.get("/api/admin/export.zip", headers=bearer).content)
     ) as archive:
         codebook = archive.read("codebook.md").decode()
-    assert "session" in codebook and "session 2 from P2" in codebook
+    assert "session 2 from P2" in codebook and "session_returned (payload" in codebook
 
 
 @pytest.mark.parametrize("late_rule", ["closed-link"], indirect=True)
