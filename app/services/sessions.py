@@ -111,8 +111,16 @@ def start_due_session(
     """Start the session the participant waits for if it has opened; commits. Whether
     anything changed: a return (late or not), or the study closed to a late one."""
     state = session_state(session, participant, design)
-    visit = state.visit
-    if visit is None or not state.waiting or now < visit.opens_at:
+    if state.visit is None or not state.waiting or now < state.visit.opens_at:
+        return False
+    # Locked and read afresh (PostgreSQL; SQLite has one writer at a time): two tabs
+    # reloading at once start the session once.
+    visit = session.scalars(
+        _VISIT.with_for_update().execution_options(populate_existing=True),
+        {"participant_id": participant.id, "session": state.session},
+    ).one()
+    if visit.returned_at is not None or visit.closed_at is not None:
+        session.commit()
         return False
     visit.returned_at = now
     visit.late = now > visit.closes_at
