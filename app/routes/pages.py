@@ -277,7 +277,9 @@ def done_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Resp
     if state is None:
         return _redirect(request, "consent_page")
     if _where_is(state) != "done_page":
-        return _redirect(request, _where_is(state))
+        # Back to the trial (not to the instructions) while a trial comes now.
+        trial = isinstance(state.step, TrialStep)
+        return _redirect(request, "study_page" if trial else _where_is(state))
     if state.completion_url is not None:
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(
