@@ -197,13 +197,14 @@ class HttpSession:
         checked(response, 201)
 
     async def _come_back(self, step: dict[str, Any]) -> None:
-        """Come back halfway through the next session's window, through the return link, as
-        from another browser (the link's key gives a new token)."""
+        """Come back a quarter into the next session's window (a shortened window leaves the
+        rest for a busy server), through the return link, as from another browser (the
+        link's key gives a new token)."""
         opens_at, closes_at = (
             datetime.fromisoformat(step[key]) for key in ("opens_at", "closes_at")
         )
-        halfway = opens_at + (closes_at - opens_at) / 2
-        await asyncio.sleep(max(0.0, (halfway - datetime.now(UTC)).total_seconds()))
+        back_at = opens_at + (closes_at - opens_at) / 4
+        await asyncio.sleep(max(0.0, (back_at - datetime.now(UTC)).total_seconds()))
         key = step["return_path"].removeprefix("/return/")
         response = await send(self._client, "POST", "/api/participants/return", json={"key": key})
         self._auth = {"Authorization": f"Bearer {checked(response, 200).json()['token']}"}

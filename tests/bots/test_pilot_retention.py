@@ -21,6 +21,8 @@ from app.session_design import with_day_seconds
 
 RETENTION_FILE = Path(__file__).resolve().parents[2] / "studies" / "retention.toml"
 BOTS = 2
+# A week's break and window take 2.1 s each: room for a busy machine.
+DAY_SECONDS = 0.3
 
 
 @pytest.fixture(autouse=True)
@@ -34,9 +36,14 @@ def retention_study(monkeypatch: pytest.MonkeyPatch) -> Iterator[None]:
 
 
 def test_the_pilot_runs_both_visits_and_compares_across_the_week(tmp_path: Path) -> None:
-    design = with_day_seconds(load_design(RETENTION_FILE), 0.1)  # a week's break: 0.7 s
+    design = with_day_seconds(load_design(RETENTION_FILE), DAY_SECONDS)
     data = run_pilot(
-        teacher_factory("random"), BOTS, 5, work_dir=tmp_path, concurrency=2, day_seconds=0.1
+        teacher_factory("random"),
+        BOTS,
+        5,
+        work_dir=tmp_path,
+        concurrency=2,
+        day_seconds=DAY_SECONDS,
     )
     assert len(data.records) == BOTS * 6
     analysis = analyse(data.records, plan_from_design(design), design.groups)
