@@ -182,6 +182,7 @@ class ParticipantState(BaseModel):
         description="What comes now: a trial, a questionnaire, the wait for the next "
         "session, or the end of a late return (closed); null once completed."
     )
+    robot: str = Field(description="The learner robot of the study: pendulum or arm.")
     session: int = Field(description="The session the participant is in or waits for.")
     sessions_total: int = Field(description="1 for a study of one sitting.")
 
@@ -192,7 +193,6 @@ class ReturnRequest(_Body):
         max_length=128,
         description="The key of the return link, or the recruiter's participant id.",
     )
-    robot: str = Field(description="The learner robot of the study: pendulum or arm.")
 
 
 class RobotCoordinate(BaseModel):

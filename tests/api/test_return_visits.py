@@ -22,6 +22,7 @@ from app.models import Event, Participant, ReturnVisit, Submission
 from app.services.events import first_broken_event
 from app.services.integrity import verify_database
 from app.services.trials import draw_noise
+from app.teaching import get_skill
 
 ME = "/api/participants/me"
 
@@ -131,9 +132,13 @@ def test_session_two_has_its_own_noise_stream_and_session_one_keeps_todays(
         rows = session.scalars(select(Submission).order_by(Submission.phase)).all()
         seed = session.scalars(select(Participant.noise_seed)).one()
         points = [(p["q"], p["qd"]) for p in ORDINARY]
-        one_sitting = [draw_noise(seed, row.phase, row.skill, points, row.sigma) for row in rows]
+        one_sitting = [
+            draw_noise(seed, row.phase, get_skill(row.skill), points, row.sigma) for row in rows
+        ]
         assert rows[0].noise == one_sitting[0]
-        assert rows[1].noise == draw_noise(seed, 2, "S2", points, rows[1].sigma, session=2)
+        assert rows[1].noise == draw_noise(
+            seed, 2, get_skill("S2"), points, rows[1].sigma, session=2
+        )
         assert not np.allclose(rows[1].noise, one_sitting[1])
     assert verify_database(engine).findings == ()
 
