@@ -29,6 +29,7 @@ from pydantic import (
 from app.comparison_design import ComparisonDesign, ComparisonProblem, PhaseShape, check_comparisons
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
+from app.session_design import SessionDesign, session_problem
 from app.skill_design import (
     DEFAULT_ROBOT,
     FiniteNumber,
@@ -271,6 +272,11 @@ class StudyDesign(BaseModel):
         description="The changes the analysis tests (app/comparison_design.py); none: the "
         "paper's four, derived from the phases.",
     )
+    sessions: tuple[SessionDesign, ...] = Field(
+        default=(),
+        description="Return visits after the first session, in order (app.session_design); "
+        "none: the study runs in one sitting.",
+    )
 
     @field_validator("external_id_pattern")
     @classmethod
@@ -387,6 +393,8 @@ class StudyDesign(BaseModel):
             check_comparisons(self.comparisons, self.phase_shapes)
         except ComparisonProblem as exc:
             raise _InvalidAt(("comparisons", exc.index, *exc.key), str(exc)) from None
+        if problem := session_problem(self.sessions, self.phases_total):
+            raise _InvalidAt(*problem)
         return self._check_questionnaires()
 
     def _check_questionnaires(self) -> StudyDesign:

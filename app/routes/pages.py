@@ -33,11 +33,17 @@ from fastapi.templating import Jinja2Templates
 from app.db import SessionDep, utcnow
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
-from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state, set_participant_cookie
-from app.schemas import ParticipantState, QuestionnaireStep
+from app.routes.api import (
+    DesignDep,
+    MaybeTokenDep,
+    NowDep,
+    read_participant_state,
+    set_participant_cookie,
+)
+from app.schemas import ClosedStep, ParticipantState, QuestionnaireStep, TrialStep, WaitStep
 from app.script_messages import script_messages
-from app.services.errors import NotAuthenticated
-from app.services.participants import authenticate
+from app.services.errors import NotAuthenticated, NotFound
+from app.services.participants import authenticate, return_with_key
 from app.services.previews import PreviewView, jump_preview, preview_view
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -60,10 +66,10 @@ router = APIRouter(include_in_schema=False)
 
 
 def _state_or_none(
-    token: MaybeTokenDep, session: SessionDep, design: DesignDep
+    token: MaybeTokenDep, session: SessionDep, design: DesignDep, now: NowDep
 ) -> ParticipantState | None:
     try:
-        return read_participant_state(session, token, design)
+        return read_participant_state(session, token, design, now)
     except NotAuthenticated:
         return None
 
@@ -133,10 +139,12 @@ def _redirect(request: Request, page: str) -> RedirectResponse:
 
 def _where_is(state: ParticipantState) -> str:
     """The page of where the participant is: a newcomer has not started phase 1 yet."""
-    if state.completed:
+    if state.completed or isinstance(state.step, ClosedStep):
         return "done_page"
     if isinstance(state.step, QuestionnaireStep):
         return "questionnaire_page"
+    if isinstance(state.step, WaitStep):
+        return "wait_page"
     if state.phase == 1 and state.draft is None:
         return "instructions_page"
     return "study_page"
@@ -227,7 +235,7 @@ def instructions_page(
     """The interactive walk-through: the robot, a via point to set, the task."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed or isinstance(state.step, QuestionnaireStep):
+    if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     return _render(
@@ -254,7 +262,7 @@ def study_page(
     """The participant's current trial, with their saved sliders."""
     if state is None:
         return _redirect(request, "consent_page")
-    if state.completed or isinstance(state.step, QuestionnaireStep):
+    if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state))
     sliders = SliderRange.of(design)
     starts = [(point["q"], point["qd"]) for point in state.draft or [] if "q" in point]
@@ -294,9 +302,10 @@ def done_page(
     """The completion code, or the recruiter's completion link with the code in it."""
     if state is None:
         return _redirect(request, "consent_page")
-    if not state.completed:
-        due = isinstance(state.step, QuestionnaireStep)
-        return _redirect(request, "questionnaire_page" if due else "study_page")
+    if _where_is(state) != "done_page":
+        # Back to the trial (not to the instructions) while a trial comes now.
+        trial = isinstance(state.step, TrialStep)
+        return _redirect(request, "study_page" if trial else _where_is(state))
     if state.completion_url is not None:
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(
@@ -307,6 +316,7 @@ def done_page(
         preview,
         completion_code=state.completion_code,
         phases_total=state.phases_total,
+        closed=state.step if isinstance(state.step, ClosedStep) else None,
     )
 
 
@@ -317,11 +327,54 @@ def preview_jump(
     session: SessionDep,
     design: DesignDep,
     phase: Annotated[int, Form(ge=1)],
+    now: NowDep,
 ) -> Response:
     """A preview's jump: a new preview of its group at ``phase``, in this browser."""
-    jumped = jump_preview(session, authenticate(session, token), design, phase=phase, now=utcnow())
+    jumped = jump_preview(session, authenticate(session, token), design, phase=phase, now=now)
     response = _redirect(request, "consent_page")
     set_participant_cookie(request, response, jumped.token)
+    return response
+
+
+@router.get("/wait", name="wait_page")
+def wait_page(request: Request, state: MaybeStateDep, design: DesignDep, now: NowDep) -> Response:
+    """Between sessions: when to come back, the return link and a calendar file."""
+    if state is None:
+        return _redirect(request, "consent_page")
+    if not isinstance(state.step, WaitStep):
+        return _redirect(request, _where_is(state))
+    return _render(
+        request,
+        design,
+        "wait.html",
+        [],
+        step=state.step,
+        sessions_total=state.sessions_total,
+        early=now < state.step.opens_at and _came_back(request),
+        return_link=str(request.base_url).rstrip("/") + state.step.return_path,
+    )
+
+
+def _came_back(request: Request) -> bool:
+    """Whether the page was reached from a return link rather than the session's end."""
+    return request.query_params.get("from") == "return"
+
+
+@router.get("/return/{key}", name="return_page")
+def return_page(
+    key: str, request: Request, session: SessionDep, design: DesignDep, now: NowDep
+) -> Response:
+    """A return link: signs the participant in again (a new cookie) and shows where they are."""
+    try:
+        enrolment = return_with_key(session, design, key, now)
+    except NotFound:
+        page = _render(request, design, "return_refused.html", [])
+        page.status_code = 404
+        return page
+    response = RedirectResponse(
+        str(request.url_for("wait_page")) + "?from=return", status_code=303, headers=NO_STORE
+    )
+    set_participant_cookie(request, response, enrolment.token)
     return response
 
 

@@ -129,6 +129,24 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
     )
 
 
+def _session_column(design: StudyDesign) -> tuple[Column, ...]:
+    """A study over several visits says which visit each trial was made in."""
+    if not design.sessions:
+        return ()
+    firsts = ", ".join(
+        f"session {n + 2} from P{visit.phases[0]}" for n, visit in enumerate(design.sessions)
+    )
+    return (
+        Column(
+            "session",
+            "integer",
+            "",
+            f"The visit the trial was made in: session 1 from P1, {firsts}. Session s > 1 "
+            "draws its noise from numpy.random.default_rng([noise_seed, phase, s]).",
+        ),
+    )
+
+
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     if design.robot != "pendulum":
         return _robot_submission_columns(design)
@@ -170,6 +188,7 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("participant_id", "integer", "", "The participant (see participants)."),
         Column("group", "text", "", "The participant's group."),
         Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        *_session_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
         Column("guided", "boolean", "", "Whether the participant could ask for the score."),
         *points,
@@ -321,6 +340,17 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     )
 
 
+def _return_visit_events(design: StudyDesign) -> str:
+    if not design.sessions:
+        return ""
+    return (
+        ", session_finished (payload: the session ended, when the next opens and closes), "
+        "return_link (signed in again from a return link or recruiter id), session_returned "
+        "(payload: session, late, the study's late rule), session_closed (a late return the "
+        "study's rule closed)"
+    )
+
+
 def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
     return (
         Column("event_id", "integer", "", "Position in the append-only log."),
@@ -335,7 +365,7 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "slider_move, score_check (payload: points and score), submission, questionnaire "
             "(payload: questionnaire, after_phases and the answers), completed, "
             "slot_released, slot_reclaimed, preview_started (a preview of payload.group "
-            "begins at this phase)",
+            "begins at this phase)" + _return_visit_events(design),
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),
@@ -563,6 +593,7 @@ def _submission_rows(
             "participant_id": row.participant_id,
             "group": row.group,
             "phase": row.phase,
+            **({"session": row.session} if design.sessions else {}),
             "skill": row.skill,
             "guided": row.guided,
             **_points(row.points, n, what),

@@ -7,6 +7,7 @@ conftest.py pytest put on the path first.
 from __future__ import annotations
 
 import os
+import re
 import secrets
 import socket
 import sqlite3
@@ -17,6 +18,7 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -102,3 +104,48 @@ def serving(folder: Path, **settings: str) -> Iterator[LiveServer]:
         except subprocess.TimeoutExpired:
             process.kill()
             process.wait()
+
+
+# A study day of a study file served by a browser test: a week's break takes 0.7 s.
+TEST_DAY_SECONDS = 0.1
+
+
+def with_short_days(study_file: Path, folder: Path, day_seconds: float = TEST_DAY_SECONDS) -> Path:
+    """A copy of ``study_file`` in ``folder`` whose return visits' delays are in days of
+    ``day_seconds`` (the server runs in another process: its clock cannot be set)."""
+
+    def shortened(match: re.Match[str]) -> str:
+        return f"{match.group(1)} = {float(match.group(2)) * day_seconds / 86400!r}"
+
+    text = study_file.read_text(encoding="utf-8")
+    text = re.sub(r"(?m)^(after_days|window_days)\s*=\s*([0-9.]+)", shortened, text)
+    copy = folder / study_file.name
+    copy.write_text(text, encoding="utf-8")
+    return copy
+
+
+@contextmanager
+def serving_in_thread(folder: Path, app: Any) -> Iterator[LiveServer]:
+    """``app`` (already on a migrated database in ``folder``) served by uvicorn in a thread of
+    this process, so that a test can set its clock (``app.state.clock``) instead of waiting."""
+    import threading
+
+    import uvicorn
+
+    port = _free_port()
+    config = uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning", lifespan="on")
+    server = uvicorn.Server(config)
+    thread = threading.Thread(target=server.run, daemon=True)
+    thread.start()
+    base_url = f"http://127.0.0.1:{port}"
+    deadline = time.monotonic() + SERVER_START_SECONDS
+    while not server.started:
+        if time.monotonic() > deadline or not thread.is_alive():
+            pytest.fail("the in-process server did not start")
+        time.sleep(0.05)
+    token = app.state.settings.admin_token.get_secret_value()
+    try:
+        yield LiveServer(base_url, {}, folder / "study.db", token)
+    finally:
+        server.should_exit = True
+        thread.join(timeout=10)
