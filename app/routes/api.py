@@ -592,19 +592,6 @@ def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
         )
 
 
-def set_participant_cookie(request: Request, response: Response, token: str) -> None:
-    """The token as the browser keeps it (HTTP only, same site, secure over HTTPS)."""
-    response.set_cookie(
-        PARTICIPANT_COOKIE,
-        token,
-        max_age=COOKIE_MAX_AGE_SECONDS,
-        path="/",
-        httponly=True,
-        samesite="lax",
-        secure=request.url.scheme == "https",
-    )
-
-
 def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
     """Signing in again from a return link, and the return window as a calendar file."""
 

@@ -30,7 +30,7 @@ from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
 
-from app.db import SessionDep, utcnow
+from app.db import SessionDep
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
 from app.routes.api import (
