@@ -90,6 +90,19 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
     "guidance": {
         "action.check_score": N_("Checking the score"),
     },
+    # The two-link arm's drawing and inputs (pages of a study whose robot is the arm).
+    "arm": {
+        "unit.metres": N_("%(value)s m"),
+        "unit.metres_per_second": N_("%(value)s m/s"),
+        # TRANSLATORS: read aloud by screen readers for a position slider of the arm.
+        "spoken.metres": N_("%(value)s metres"),
+        # TRANSLATORS: read aloud by screen readers for a velocity slider of the arm.
+        "spoken.metres_per_second": N_("%(value)s metres per second"),
+        # TRANSLATORS: one via point of the arm in words: where its hand is and its velocity.
+        "arm.point.description": N_(
+            "hand at x = %(px)s m, y = %(py)s m, moving at x = %(pxd)s m/s, y = %(pyd)s m/s"
+        ),
+    },
     "done": {
         "copy.done": N_("Copied."),
         "copy.failed": N_("Select the code and copy it with your keyboard."),

@@ -11,6 +11,11 @@ consent (no participant is made without consent); without one a page sends the v
 the consent page, and with one the consent page sends them on to
 where they are in the study (the instructions until they first move a slider of phase 1).
 
+The pages draw the study's robot: the consent page, the walk-through and the trial take their
+robot-specific text and via point inputs from ``templates/robots/<robot>.html`` (the
+pendulum's exactly as before); a robot other than the pendulum also gets its description
+(``Robot.describe``) in the page, for its drawing.
+
 Every page is in the study's language, or in the one the participant's browser asks for
 (Accept-Language) among those the study offers; its text comes from that language's
 catalog (``app.i18n``), its scripts' words from the page (``app.script_messages``).
@@ -19,7 +24,7 @@ catalog (``app.i18n``), its scripts' words from the page (``app.script_messages`
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Mapping, Sequence
 from dataclasses import dataclass
 from functools import cache
 from pathlib import Path
@@ -34,6 +39,7 @@ from app.db import SessionDep
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
 from app.routes.api import DesignDep, MaybeTokenDep, read_participant_state
+from app.routes.arm_inputs import ArmInputPosition, ArmInputs
 from app.schemas import ParticipantState, QuestionnaireStep
 from app.script_messages import script_messages
 from app.services.errors import NotAuthenticated
@@ -114,6 +120,50 @@ class SliderPosition:
         )
 
 
+PENDULUM = "pendulum"
+
+
+def _robot_context(
+    design: StudyDesign, draft: Sequence[Mapping[str, float]] | None, points_per_trial: int
+) -> dict[str, object]:
+    """What the templates need of the study's robot: its name, the via point inputs' bounds
+    (``sliders``) and where each of ``points_per_trial`` points starts (``points``: the
+    draft, or the robot at rest at its start), and for a robot other than the pendulum its
+    description for the drawing (``robot_description``)."""
+    starts: list[Mapping[str, float]] = list(draft or [])
+    if design.robot == PENDULUM:
+        sliders = SliderRange.of(design)
+        if len(starts) != points_per_trial:
+            starts = [{"q": 0.0, "qd": 0.0}] * points_per_trial
+        return {
+            "robot": PENDULUM,
+            "sliders": sliders,
+            "points": [
+                SliderPosition.of(i, point["q"], point["qd"], sliders)
+                for i, point in enumerate(starts, 1)
+            ],
+            "robot_description": None,
+        }
+    robot, domain = design.robot_model, design.via_domain
+    description = robot.describe(domain)
+    inputs = ArmInputs.of(domain, float(description["max_reach"] or description["reach"]))
+    if len(starts) != points_per_trial:
+        rest = dict(zip(robot.coordinate_names, robot.default_x0, strict=True))
+        starts = [rest] * points_per_trial
+    return {
+        "robot": design.robot,
+        "sliders": inputs,
+        "points": [ArmInputPosition.of(i, point, inputs) for i, point in enumerate(starts, 1)],
+        "robot_description": description,
+    }
+
+
+def _robot_scripts(design: StudyDesign) -> list[str]:
+    """The groups of script messages the robot's drawing and inputs need beyond the common
+    ones (the pendulum's are common: every study so far had it)."""
+    return [] if design.robot == PENDULUM else [design.robot]
+
+
 def _redirect(request: Request, page: str) -> RedirectResponse:
     return RedirectResponse(request.url_for(page), status_code=303, headers=NO_STORE)
 
@@ -188,6 +238,7 @@ def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> R
         design,
         "consent.html",
         ["consent"],
+        robot=design.robot,
         external_id=external_id,
         recruiter=params,
         phases_total=design.phases_total,
@@ -212,16 +263,14 @@ def instructions_page(request: Request, state: MaybeStateDep, design: DesignDep)
         return _redirect(request, "consent_page")
     if state.completed or isinstance(state.step, QuestionnaireStep):
         return _redirect(request, _where_is(state))
-    sliders = SliderRange.of(design)
     return _render(
         request,
         design,
         "instructions.html",
-        ["instructions"],
+        ["instructions", *_robot_scripts(design)],
         skill=design.phase(1).skill,
         v_max=design.v_max,
-        sliders=sliders,
-        points=[SliderPosition.of(1, 0.0, 0.0, sliders)],
+        **_robot_context(design, None, 1),
         phase=state.phase,
         phases_total=design.phases_total,
         points_per_trial=design.points_per_trial,
@@ -236,19 +285,15 @@ def study_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Res
         return _redirect(request, "consent_page")
     if state.completed or isinstance(state.step, QuestionnaireStep):
         return _redirect(request, _where_is(state))
-    sliders = SliderRange.of(design)
-    starts = [(point["q"], point["qd"]) for point in state.draft or [] if "q" in point]
-    if len(starts) != state.points_per_trial:
-        starts = [(0.0, 0.0)] * state.points_per_trial
+    scripts = ["study", *(["guidance"] if state.guided else []), *_robot_scripts(design)]
     return _render(
         request,
         design,
         "study.html",
-        ["study", "guidance"] if state.guided else ["study"],
+        scripts,
         trial=state,
         v_max=design.v_max,
-        sliders=sliders,
-        points=[SliderPosition.of(i, q, qd, sliders) for i, (q, qd) in enumerate(starts, 1)],
+        **_robot_context(design, state.draft, state.points_per_trial),
     )
 
 
