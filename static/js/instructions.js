@@ -4,14 +4,23 @@
 
 import { logEvent, logPageActivity } from "./api.js";
 import { t } from "./messages.js";
-import { playMovement } from "./pendulum.js";
-import { ViaPointControls, drawViaPoints } from "./viapoints.js";
+import { robotView } from "./robots.js";
 
-const TARGET_ANGLE = 90;
-const TARGET_VELOCITY = -2;
+// The practice via point's two tasks for each robot: the element that states each, and
+// whether the point shows what it asks.
+const TASKS = {
+  pendulum: [
+    ["task-angle", (point) => Math.round((point.q * 180) / Math.PI) === 90],
+    ["task-velocity", (point) => point.qd <= -2],
+  ],
+  arm: [
+    ["task-position", (point) => point.px >= 1.5],
+    ["task-velocity", (point) => point.pyd >= 1],
+  ],
+};
 
 const root = document.getElementById("instructions");
-const vMax = Number(root.dataset.vMax);
+const robot = robotView(root);
 const steps = [...root.querySelectorAll("[data-step]")];
 
 logPageActivity("instructions");
@@ -80,9 +89,8 @@ let introStarted = false;
 function startIntro() {
   if (introStarted) return;
   introStarted = true;
-  playMovement(introCanvas, root.querySelector("[data-replay]"), {
+  robot.playMovement(introCanvas, root.querySelector("[data-replay]"), {
     skill: root.dataset.skill,
-    vMax,
   }).catch(() => {}); // already shown to the participant by playMovement
 }
 
@@ -91,13 +99,16 @@ if (!introCanvas.closest("[data-step]").hidden) startIntro();
 // --- a via point ----------------------------------------------------------------------------
 
 const practiceCanvas = document.getElementById("practice-canvas");
-const controls = new ViaPointControls(document.getElementById("practice-points"));
-const angleTask = document.getElementById("task-angle");
-const velocityTask = document.getElementById("task-velocity");
+const controls = robot.controls(document.getElementById("practice-points"));
+const drawing = robot.drawing(practiceCanvas, controls);
+const tasks = TASKS[root.dataset.robot ?? "pendulum"].map(([id, done]) => [
+  document.getElementById(id),
+  done,
+]);
 const practiceNext = practiceCanvas.closest("[data-step]").querySelector("[data-next]");
 
 function drawPractice() {
-  drawViaPoints(practiceCanvas, controls.points(), controls.colours(), vMax);
+  drawing.draw();
 }
 
 // The tick is drawn by the style sheet; screen readers hear the same news.
@@ -108,11 +119,13 @@ function showTask(task, done) {
 
 function checkTasks() {
   const [point] = controls.points();
-  const angleDone = Math.round((point.q * 180) / Math.PI) === TARGET_ANGLE;
-  const velocityDone = point.qd <= TARGET_VELOCITY;
-  showTask(angleTask, angleDone);
-  showTask(velocityTask, velocityDone);
-  practiceNext.disabled = !(angleDone && velocityDone);
+  let allDone = true;
+  for (const [task, done] of tasks) {
+    const isDone = done(point);
+    showTask(task, isDone);
+    allDone &&= isDone;
+  }
+  practiceNext.disabled = !allDone;
 }
 
 controls.onInput(() => {

@@ -12,8 +12,7 @@ import {
   untilAnswered,
 } from "./api.js";
 import { formatNumber, t } from "./messages.js";
-import { playMovement } from "./pendulum.js";
-import { ViaPointControls, describePoint, drawViaPoints } from "./viapoints.js";
+import { robotView } from "./robots.js";
 
 // Long enough to send one request per slider gesture, short enough that a reload a moment
 // later still finds the sliders where they were.
@@ -21,10 +20,10 @@ const DRAFT_DELAY_MS = 400;
 
 const trial = document.getElementById("trial");
 const phase = Number(trial.dataset.phase);
-const vMax = Number(trial.dataset.vMax);
+const robot = robotView(trial);
 const form = document.getElementById("via-points");
-export const controls = new ViaPointControls(form);
-const pointsCanvas = document.getElementById("points-canvas");
+export const controls = robot.controls(form);
+const drawing = robot.drawing(document.getElementById("points-canvas"), controls);
 const submitButton = document.getElementById("submit");
 const dialog = document.getElementById("confirm-dialog");
 // The button's own words, from the page, for when it is no longer busy.
@@ -44,7 +43,7 @@ function goToCurrentPhase() {
 // --- the drawing of the chosen points -----------------------------------------------------
 
 function drawPoints() {
-  drawViaPoints(pointsCanvas, controls.points(), controls.colours(), vMax);
+  drawing.draw();
 }
 
 drawPoints();
@@ -54,9 +53,8 @@ window.addEventListener("resize", drawPoints);
 
 const clock = document.getElementById("target-clock");
 
-playMovement(document.getElementById("target-canvas"), document.getElementById("replay"), {
+robot.playMovement(document.getElementById("target-canvas"), document.getElementById("replay"), {
   skill: trial.dataset.skill,
-  vMax,
   onFrame: (time) => {
     clock.textContent = t("clock", { seconds: formatNumber(time, 2) });
   },
@@ -125,7 +123,7 @@ submitButton.addEventListener("click", () => {
   summary.replaceChildren(
     ...controls.points().map((point, index) => {
       const item = document.createElement("li");
-      item.textContent = t("summary.item", { index: index + 1, point: describePoint(point) });
+      item.textContent = t("summary.item", { index: index + 1, point: robot.describePoint(point) });
       return item;
     }),
   );

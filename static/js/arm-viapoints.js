@@ -1,0 +1,316 @@
+// The arm's via points: a range input per coordinate (px, py in m, pxd, pyd in m/s) as the
+// keyboard's way to them, and the drawing of the points, where the end-effector of each is
+// dragged to its position and the tip of its arrow to its velocity (pointer events: mouse,
+// pen and touch alike). Both lead to the same values: a drag sets the inputs, rounded to
+// their steps, so what is saved is what the inputs show. No point can leave the reachable
+// workspace |p| <= reach or the inputs' box: a position beyond is held on the reach.
+
+import { formatNumber, t } from "./messages.js";
+import {
+  ARROW_SECONDS,
+  drawArm,
+  drawVelocity,
+  drawWorkspace,
+  fitWorkspace,
+  inverseKinematics,
+} from "./arm.js";
+
+export const COORDINATES = ["px", "py", "pxd", "pyd"];
+const POSITION = ["px", "py"];
+// Rounding a product of steps leaves float noise (0.1 * 3 = 0.30000000000000004).
+const DECIMALS = 6;
+
+const isPosition = (coordinate) => POSITION.includes(coordinate);
+
+export function describeArmPoint(point) {
+  const number = (value) => formatNumber(value, 2);
+  return t("arm.point.description", {
+    px: number(point.px),
+    py: number(point.py),
+    pxd: number(point.pxd),
+    pyd: number(point.pyd),
+  });
+}
+
+// `value` on the grid of `input` (its min and step), inside its bounds.
+function onGrid(input, value) {
+  const min = Number(input.min);
+  const max = Number(input.max);
+  const step = Number(input.step);
+  const snapped = Number((min + Math.round((value - min) / step) * step).toFixed(DECIMALS));
+  return Math.min(max, Math.max(min, snapped));
+}
+
+// The largest |value| on the grid of `input` with hypot(value, other) <= reach.
+function largestWithin(input, other, reach) {
+  const step = Number(input.step);
+  const room = Math.sqrt(Math.max(0, reach * reach - other * other));
+  return Number((Math.floor(room / step + 1e-9) * step).toFixed(DECIMALS));
+}
+
+export class ArmViaPointControls {
+  // `root` holds one [data-via-point] fieldset per point with an input per coordinate.
+  constructor(root, body) {
+    this.reach = body.reach;
+    this.fieldsets = [...root.querySelectorAll("[data-via-point]")];
+    this.inputs = this.fieldsets.map((fieldset) =>
+      Object.fromEntries(
+        COORDINATES.map((name) => [name, fieldset.querySelector(`[data-coordinate="${name}"]`)]),
+      ),
+    );
+    this.readouts = this.fieldsets.map((fieldset, index) =>
+      Object.fromEntries(
+        COORDINATES.map((name) => [
+          name,
+          fieldset.querySelector(`output[for="${this.inputs[index][name].id}"]`),
+        ]),
+      ),
+    );
+    this.listeners = [];
+    this.inputs.forEach((inputs, index) => {
+      for (const name of COORDINATES) {
+        inputs[name].addEventListener("input", () => {
+          if (isPosition(name)) this.holdInReach(index, name);
+          this.showValues();
+          this.notify(index, name);
+        });
+      }
+    });
+    this.showValues();
+  }
+
+  points() {
+    return this.inputs.map((inputs) =>
+      Object.fromEntries(COORDINATES.map((name) => [name, Number(inputs[name].value)])),
+    );
+  }
+
+  colours() {
+    return this.fieldsets.map((fieldset) =>
+      getComputedStyle(fieldset).getPropertyValue("--point-colour").trim(),
+    );
+  }
+
+  // Calls `listener(pointIndex, coordinate)` whenever the participant changes a point.
+  onInput(listener) {
+    this.listeners.push(listener);
+  }
+
+  notify(index, coordinate) {
+    for (const listener of this.listeners) listener(index, coordinate);
+  }
+
+  // A position coordinate moved past the reach comes back onto it; the other stays.
+  holdInReach(index, moved) {
+    const inputs = this.inputs[index];
+    const other = moved === "px" ? "py" : "px";
+    const value = Number(inputs[moved].value);
+    const otherValue = Number(inputs[other].value);
+    if (Math.hypot(value, otherValue) <= this.reach) return;
+    const limit = largestWithin(inputs[moved], otherValue, this.reach);
+    const held = onGrid(inputs[moved], Math.sign(value) * limit);
+    if (Math.hypot(held, otherValue) <= this.reach) {
+      inputs[moved].value = String(held);
+    } else {
+      // The box leaves no room at this other value: pull both towards the base.
+      this.setPosition(index, value, otherValue, moved);
+    }
+  }
+
+  // Sets point `index`'s position to the nearest one on the inputs' grid that is inside
+  // the box and the reach (a drag's target, or a slider beyond the reach).
+  setPosition(index, px, py, coordinate = "px") {
+    const inputs = this.inputs[index];
+    let x = onGrid(inputs.px, px);
+    let y = onGrid(inputs.py, py);
+    const distance = Math.hypot(x, y);
+    if (distance > this.reach) {
+      x = onGrid(inputs.px, (x * this.reach) / distance);
+      y = onGrid(inputs.py, (y * this.reach) / distance);
+      // Rounding may still land a step outside: step the larger one in until inside.
+      while (Math.hypot(x, y) > this.reach) {
+        if (Math.abs(x) >= Math.abs(y)) x = onGrid(inputs.px, x - Math.sign(x) * Number(inputs.px.step));
+        else y = onGrid(inputs.py, y - Math.sign(y) * Number(inputs.py.step));
+      }
+    }
+    this.set(index, { px: x, py: y }, coordinate);
+  }
+
+  setVelocity(index, pxd, pyd) {
+    const inputs = this.inputs[index];
+    this.set(index, { pxd: onGrid(inputs.pxd, pxd), pyd: onGrid(inputs.pyd, pyd) }, "pxd");
+  }
+
+  set(index, values, coordinate) {
+    const inputs = this.inputs[index];
+    let changed = false;
+    for (const [name, value] of Object.entries(values)) {
+      if (Number(inputs[name].value) !== value) {
+        inputs[name].value = String(value);
+        changed = true;
+      }
+    }
+    if (!changed) return;
+    this.showValues();
+    this.notify(index, coordinate);
+  }
+
+  showValues() {
+    this.inputs.forEach((inputs, index) => {
+      for (const name of COORDINATES) {
+        const input = inputs[name];
+        const value = formatNumber(Number(input.value), 2);
+        const [shown, spoken] = isPosition(name)
+          ? ["unit.metres", "spoken.metres"]
+          : ["unit.metres_per_second", "spoken.metres_per_second"];
+        this.readouts[index][name].textContent = t(shown, { value });
+        input.setAttribute("aria-valuetext", t(spoken, { value }));
+      }
+    });
+  }
+}
+
+// The drawing of the points, each the arm's pose with its end-effector numbered and an
+// arrow for its velocity, and the drags that set them. A press on a numbered end-effector
+// moves it; a press on an arrow's tip, or on the ring just around an end-effector (where
+// the arrow of a point at rest starts), sets that point's velocity.
+export class ArmViaPointDrawing {
+  constructor(canvas, controls, body) {
+    this.canvas = canvas;
+    this.controls = controls;
+    this.body = body;
+    this.drag = null;
+    canvas.addEventListener("pointerdown", (event) => this.press(event));
+    canvas.addEventListener("pointermove", (event) => this.move(event));
+    canvas.addEventListener("pointerup", (event) => this.release(event));
+    canvas.addEventListener("pointercancel", (event) => this.release(event));
+    // A touch that starts on a handle drags it instead of scrolling the page; elsewhere
+    // the page scrolls as usual.
+    canvas.addEventListener(
+      "touchstart",
+      (event) => {
+        const touch = event.touches[0];
+        if (touch && this.hit(this.local(touch))) event.preventDefault();
+      },
+      { passive: false },
+    );
+  }
+
+  draw() {
+    const geometry = fitWorkspace(this.canvas);
+    this.geometry = geometry;
+    drawWorkspace(geometry, this.body);
+    const points = this.controls.points();
+    const colours = this.controls.colours();
+    points.forEach((point, index) => {
+      const { q1, q2 } = inverseKinematics(this.body, point.px, point.py);
+      drawArm(geometry, this.body, q1, q2, { colour: colours[index], ghost: true });
+    });
+    points.forEach((point, index) => {
+      drawVelocity(geometry, point.px, point.py, point.pxd, point.pyd, colours[index]);
+      this.drawHandle(geometry, point, colours[index], String(index + 1));
+    });
+  }
+
+  drawHandle(geometry, point, colour, label) {
+    const { context: ctx, toCanvas, handleRadius } = geometry;
+    const centre = toCanvas(point.px, point.py);
+    ctx.save();
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = 1.5;
+    ctx.setLineDash([3, 3]);
+    ctx.beginPath();
+    ctx.arc(centre.x, centre.y, handleRadius * 1.7, 0, 2 * Math.PI);
+    ctx.stroke();
+    ctx.setLineDash([]);
+    ctx.fillStyle = colour;
+    ctx.beginPath();
+    ctx.arc(centre.x, centre.y, handleRadius, 0, 2 * Math.PI);
+    ctx.fill();
+    ctx.fillStyle = "#ffffff";
+    ctx.font = `bold ${Math.round(handleRadius * 1.1)}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(label, centre.x, centre.y + 1);
+    ctx.restore();
+  }
+
+  local(event) {
+    const box = this.canvas.getBoundingClientRect();
+    return { x: event.clientX - box.left, y: event.clientY - box.top };
+  }
+
+  // The handle under `at` (CSS pixels): the nearest end-effector or arrow tip within reach
+  // of a finger; the points drawn last (on top) win a tie.
+  hit(at) {
+    const geometry = this.geometry ?? fitWorkspace(this.canvas);
+    const { toCanvas, handleRadius } = geometry;
+    const ring = handleRadius * 1.7;
+    let best = null;
+    this.controls.points().forEach((point, index) => {
+      const centre = toCanvas(point.px, point.py);
+      const tip = toCanvas(point.px + ARROW_SECONDS * point.pxd, point.py + ARROW_SECONDS * point.pyd);
+      const fromCentre = Math.hypot(at.x - centre.x, at.y - centre.y);
+      const fromTip = Math.hypot(at.x - tip.x, at.y - tip.y);
+      const tipApart = Math.hypot(tip.x - centre.x, tip.y - centre.y) > ring;
+      const candidates = [];
+      if (fromCentre <= handleRadius) candidates.push({ kind: "position", distance: fromCentre });
+      else if (fromCentre <= ring + 4) candidates.push({ kind: "velocity", distance: fromCentre });
+      if (tipApart && fromTip <= handleRadius * 1.4) candidates.push({ kind: "velocity", distance: fromTip });
+      for (const candidate of candidates) {
+        if (best === null || candidate.distance <= best.distance) {
+          best = { ...candidate, index, offset: { x: centre.x - at.x, y: centre.y - at.y } };
+        }
+      }
+    });
+    return best;
+  }
+
+  press(event) {
+    if (event.button !== 0) return;
+    const at = this.local(event);
+    const target = this.hit(at);
+    if (target === null) return;
+    event.preventDefault();
+    this.canvas.setPointerCapture(event.pointerId);
+    this.drag = { ...target, pointerId: event.pointerId };
+    this.canvas.classList.add("is-dragging");
+    if (target.kind === "velocity") this.follow(at);
+  }
+
+  move(event) {
+    const at = this.local(event);
+    if (this.drag === null || this.drag.pointerId !== event.pointerId) {
+      // The pointer's shape tells what a press there would do (the style sheet draws it).
+      const target = this.hit(at);
+      this.canvas.classList.toggle("is-over-position", target?.kind === "position");
+      this.canvas.classList.toggle("is-over-velocity", target?.kind === "velocity");
+      return;
+    }
+    this.follow(at);
+  }
+
+  follow(at) {
+    const { toWorld } = this.geometry ?? fitWorkspace(this.canvas);
+    const { index, kind, offset } = this.drag;
+    if (kind === "position") {
+      const world = toWorld(at.x + offset.x, at.y + offset.y);
+      this.controls.setPosition(index, world.x, world.y);
+    } else {
+      const point = this.controls.points()[index];
+      const world = toWorld(at.x, at.y);
+      this.controls.setVelocity(
+        index,
+        (world.x - point.px) / ARROW_SECONDS,
+        (world.y - point.py) / ARROW_SECONDS,
+      );
+    }
+  }
+
+  release(event) {
+    if (this.drag === null || this.drag.pointerId !== event.pointerId) return;
+    this.drag = null;
+    this.canvas.classList.remove("is-dragging");
+    if (this.canvas.hasPointerCapture(event.pointerId)) this.canvas.releasePointerCapture(event.pointerId);
+  }
+}

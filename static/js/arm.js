@@ -1,0 +1,273 @@
+// Drawing the planar two-link arm on a canvas, as the lab's simulator shows it: the square
+// workspace [0, 2] x [0, 2] m on a grid of 0.2 m, the base at the origin, two links with
+// their joints and the end-effector; and the playback of a rollout sent by the server.
+// World coordinates are metres with y upwards; the canvas's y grows downwards. The joint
+// angles of a pose come from the rollout (q1, q2) or, for a via point, from the inverse
+// kinematics on the elbow branch q2 in [0, pi] that the server uses too.
+
+import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+import { formatNumber, t } from "./messages.js";
+import { fitCanvas } from "./pendulum.js";
+
+const LINK_COLOUR = "#334155";
+const GRID_COLOUR = "#e2e8f0";
+const GRID_MAJOR_COLOUR = "#cbd5e1";
+const FRAME_COLOUR = "#94a3b8";
+const OUT_OF_REACH = "rgb(148 163 184 / 18%)";
+const LABEL_COLOUR = "#64748b";
+const TRAIL_COLOUR = "rgb(31 95 139 / 35%)";
+// Seconds of motion an arrow shows: its tip is where the end-effector would be after them
+// at its velocity (1.5 m/s draws a 0.45 m arrow).
+export const ARROW_SECONDS = 0.3;
+// The world shown: the workspace with room for every arrow around it.
+const VIEW_LOW = -0.5;
+const VIEW_SPAN = 3.0;
+
+// The arm's body from the page's description of the robot (JSON, from the server).
+export function armBody(description) {
+  const [l1, l2] = description.link_lengths;
+  return { l1, l2, reach: description.max_reach ?? description.reach };
+}
+
+// The canvas sized to its box, and the map between metres and CSS pixels: the view's
+// height fits the canvas, the workspace is centred across.
+export function fitWorkspace(canvas) {
+  const base = fitCanvas(canvas);
+  const scale = Math.min(base.width, base.height) / VIEW_SPAN;
+  const originX = base.width / 2 - scale * (VIEW_LOW + VIEW_SPAN / 2);
+  const originY = base.height / 2 + scale * (VIEW_LOW + VIEW_SPAN / 2);
+  return {
+    context: base.context,
+    width: base.width,
+    height: base.height,
+    scale,
+    toCanvas: (x, y) => ({ x: originX + x * scale, y: originY - y * scale }),
+    toWorld: (x, y) => ({ x: (x - originX) / scale, y: (originY - y) / scale }),
+    handleRadius: Math.max(10, 0.032 * Math.min(base.width, base.height)),
+  };
+}
+
+// The elbow and end-effector of joint angles (q1, q2).
+export function forwardKinematics(body, q1, q2) {
+  const elbow = { x: body.l1 * Math.cos(q1), y: body.l1 * Math.sin(q1) };
+  return {
+    elbow,
+    hand: { x: elbow.x + body.l2 * Math.cos(q1 + q2), y: elbow.y + body.l2 * Math.sin(q1 + q2) },
+  };
+}
+
+// The joint angles that put the end-effector at (px, py), elbow branch q2 in [0, pi].
+export function inverseKinematics(body, px, py) {
+  const { l1, l2 } = body;
+  const cosine = (px * px + py * py - l1 * l1 - l2 * l2) / (2 * l1 * l2);
+  const q2 = Math.acos(Math.min(1, Math.max(-1, cosine)));
+  const q1 = Math.atan2(py, px) - Math.atan2(l2 * Math.sin(q2), l1 + l2 * Math.cos(q2));
+  return { q1, q2 };
+}
+
+// The empty scene: the grid, the workspace's frame, the part of it out of the arm's reach
+// (shaded) and the reach's edge (dashed), with the axes' marks in metres.
+export function drawWorkspace(geometry, body) {
+  const { context: ctx, width, height, toCanvas, scale } = geometry;
+  ctx.clearRect(0, 0, width, height);
+  ctx.fillStyle = "#ffffff";
+  ctx.fillRect(0, 0, width, height);
+  const corner = toCanvas(0, 2);
+  const origin = toCanvas(0, 0);
+  const side = 2 * scale;
+
+  ctx.save();
+  ctx.lineWidth = 1;
+  for (let k = 0; k <= 10; k += 1) {
+    ctx.strokeStyle = k % 5 === 0 ? GRID_MAJOR_COLOUR : GRID_COLOUR;
+    const offset = k * 0.2 * scale;
+    ctx.beginPath();
+    ctx.moveTo(origin.x + offset, corner.y);
+    ctx.lineTo(origin.x + offset, origin.y);
+    ctx.moveTo(origin.x, origin.y - offset);
+    ctx.lineTo(origin.x + side, origin.y - offset);
+    ctx.stroke();
+  }
+
+  // Inside the frame but beyond the reach: the square minus the quarter disc.
+  const reach = body.reach * scale;
+  ctx.fillStyle = OUT_OF_REACH;
+  ctx.beginPath();
+  ctx.rect(corner.x, corner.y, side, side);
+  ctx.moveTo(origin.x, origin.y);
+  ctx.arc(origin.x, origin.y, reach, 0, -Math.PI / 2, true);
+  ctx.closePath();
+  ctx.fill("evenodd");
+
+  ctx.strokeStyle = FRAME_COLOUR;
+  ctx.lineWidth = 1.5;
+  ctx.strokeRect(corner.x, corner.y, side, side);
+  ctx.setLineDash([5, 6]);
+  ctx.beginPath();
+  ctx.arc(origin.x, origin.y, reach, 0, -Math.PI / 2, true);
+  ctx.stroke();
+  ctx.restore();
+
+  ctx.fillStyle = LABEL_COLOUR;
+  ctx.font = "12px system-ui, sans-serif";
+  ctx.textBaseline = "top";
+  ctx.textAlign = "center";
+  for (const metres of [0, 1, 2]) {
+    const label = t("unit.metres", { value: formatNumber(metres) });
+    ctx.fillText(label, origin.x + metres * scale, origin.y + 6);
+  }
+  ctx.textAlign = "right";
+  ctx.textBaseline = "middle";
+  for (const metres of [1, 2]) {
+    const label = t("unit.metres", { value: formatNumber(metres) });
+    ctx.fillText(label, origin.x - 8, origin.y - metres * scale);
+  }
+}
+
+// The base, both links, the joints and the end-effector at joint angles (q1, q2). A via
+// point's pose (`ghost`) is drawn lighter, in its colour, under its handle.
+export function drawArm(geometry, body, q1, q2, { colour = LINK_COLOUR, ghost = false } = {}) {
+  const { context: ctx, toCanvas } = geometry;
+  const { elbow, hand } = forwardKinematics(body, q1, q2);
+  const base = toCanvas(0, 0);
+  const joint = toCanvas(elbow.x, elbow.y);
+  const tip = toCanvas(hand.x, hand.y);
+  ctx.save();
+  ctx.globalAlpha = ghost ? 0.45 : 1;
+  ctx.fillStyle = LINK_COLOUR;
+  ctx.fillRect(base.x - 14, base.y, 28, 7);
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = ghost ? 4 : 8;
+  ctx.lineCap = "round";
+  ctx.lineJoin = "round";
+  ctx.beginPath();
+  ctx.moveTo(base.x, base.y);
+  ctx.lineTo(joint.x, joint.y);
+  ctx.lineTo(tip.x, tip.y);
+  ctx.stroke();
+  for (const point of [base, joint]) {
+    ctx.fillStyle = "#ffffff";
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = 2.5;
+    ctx.beginPath();
+    ctx.arc(point.x, point.y, ghost ? 4 : 6, 0, 2 * Math.PI);
+    ctx.fill();
+    ctx.stroke();
+  }
+  if (!ghost) {
+    ctx.fillStyle = colour;
+    ctx.beginPath();
+    ctx.arc(tip.x, tip.y, 7, 0, 2 * Math.PI);
+    ctx.fill();
+  }
+  ctx.restore();
+}
+
+// An arrow from the end-effector at (px, py) along its velocity (pxd, pyd): it ends where
+// the end-effector would be ARROW_SECONDS later.
+export function drawVelocity(geometry, px, py, pxd, pyd, colour = LINK_COLOUR) {
+  const { context: ctx, toCanvas } = geometry;
+  const start = toCanvas(px, py);
+  const tip = toCanvas(px + ARROW_SECONDS * pxd, py + ARROW_SECONDS * pyd);
+  const length = Math.hypot(tip.x - start.x, tip.y - start.y);
+  if (length < 1) return;
+  const ux = (tip.x - start.x) / length;
+  const uy = (tip.y - start.y) / length;
+  const head = Math.min(12, 4 + length / 3);
+  ctx.save();
+  ctx.strokeStyle = colour;
+  ctx.fillStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineCap = "round";
+  ctx.beginPath();
+  ctx.moveTo(start.x, start.y);
+  ctx.lineTo(tip.x - ux * head * 0.6, tip.y - uy * head * 0.6);
+  ctx.stroke();
+  ctx.beginPath();
+  ctx.moveTo(tip.x, tip.y);
+  ctx.lineTo(tip.x - ux * head - uy * head * 0.55, tip.y - uy * head + ux * head * 0.55);
+  ctx.lineTo(tip.x - ux * head + uy * head * 0.55, tip.y - uy * head - ux * head * 0.55);
+  ctx.closePath();
+  ctx.fill();
+  ctx.restore();
+}
+
+// The faint path of the end-effector so far in a playback.
+function drawTrail(geometry, xs, ys, last) {
+  if (last < 1) return;
+  const { context: ctx, toCanvas } = geometry;
+  ctx.save();
+  ctx.strokeStyle = TRAIL_COLOUR;
+  ctx.lineWidth = 3;
+  ctx.lineJoin = "round";
+  ctx.beginPath();
+  for (let i = 0; i <= last; i += 1) {
+    const p = toCanvas(xs[i], ys[i]);
+    if (i === 0) ctx.moveTo(p.x, p.y);
+    else ctx.lineTo(p.x, p.y);
+  }
+  ctx.stroke();
+  ctx.restore();
+}
+
+// Plays a rollout {times, px, py, pxd, pyd, q1, q2} in real time; `play()` starts it again.
+export class ArmTrajectoryPlayer {
+  constructor(canvas, trajectory, body, { onFrame = () => {} }) {
+    this.canvas = canvas;
+    this.trajectory = trajectory;
+    this.body = body;
+    this.onFrame = onFrame;
+    this.frame = 0;
+    this.request = null;
+    window.addEventListener("resize", () => this.draw());
+  }
+
+  play() {
+    if (this.request !== null) cancelAnimationFrame(this.request);
+    const started = performance.now();
+    const { times } = this.trajectory;
+    const step = (now) => {
+      const elapsed = (now - started) / 1000;
+      while (this.frame < times.length - 1 && times[this.frame + 1] <= elapsed) this.frame += 1;
+      this.draw();
+      this.request = this.frame < times.length - 1 ? requestAnimationFrame(step) : null;
+    };
+    this.frame = 0;
+    this.request = requestAnimationFrame(step);
+  }
+
+  draw() {
+    const { times, px, py, pxd, pyd } = this.trajectory;
+    const i = this.frame;
+    const geometry = fitWorkspace(this.canvas);
+    drawWorkspace(geometry, this.body);
+    drawTrail(geometry, px, py, i);
+    const { q1, q2 } = this.trajectory.q1
+      ? { q1: this.trajectory.q1[i], q2: this.trajectory.q2[i] }
+      : inverseKinematics(this.body, px[i], py[i]);
+    drawArm(geometry, this.body, q1, q2);
+    drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i]);
+    this.onFrame(times[i]);
+  }
+}
+
+// Loads the skill's movement from the server and plays it on `canvas`; `replayButton`
+// starts it again. Resolves once the movement is on screen.
+export function playArmMovement(canvas, replayButton, { skill, body, onFrame = () => {} }) {
+  replayButton.disabled = true;
+  return untilAnswered(
+    () => apiRequest("GET", trajectoryUrl(skill)),
+    t("action.load_movement"),
+  ).then(
+    (trajectory) => {
+      const player = new ArmTrajectoryPlayer(canvas, trajectory, body, { onFrame });
+      replayButton.addEventListener("click", () => player.play());
+      replayButton.disabled = false;
+      player.play();
+    },
+    (error) => {
+      showStatus(error.message);
+      throw error;
+    },
+  );
+}
