@@ -10,7 +10,7 @@ input lies outside the box; the reach |p| <= reach is held by the page's script.
 from __future__ import annotations
 
 import math
-from collections.abc import Mapping
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass
 
 from app.teaching.robots.base import Domain
@@ -23,10 +23,16 @@ VELOCITIES = ("pxd", "pyd")
 _DECIMALS = 6
 
 
+_ROUNDINGS: dict[str, Callable[[float], int]] = {
+    "floor": math.floor,
+    "ceil": math.ceil,
+    "nearest": round,
+}
+
+
 def _multiple(value: float, step: float, rounding: str) -> float:
     """``value`` as a whole multiple of ``step``: the one below, above or nearest."""
-    quotient = round(value / step, _DECIMALS)
-    whole = {"floor": math.floor, "ceil": math.ceil, "nearest": round}[rounding](quotient)
+    whole = _ROUNDINGS[rounding](round(value / step, _DECIMALS))
     return round(whole * step, _DECIMALS)
 
 
