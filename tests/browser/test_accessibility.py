@@ -121,6 +121,17 @@ def _points(design: StudyDesign, phase: int) -> list[dict[str, float]]:
     (so that the analysis has changes to draw)."""
     n = design.points_per_trial
     spread = min(1.0, 0.3 + 0.12 * phase)
+    if design.robot == "arm":
+        # Around the workspace's quarter disc, inside the reach, velocities in the box.
+        return [
+            {
+                "px": (0.4 + 1.2 * spread) * math.cos(math.pi / 2 * (i + 0.5) / n),
+                "py": (0.4 + 1.2 * spread) * math.sin(math.pi / 2 * (i + 0.5) / n),
+                "pxd": design.v_max * (0.5 - i / n) * 0.8,
+                "pyd": design.v_max * (i / n - 0.3) * 0.8,
+            }
+            for i in range(n)
+        ]
     return [
         {
             "q": spread * (math.pi * (i + 1) / (n + 1) - math.pi / 2),
@@ -131,7 +142,9 @@ def _points(design: StudyDesign, phase: int) -> list[dict[str, float]]:
 
 
 def _enrol(server: LiveServer, external_id: str) -> ApiParticipant:
-    client = httpx.Client(base_url=server.base_url, timeout=30.0)
+    # Long enough for the first submission of a study whose index needs the machine
+    # teacher's optimum searched (the arm's: seconds, more on a busy machine).
+    client = httpx.Client(base_url=server.base_url, timeout=120.0)
     response = client.post("/api/participants", json={"external_id": external_id, "consent": True})
     assert response.status_code == 201, response.text
     token = response.json()["token"]
@@ -263,8 +276,12 @@ def test_the_participant_pages_pass_the_wcag_rules(
     expect(step.get_by_role("button", name="Replay")).to_be_enabled()
     checker.check(page, "02-instructions-robot")
     step.get_by_role("button", name="Next").click()
-    _set_slider(page, "#q-1", 90)
-    _set_slider(page, "#qd-1", -2)
+    if site.design.robot == "arm":
+        _set_slider(page, "#px-1", 1.6)
+        _set_slider(page, "#pyd-1", 1.2)
+    else:
+        _set_slider(page, "#q-1", 90)
+        _set_slider(page, "#qd-1", -2)
     expect(page.locator("#task-velocity")).to_have_class("task is-done")  # Next is enabled
     checker.check(page, "03-instructions-via-point")
     step.get_by_role("button", name="Next").click()
