@@ -37,7 +37,9 @@ LAPTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
 MAX_ENROLMENTS = 5
 SAVE_TIMEOUT_SECONDS = 5.0
-NEXT_PAGE_MS = 30_000
+# The first submission and score check of a study wait for the machine teacher's optimum
+# of the arm's domain to be searched (seconds; far more on a busy machine).
+NEXT_PAGE_MS = 90_000
 COORDINATES = ("px", "py", "pxd", "pyd")
 # The drawing's view (static/js/arm.js): VIEW_SPAN metres fit the canvas's shorter side,
 # from VIEW_LOW; arrows show ARROW_SECONDS of motion.
@@ -121,8 +123,9 @@ def drag(page: Page, start: tuple[float, float], end: tuple[float, float]) -> No
 
 
 def drag_point(page: Page, canvas: str, point: Point, to: Point) -> None:
-    """Drag the hand at ``point`` to ``to``'s position, then pull its velocity out of the
-    ring around the hand (the arrow of a point at rest starts there) to ``to``'s velocity."""
+    """Drag the hand at ``point`` to ``to``'s position, then pull its arrow out of the ring
+    around the hand (where the arrow of a point at rest starts), towards ``to``'s velocity,
+    and on to the tip of that velocity."""
     hand = on_canvas(page, canvas, point["px"], point["py"])
     drag(page, hand, on_canvas(page, canvas, to["px"], to["py"]))
     box = page.locator(canvas).bounding_box()
@@ -135,7 +138,12 @@ def drag_point(page: Page, canvas: str, point: Point, to: Point) -> None:
         to["px"] + ARROW_SECONDS * to["pxd"],
         to["py"] + ARROW_SECONDS * to["pyd"],
     )
-    drag(page, (placed[0] - ring, placed[1]), tip)
+    length = math.hypot(tip[0] - placed[0], tip[1] - placed[1])
+    grip = (
+        placed[0] + ring * (tip[0] - placed[0]) / length,
+        placed[1] + ring * (tip[1] - placed[1]) / length,
+    )
+    drag(page, grip, tip)
 
 
 def assert_close(shown: Point, wanted: Point, tolerance: dict[str, float]) -> None:
@@ -147,21 +155,24 @@ def assert_close(shown: Point, wanted: Point, tolerance: dict[str, float]) -> No
 DRAG_TOLERANCE = {"px": 0.015, "py": 0.015, "pxd": 0.06, "pyd": 0.06}
 
 
+# Five via points spread over the workspace with velocities at the box's corners, so that
+# the guided score is well above 0 (about 11): (px, py, pxd, pyd). Points 5 and 4, dragged
+# first off the stack at the start, land far from it.
+SPREAD = (
+    (0.1, 0.6, 1.5, -1.5),
+    (0.6, 0.1, -1.5, -1.5),
+    (1.3, 1.3, 1.5, 1.5),
+    (0.2, 1.8, -1.5, 1.5),
+    (1.8, 0.2, 1.5, -1.5),
+)
+
+
 def phase_points(phase: int) -> list[Point]:
-    """Five via points of a phase, apart from each other, on the inputs' steps."""
-    points = []
-    for i in range(POINTS):
-        angle = math.radians(10 + 15 * i + 2 * phase)
-        radius = 0.5 + 0.25 * i
-        points.append(
-            {
-                "px": round(radius * math.cos(angle), 2),
-                "py": round(radius * math.sin(angle), 2),
-                "pxd": round((1.2 - 0.6 * i) * (1 if phase % 2 else -1) * 20) / 20,
-                "pyd": round((0.9 - 0.45 * (i % 3)) * 20) / 20,
-            }
-        )
-    return points
+    """The phase's five via points, on the inputs' steps and inside the reach."""
+    return [
+        {"px": round(px + 0.02 * phase, 2), "py": py, "pxd": pxd, "pyd": pyd}
+        for px, py, pxd, pyd in SPREAD
+    ]
 
 
 # --- the study's pages ------------------------------------------------------------------------
@@ -233,6 +244,7 @@ def beyond_the_reach(page: Page, *, by_drag: bool) -> None:
         assert math.hypot(held["px"], held["py"]) == pytest.approx(REACH, abs=0.02)
         assert held["px"] == pytest.approx(held["py"], abs=0.03)  # along the drag's line
     else:
+        key_to(page, "#px-1", 0.5, POSITION_STEP, POSITION_PAGE)
         key_to(page, "#py-1", 1.8, POSITION_STEP, POSITION_PAGE)
         page.focus("#px-1")
         for _ in range(10):
@@ -267,7 +279,7 @@ def check_the_score(page: Page, server: LiveServer, folder: Path) -> None:
     )
     assert answer.status_code == 200, answer.text
     expected = answer.json()["score"]
-    assert 0 < expected <= 100
+    assert 5 < expected <= 100  # five points apart: far from a singular Phi
     page.get_by_role("button", name="Check score").click()
     expect(page.locator("#score-value")).to_have_text(f"{expected:.1f}")
     shoot(page, folder, "13-guided-score")
