@@ -72,8 +72,10 @@ class Settings(BaseSettings):
     )
     sqlite_synchronous: Literal["FULL", "NORMAL"] = Field(
         default="FULL",
-        description="FULL: a commit is on the disk before it is acknowledged. NORMAL may lose "
-        "the last acknowledged submissions on a power cut; it is there to measure the cost.",
+        description="FULL: an enrolment, a submission or a questionnaire's answers are on the "
+        "disk before they are acknowledged (the other writes commit without an fsync of their "
+        "own). NORMAL may lose the last acknowledged submissions on a power cut; it is there "
+        "to measure the cost.",
     )
     log_level: str = "info"
 

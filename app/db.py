@@ -1,7 +1,8 @@
 """The database engine, the declarative base and the per-request session.
 
 SQLite is the default: a single file in WAL mode (readers never wait for the writer) with
-foreign keys enforced, a busy timeout and ``synchronous=FULL``: every COMMIT waits until
+foreign keys enforced, a busy timeout and ``synchronous=FULL`` for the transactions that
+acknowledge something to a participant (:func:`begin_durable`): their COMMIT waits until
 the write-ahead log is on the disk, so a submission the participant was told is saved
 survives a power cut or an operating-system crash (under NORMAL the last commits before
 one may roll back). Every SQLite transaction begins with
@@ -84,16 +85,18 @@ class Base(DeclarativeBase):
 
 def _configure_sqlite(engine: Engine, busy_timeout_seconds: float, synchronous: str) -> None:
     @event.listens_for(engine, "connect")
-    def _on_connect(dbapi_connection: sqlite3.Connection, _record: Any) -> None:
+    def _on_connect(dbapi_connection: sqlite3.Connection, record: Any) -> None:
         # Hand transaction control to SQLAlchemy (pysqlite would BEGIN lazily and deferred).
         dbapi_connection.isolation_level = None
         cursor = dbapi_connection.cursor()
         cursor.execute("PRAGMA journal_mode=WAL")
         cursor.execute("PRAGMA foreign_keys=ON")
         cursor.execute(f"PRAGMA busy_timeout={int(busy_timeout_seconds * 1000)}")
-        # A per-connection setting: every pooled connection gets it here, at its opening.
+        # A per-connection setting: every pooled connection starts with the durable one,
+        # and each writing transaction below sets its own before it begins.
         cursor.execute(f"PRAGMA synchronous={synchronous}")
         cursor.close()
+        record.info[_SYNCHRONOUS] = synchronous
 
     # One writing transaction at a time within this process. Threads that want the write
     # lock queue here and the next one wakes the moment it is free; without this they
@@ -103,13 +106,24 @@ def _configure_sqlite(engine: Engine, busy_timeout_seconds: float, synchronous: 
     # pool, after its COMMIT or ROLLBACK has run.
     writer = threading.Lock()
 
+    # The commits that acknowledge nothing to a participant (an event, the sliders, a score
+    # check, a renewed last_seen_at) skip the fsync; see begin_durable for why that is safe.
+    routine = "NORMAL"
+
     @event.listens_for(engine, "begin")
     def _on_begin(connection: Any) -> None:
-        mode = connection.get_execution_options().get(_SQLITE_BEGIN_OPTION, "IMMEDIATE")
-        if mode == "IMMEDIATE" and not connection.info.get(_HOLDS_WRITER):
-            if not writer.acquire(timeout=busy_timeout_seconds):
-                raise sqlite3.OperationalError("database is locked")
-            connection.info[_HOLDS_WRITER] = True
+        options = connection.get_execution_options()
+        mode = options.get(_SQLITE_BEGIN_OPTION, "IMMEDIATE")
+        if mode == "IMMEDIATE":
+            if not connection.info.get(_HOLDS_WRITER):
+                if not writer.acquire(timeout=busy_timeout_seconds):
+                    raise sqlite3.OperationalError("database is locked")
+                connection.info[_HOLDS_WRITER] = True
+            wanted = synchronous if options.get(_DURABLE_OPTION) else routine
+            if connection.info.get(_SYNCHRONOUS) != wanted:
+                # Outside a transaction, where SQLite lets the setting change.
+                connection.exec_driver_sql(f"PRAGMA synchronous={wanted}")
+                connection.info[_SYNCHRONOUS] = wanted
         connection.exec_driver_sql(f"BEGIN {mode}")
 
     @event.listens_for(engine, "checkin")
@@ -119,8 +133,11 @@ def _configure_sqlite(engine: Engine, busy_timeout_seconds: float, synchronous: 
 
 
 _SQLITE_BEGIN_OPTION = "teachlab_sqlite_begin"
+_DURABLE_OPTION = "teachlab_durable"
 _HOLDS_WRITER = "teachlab_holds_writer"
+_SYNCHRONOUS = "teachlab_synchronous"
 _READING = {_SQLITE_BEGIN_OPTION: "DEFERRED"}
+_DURABLE = {_DURABLE_OPTION: True}
 
 
 def reading(engine: Engine) -> Engine:
@@ -142,6 +159,26 @@ def begin_reading(session: Session) -> None:
     if session.in_transaction():
         raise RuntimeError("begin_reading must start the transaction, not join one")
     session.connection(execution_options=_READING)
+
+
+def begin_durable(session: Session) -> None:
+    """Begin ``session``'s transaction as one that acknowledges something to a participant.
+
+    Call it before the transaction's first statement, in the enrolment, the submission
+    and the questionnaire submission: on SQLite with ``synchronous=FULL`` (the server's
+    setting) its COMMIT returns only once the write-ahead log is on the disk, so what the
+    participant is told is saved survives a power cut or an operating-system crash.
+
+    The other writing transactions (events, the sliders, score checks) commit under
+    NORMAL, without an fsync of their own. That keeps the promise: the log is one file
+    written in commit order and SQLite recovers it up to its first incomplete frame, so a
+    crash can only take the newest routine commits, never one before a durable commit
+    (whose fsync took everything written before it), and the event hash chain stays a
+    whole prefix. On PostgreSQL every commit is durable anyway.
+    """
+    if session.in_transaction():
+        raise RuntimeError("begin_durable must start the transaction, not join one")
+    session.connection(execution_options=_DURABLE)
 
 
 def create_db_engine(

@@ -98,6 +98,27 @@ async def run_participants(
     return log, [p.record for p in participants], failures, seconds
 
 
+def process_group_cpu_seconds(group: int) -> float | None:
+    """CPU seconds (user + system) used so far by the processes of ``group``; Linux only.
+
+    The machine may be shared: latency then grows with the others' load, while the CPU
+    the server spends per request is its own, so runs are compared by both.
+    """
+    proc = Path("/proc")
+    if not proc.is_dir():
+        return None
+    ticks = os.sysconf("SC_CLK_TCK")
+    total = 0
+    for stat in proc.glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except (OSError, IndexError):
+            continue  # the process ended meanwhile
+        if int(fields[2]) == group:  # pgrp; then utime and stime, in clock ticks
+            total += int(fields[11]) + int(fields[12])
+    return total / ticks
+
+
 def print_latencies(log: RequestLog, seconds: float) -> None:
     print(f"\n{log.requests} requests in {seconds:.1f} s: {log.requests / seconds:.0f} requests/s")
     print(f"{'endpoint':<12}{'requests':>10}{'p50 ms':>10}{'p95 ms':>10}{'p99 ms':>10}")
@@ -197,7 +218,8 @@ def main(argv: list[str] | None = None) -> int:
         choices=("FULL", "NORMAL"),
         default="FULL",
         help="SQLite's synchronous setting (TEACHLAB_SQLITE_SYNCHRONOUS); FULL is the "
-        "server's, NORMAL is there to measure what durable commits cost",
+        "server's (enrolments, submissions and questionnaires commit durably), NORMAL is "
+        "there to measure what that costs",
     )
     args = parser.parse_args(argv)
 
@@ -224,12 +246,25 @@ def main(argv: list[str] | None = None) -> int:
             },
         )
         with server:
+            assert server.pid is not None
+            cpu_before = process_group_cpu_seconds(server.pid)
+            load_before = os.getloadavg()[0]
             log, records, failures, seconds = asyncio.run(
                 run_participants(
                     server.base_url, args.participants, args.seed, args.think, f"load-{args.seed}"
                 )
             )
+            cpu_after = process_group_cpu_seconds(server.pid)
         print_latencies(log, seconds)
+        if cpu_before is not None and cpu_after is not None and log.requests:
+            print(
+                f"server CPU {cpu_after - cpu_before:.1f} s: "
+                f"{1000 * (cpu_after - cpu_before) / log.requests:.2f} ms a request"
+            )
+        print(
+            f"machine load (1-minute average) {load_before:.1f} at the start, "
+            f"{os.getloadavg()[0]:.1f} at the end, on {os.cpu_count()} cores"
+        )
         print(f"errors: {len(log.errors)}" + (f" (first: {log.errors[0]})" if log.errors else ""))
         if log.errors:
             print(f"the server's log ends:\n{server.log_tail()}")

@@ -132,6 +132,11 @@ class LiveServer:
             return
         self._process = None
 
+    @property
+    def pid(self) -> int | None:
+        """The server's process id, which is also its process group's; None when stopped."""
+        return None if self._process is None else self._process.pid
+
     def __enter__(self) -> LiveServer:
         self.start()
         return self

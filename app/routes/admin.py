@@ -27,7 +27,7 @@ from fastapi.templating import Jinja2Templates
 from app.analysis import StudyAnalysis
 from app.analysis.report import analysis_json, compared_measures, report_tables
 from app.config import Settings
-from app.db import SessionDep, utcnow
+from app.db import SessionDep, begin_reading, utcnow
 from app.rate_limit import ClientRateLimit
 from app.routes.api import DesignDep, set_participant_cookie
 from app.schemas import ErrorMessage
@@ -381,12 +381,14 @@ api = APIRouter(
 @api.get("/progress", response_model=Progress)
 def progress(session: SessionDep, design: DesignDep) -> dashboard.Progress:
     """Participants by group and phase: completed, active, dropped out, recent activity."""
+    begin_reading(session)  # the dashboard polls: never queue for the participants' writes
     return dashboard.progress(session, design)
 
 
 @api.get("/results", response_model=Results)
 def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
     """|det Phibar| and E_RMSE so far: n, mean, sd per group and phase."""
+    begin_reading(session)
     return dashboard.results(session, design)
 
 

@@ -25,7 +25,7 @@ from fastapi import Path as UrlPath
 from fastapi.security import APIKeyCookie, HTTPBearer
 from sqlalchemy.orm import Session
 
-from app.db import SessionDep, begin_reading, utcnow
+from app.db import SessionDep, begin_durable, begin_reading, utcnow
 from app.design import Outcome, StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
@@ -340,6 +340,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         # and report each of its problems twice.
         consent = cast(ParticipantCreate, body)
         limit_enrolments.check(request, consent.enrolment_key)
+        begin_durable(session)  # the participant is told they are enrolled
         enrolment = create_participant(
             session,
             design,
@@ -577,6 +578,7 @@ def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
         now: NowDep,
     ) -> QuestionnaireSubmitted:
         """Submit the questionnaire's answers (once); a 422 names the item at fault."""
+        begin_durable(session)
         outcome = submit_questionnaire(
             session,
             authenticate(session, token),

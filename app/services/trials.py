@@ -20,6 +20,7 @@ from numpy.typing import NDArray
 from sqlalchemy import bindparam, case, func, select
 from sqlalchemy.orm import Session
 
+from app.db import begin_durable
 from app.design import StudyDesign
 from app.models import Event, Participant, Submission
 from app.services.errors import InvalidInput
@@ -238,7 +239,9 @@ def submit_demonstration(
     pendulum = skill.robot == "pendulum"
 
     # Fresh, and row-locked on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises
-    # writers): another tab may have submitted this phase while the simulation ran.
+    # writers): another tab may have submitted this phase while the simulation ran. The
+    # answer tells the participant the submission is saved: its commit is durable.
+    begin_durable(session)
     participant = session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
     existing = _existing(session, participant, phase)
     if existing is not None:  # a concurrent copy of this request got there first

@@ -17,12 +17,13 @@ from typing import Any
 
 import pytest
 from fastapi.testclient import TestClient
+from questionnaire_study import ANSWERS, write_study
 from sqlalchemy import Engine, event, func, select
 from sqlalchemy.orm import Session
 from study_client import BASE_URL, ORDINARY
 
 from app.config import Settings
-from app.db import Base, create_db_engine, reading
+from app.db import Base, create_db_engine
 from app.main import create_app
 from app.models import Event, Submission
 from app.services.integrity import verify_database
@@ -80,21 +81,68 @@ def _fault_lines(caplog: pytest.LogCaptureFixture) -> list[str]:
 # --- power loss -------------------------------------------------------------------------
 
 
-def test_every_pooled_connection_commits_durably(server: TestClient) -> None:
-    engine: Engine = server.app.state.engine  # type: ignore[attr-defined]
-    # Hold several connections at once, so the pool has to open each of them (reading:
-    # a writing transaction would queue for the one write lock).
-    connections = [reading(engine).connect() for _ in range(5)]
-    try:
-        modes = [c.exec_driver_sql("PRAGMA synchronous").scalar() for c in connections]
-    finally:
-        for connection in connections:
-            connection.close()
-    assert modes == [SQLITE_FULL_SYNCHRONOUS] * 5
-    assert engine.pool.checkedin() == 5  # type: ignore[attr-defined]
-    # And the connections handed out again later, to requests, are the same ones.
-    with engine.connect() as connection:
-        assert connection.exec_driver_sql("PRAGMA synchronous").scalar() == 2
+# The tables whose new rows a participant is told are saved: the enrolment, a submission,
+# a questionnaire's answers.
+ACKNOWLEDGED_TABLES = ("participant", "submission", "questionnaire_response")
+SQLITE_NORMAL_SYNCHRONOUS = 1
+
+
+def _synchronous_at_each_commit(engine: Engine) -> list[tuple[set[str], int]]:
+    """Record, at every COMMIT on ``engine``: the tables its transaction inserted into and
+    the connection's ``PRAGMA synchronous`` (asked of SQLite itself, at that moment)."""
+    commits: list[tuple[set[str], int]] = []
+
+    @event.listens_for(engine, "begin")
+    def _begun(connection: Any) -> None:
+        connection.info["inserted"] = set()
+
+    @event.listens_for(engine, "before_cursor_execute")
+    def _statement(connection: Any, _c: Any, statement: str, *_args: Any) -> None:
+        if statement.startswith("INSERT INTO "):
+            connection.info["inserted"].add(statement.split()[2])
+
+    @event.listens_for(engine, "commit")
+    def _commit(connection: Any) -> None:
+        raw = connection.connection.driver_connection
+        mode = raw.execute("PRAGMA synchronous").fetchone()[0]
+        commits.append((connection.info.pop("inserted", set()), mode))
+
+    return commits
+
+
+def test_what_a_participant_is_told_is_saved_commits_durably(tmp_path: Path) -> None:
+    url = f"sqlite:///{tmp_path / 'study.db'}"
+    setup = create_db_engine(url)
+    Base.metadata.create_all(setup)
+    setup.dispose()
+    settings = Settings(
+        database_url=url,
+        admin_token="test-admin-token-0123456789abcdef",
+        study_file=write_study(tmp_path),
+    )
+    application = create_app(settings)
+    commits = _synchronous_at_each_commit(application.state.engine)
+    with TestClient(application, base_url=BASE_URL) as client:
+        headers = _enrol(client)
+        me = "/api/participants/me"
+        assert client.post(
+            f"{me}/questionnaires/about", json={"answers": ANSWERS["about"]}, headers=headers
+        ).is_success
+        page_view = {"kind": "page_view", "phase": None, "detail": None}
+        assert client.post(f"{me}/events", json=page_view, headers=headers).is_success
+        body = {"phase": 1, "points": ORDINARY}
+        assert client.put(f"{me}/draft", json=body, headers=headers).is_success
+        assert client.post(f"{me}/demonstrations", json=body, headers=headers).is_success
+    application.state.engine.dispose()
+
+    acknowledged = [
+        (tables, mode) for tables, mode in commits if tables & set(ACKNOWLEDGED_TABLES)
+    ]
+    assert {table for tables, _ in acknowledged for table in tables} >= set(ACKNOWLEDGED_TABLES)
+    assert [mode for _, mode in acknowledged] == [SQLITE_FULL_SYNCHRONOUS] * 3
+    # The commits that acknowledge nothing (the event, the sliders) skip the fsync.
+    routine = [mode for tables, mode in commits if tables and not tables & set(ACKNOWLEDGED_TABLES)]
+    assert routine and set(routine) == {SQLITE_NORMAL_SYNCHRONOUS}
 
 
 def test_normal_synchronous_is_only_there_when_asked_for(sqlite_url: str) -> None:
@@ -192,6 +240,27 @@ def test_a_file_locked_by_another_process_answers_503_then_recovers(
         assert verify_database(engine).intact
     finally:
         engine.dispose()
+
+
+def test_the_dashboard_reads_while_the_write_lock_is_held(
+    server: TestClient, lock_holder: Callable[[], subprocess.Popen[str]]
+) -> None:
+    """Its polls never take the write lock: a burst of submissions does not stall them,
+    and they never hold up a participant's write."""
+    headers = _enrol(server)
+    body = {"phase": 1, "points": ORDINARY}
+    assert server.post("/api/participants/me/demonstrations", json=body, headers=headers).is_success
+    admin = {"Authorization": "Bearer test-admin-token-0123456789abcdef"}
+    holder = lock_holder()
+    try:
+        for path in ("/api/admin/progress", "/api/admin/results"):
+            # A read that queued for the lock would be answered 503 after the busy timeout.
+            response = server.get(path, headers=admin)
+            assert response.status_code == 200, f"{path}: {response.text}"
+        (phase_1,) = (p for p in response.json()["phases"] if p["phase"] == 1)
+        assert sum(cell["n"] for cells in phase_1["measures"].values() for cell in cells) >= 1
+    finally:
+        holder.communicate("", timeout=10)
 
 
 # --- a full disk ------------------------------------------------------------------------
