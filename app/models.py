@@ -108,8 +108,9 @@ class Submission(Base):
     # and rad/s for the pendulum, [[px, py, pxd, pyd], ...] in m and m/s for the arm.
     points: Mapped[list[list[float]]] = mapped_column(JSON)
     # The noise eps_i added to the teacher's actions: one number per point for the
-    # pendulum, one row of outputs per point for the arm ([[eps_x, eps_y], ...]).
-    noise: Mapped[list[float] | list[list[float]]] = mapped_column(JSON)
+    # pendulum, one row of outputs per point for the arm ([[eps_x, eps_y], ...]). Typed as
+    # a list of either: SQLAlchemy 2.0.30, our floor, cannot map a union of generics.
+    noise: Mapped[list[Any]] = mapped_column(JSON)
     sigma: Mapped[float] = mapped_column(Float)
     v_max: Mapped[float] = mapped_column(Float)
     # Where the points were taken: every coordinate's [min, max] (Phibar and the index
