@@ -8,7 +8,8 @@ that cannot serve (gone, locked, full) is 503 with ``Retry-After``, never a 500.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import AsyncIterator, Sequence
+from contextlib import asynccontextmanager
 from pathlib import Path
 from typing import Any
 
@@ -16,6 +17,7 @@ from fastapi import FastAPI, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import JSONResponse
 from fastapi.staticfiles import StaticFiles
+from starlette.concurrency import run_in_threadpool
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.config import Settings, get_settings
@@ -32,6 +34,7 @@ from app.services.health import (
     DatabaseFaults,
     database_fault,
 )
+from app.services.science_warmup import prepare_study_science
 
 STATIC_DIR = Path(__file__).resolve().parent.parent / "static"
 
@@ -244,6 +247,13 @@ def _error_answer(description: str) -> dict[str, Any]:
     return {"description": description, "content": content}
 
 
+@asynccontextmanager
+async def _prepared_science(app: FastAPI) -> AsyncIterator[None]:
+    """Before the first request: the study's optimum searched and its kernels loaded."""
+    await run_in_threadpool(prepare_study_science, app.state.design)
+    yield
+
+
 def create_app(settings: Settings | None = None, design: StudyDesign | None = None) -> FastAPI:
     """The teachlab app for ``settings`` (the environment's when omitted), running
     ``design`` (the settings' study file when omitted; a pilot shortens its delays)."""
@@ -256,6 +266,7 @@ def create_app(settings: Settings | None = None, design: StudyDesign | None = No
         # which the site's policy forbids: app.routes.docs serves /docs from this server.
         docs_url=None,
         redoc_url=None,
+        lifespan=_prepared_science,
     )
     app.state.settings = settings
     app.state.clock = utcnow  # what "now" is for the participant API; a test may set it

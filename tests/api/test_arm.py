@@ -259,3 +259,21 @@ def test_a_finished_arm_participant_exports_verifies_and_shows(
     assert "the arm, velocities ±1.5 m/s" in arm_client.get("/admin").text
     analysis = arm_client.get("/admin/analysis")
     assert analysis.status_code == 200 and "P1 -&gt; P3 (A1)" in analysis.text
+
+
+def test_the_optimum_is_searched_before_the_first_request(
+    arm_app: FastAPI, caplog: pytest.LogCaptureFixture
+) -> None:
+    """The server searches the arm's optimum and loads its kernels at start, so the first
+    participant's score check does not wait for them."""
+    from app.teaching.quality import machine_teacher_optimum
+
+    design = arm_app.state.design
+    machine_teacher_optimum.cache_clear()
+    with caplog.at_level("INFO", logger="app.services.science_warmup"):
+        with TestClient(arm_app, base_url=BASE_URL):
+            searched = machine_teacher_optimum.cache_info()
+            machine_teacher_optimum("arm", design.via_domain, design.points_per_trial)
+            assert searched.misses == 1
+            assert machine_teacher_optimum.cache_info().hits == searched.hits + 1
+    assert any("study science ready" in record.getMessage() for record in caplog.records)
