@@ -270,10 +270,12 @@ def test_the_optimum_is_searched_before_the_first_request(
 
     design = arm_app.state.design
     machine_teacher_optimum.cache_clear()
-    with caplog.at_level("INFO", logger="app.services.science_warmup"):
-        with TestClient(arm_app, base_url=BASE_URL):
-            searched = machine_teacher_optimum.cache_info()
-            machine_teacher_optimum("arm", design.via_domain, design.points_per_trial)
-            assert searched.misses == 1
-            assert machine_teacher_optimum.cache_info().hits == searched.hits + 1
+    with (
+        caplog.at_level("INFO", logger="app.services.science_warmup"),
+        TestClient(arm_app, base_url=BASE_URL),
+    ):
+        searched = machine_teacher_optimum.cache_info()
+        machine_teacher_optimum("arm", design.via_domain, design.points_per_trial)
+        assert searched.misses == 1
+        assert machine_teacher_optimum.cache_info().hits == searched.hits + 1
     assert any("study science ready" in record.getMessage() for record in caplog.records)
