@@ -13,7 +13,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, Field
 
-Status = Literal["completed", "active", "dropped_out"]
+Status = Literal["completed", "active", "dropped_out", "waiting", "overdue", "closed"]
 
 
 # --- GET /api/admin/progress -----------------------------------------------------------
@@ -23,7 +23,17 @@ class Counts(BaseModel):
     participants: int
     completed: int
     active: int = Field(description="Unfinished and seen within the inactivity timeout.")
-    dropped_out: int = Field(description="Unfinished and silent for longer than the timeout.")
+    dropped_out: int = Field(
+        description="Unfinished, silent for longer than the timeout, and not between sessions."
+    )
+
+
+class SessionCounts(Counts):
+    """The counts of a study with sessions (``[[sessions]]``): who is between them, too."""
+
+    waiting: int = Field(description="Finished a session; the next is not open yet, or due.")
+    overdue: int = Field(description="The next session's window passed; a late one may go on.")
+    closed: int = Field(description="Past the window of a study that closes then.")
 
 
 class PhaseProgress(BaseModel):
@@ -49,8 +59,9 @@ class Progress(BaseModel):
     generated_at: datetime
     inactivity_timeout_minutes: float
     groups: list[str]
-    totals: Counts
-    by_group: dict[str, Counts]
+    # SessionCounts first: a study without sessions has none of its fields, so Counts.
+    totals: SessionCounts | Counts
+    by_group: dict[str, SessionCounts | Counts]
     phases: list[PhaseProgress]
     recent: list[RecentParticipant]
 

@@ -364,7 +364,8 @@ def participant_page(
     request: Request, participant_id: ParticipantId, session: SessionDep, design: DesignDep
 ) -> Response:
     """One participant: submissions, every score check in order, timings, events."""
-    detail = dashboard.participant_detail(session, design, participant_id)
+    now = request.app.state.clock()
+    detail = dashboard.participant_detail(session, design, participant_id, now)
     if detail is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
     return _page(request, "participant.html", {"design": design, "detail": detail})
@@ -379,10 +380,11 @@ api = APIRouter(
 
 
 @api.get("/progress", response_model=Progress)
-def progress(session: SessionDep, design: DesignDep) -> dashboard.Progress:
-    """Participants by group and phase: completed, active, dropped out, recent activity."""
+def progress(request: Request, session: SessionDep, design: DesignDep) -> dashboard.Progress:
+    """Participants by group and phase: completed, active, dropped out (with sessions:
+    waiting, overdue, closed), recent activity."""
     begin_reading(session)  # the dashboard polls: never queue for the participants' writes
-    return dashboard.progress(session, design)
+    return dashboard.progress(session, design, request.app.state.clock())
 
 
 @api.get("/results", response_model=Results)
@@ -398,10 +400,11 @@ def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
     responses={404: _refusal("No such id.")},
 )
 def participant(
-    participant_id: ParticipantId, session: SessionDep, design: DesignDep
+    request: Request, participant_id: ParticipantId, session: SessionDep, design: DesignDep
 ) -> dict[str, Any]:
     """A participant's record, submissions, score checks in order, timings and events."""
-    detail = dashboard.participant_detail(session, design, participant_id)
+    now = request.app.state.clock()
+    detail = dashboard.participant_detail(session, design, participant_id, now)
     if detail is None:
         raise HTTPException(status.HTTP_404_NOT_FOUND, f"no participant {participant_id}")
     return detail
@@ -516,6 +519,7 @@ def export_table(
             file_format,
             design,
             include_previews=include_previews,
+            as_of=request.app.state.clock(),
         )
     except UnknownTable as exc:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(exc)) from None
@@ -540,7 +544,12 @@ def export_zip(
     """Every table as CSV and JSON with codebook.md, in one zip, streamed."""
     stamp = utcnow().strftime("%Y%m%dT%H%M%SZ")
     return StreamingResponse(
-        iter_zip(request.app.state.engine, design, include_previews=include_previews),
+        iter_zip(
+            request.app.state.engine,
+            design,
+            include_previews=include_previews,
+            as_of=request.app.state.clock(),
+        ),
         media_type=MEDIA_TYPES["zip"],
         headers=_attachment(f"teachlab-export-{stamp}.zip"),
     )

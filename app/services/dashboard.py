@@ -3,29 +3,34 @@
 Progress is counted in the database (``GROUP BY``), so it stays cheap for a study of
 thousands. A participant who has not finished is *active* while their last request is
 younger than the design's inactivity timeout and *dropped out* after it, the same rule
-that frees their place in the group balance. The experimenter's previews
+that frees their place in the group balance. In a study with ``[[sessions]]`` a
+participant who has finished a session is not gone: until the next one's window closes
+they are *waiting* (not open yet, or due), after it *overdue* if the study lets a late one
+go on, or *closed* if it does not (and once a late return has closed them). Only who
+stops inside a session is dropped out. The experimenter's previews
 (:mod:`app.services.previews`) are left out of every number here.
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
 from datetime import datetime, timedelta
-from typing import Any, Literal
+from typing import Any, Literal, cast
 
-from sqlalchemy import case, func, select
+from sqlalchemy import ColumnElement, case, func, select
 from sqlalchemy.orm import Session
 
 from app.analysis import MEASURES, StudyAnalysis, SubmissionRecord, analyse
 from app.analysis.plan import plan_from_design
 from app.db import utcnow
 from app.design import StudyDesign
-from app.models import Event, Participant, Submission
+from app.models import Event, Participant, ReturnVisit, Submission
 from app.services.previews import real_participants
+from app.session_design import SessionPlan
 from app.teaching import get_robot
 
-Status = Literal["completed", "active", "dropped_out"]
+Status = Literal["completed", "active", "dropped_out", "waiting", "overdue", "closed"]
 
 #: Participants listed under "recent activity" on the dashboard.
 RECENT_LIMIT = 25
@@ -35,13 +40,38 @@ MAX_ID = 2**31 - 1
 EVENT_LIMIT = 2000
 
 
-def participant_status(
-    completed_at: datetime | None, last_seen_at: datetime, cutoff: datetime
-) -> Status:
-    """``completed`` once finished, else ``active`` if seen after ``cutoff``, else dropped out."""
-    if completed_at is not None:
-        return "completed"
-    return "active" if last_seen_at >= cutoff else "dropped_out"
+def participant_status(design: StudyDesign, now: datetime) -> ColumnElement[str]:
+    """A participant's :data:`Status` at ``now``, as SQL, so that counting is a GROUP BY.
+
+    ``completed`` once finished; in a study with sessions, then what their return visit
+    makes of them (:func:`_between_sessions`); else ``active`` if seen within the
+    inactivity timeout, and ``dropped_out`` after it.
+    """
+    whens: list[tuple[ColumnElement[bool], str]] = [
+        (Participant.completed_at.is_not(None), "completed")
+    ]
+    if design.sessions:
+        whens += _between_sessions(design, now)
+    whens.append((Participant.last_seen_at >= inactivity_cutoff(design, now), "active"))
+    return case(*whens, else_="dropped_out")
+
+
+def _between_sessions(design: StudyDesign, now: datetime) -> list[tuple[ColumnElement[bool], str]]:
+    """``closed``, ``overdue`` and ``waiting``, in that order of precedence, as SQL.
+
+    Closed: a late return closed them, or the window of a visit whose rule is ``closed``
+    passed without them (coming back would close them). Overdue: the window passed and
+    the study lets them go on. Waiting: their next session has not begun.
+    """
+    plan = SessionPlan.of(design)
+    closing = [n for n in range(2, plan.sessions_total + 1) if plan.visit(n).late == "closed"]
+    visits = select(ReturnVisit.participant_id).where(ReturnVisit.participant_id == Participant.id)
+    pending = visits.where(ReturnVisit.returned_at.is_(None), ReturnVisit.closed_at.is_(None))
+    past_window = pending.where(ReturnVisit.closes_at < now)
+    closed: ColumnElement[bool] = visits.where(ReturnVisit.closed_at.is_not(None)).exists()
+    if closing:
+        closed = closed | past_window.where(ReturnVisit.session.in_(closing)).exists()
+    return [(closed, "closed"), (past_window.exists(), "overdue"), (pending.exists(), "waiting")]
 
 
 def inactivity_cutoff(design: StudyDesign, now: datetime) -> datetime:
@@ -55,6 +85,15 @@ class Counts:
     completed: int = 0
     active: int = 0
     dropped_out: int = 0
+
+
+@dataclass(frozen=True)
+class SessionCounts(Counts):
+    """:class:`Counts` of a study with sessions: who is between them, too."""
+
+    waiting: int = 0
+    overdue: int = 0
+    closed: int = 0
 
 
 @dataclass(frozen=True)
@@ -90,36 +129,38 @@ class Progress:
 
 
 def progress(session: Session, design: StudyDesign, now: datetime | None = None) -> Progress:
-    """Participants by group and phase; completed, active and dropped out."""
+    """Participants by group and phase; completed, active, dropped out (and with
+    sessions waiting, overdue and closed)."""
     now = now or utcnow()
-    cutoff = inactivity_cutoff(design, now)
-    unfinished = Participant.completed_at.is_(None)
-    active = unfinished & (Participant.last_seen_at >= cutoff)
-    per_group = session.execute(
-        select(
-            Participant.group,
-            func.count(),
-            func.count(Participant.completed_at),
-            func.sum(case((active, 1), else_=0)),
-            func.sum(case((unfinished & (Participant.last_seen_at < cutoff), 1), else_=0)),
+    status = participant_status(design, now)
+    statuses = select(Participant.group, status.label("status")).where(real_participants())
+    by_status = statuses.subquery()
+    per_group: dict[str, dict[str, int]] = {}
+    for group, of_status, count in session.execute(
+        select(by_status.c.group, by_status.c.status, func.count()).group_by(
+            by_status.c.group, by_status.c.status
         )
-        .where(real_participants())
-        .group_by(Participant.group)
-    ).all()
-    groups = tuple(design.groups) + tuple(
-        sorted({row[0] for row in per_group} - set(design.groups))
-    )
-    by_group = {group: Counts() for group in groups}
-    for group, total, completed, n_active, dropped in per_group:
-        by_group[group] = Counts(total, completed, int(n_active or 0), int(dropped or 0))
-    totals = Counts(
-        *(sum(getattr(c, f) for c in by_group.values()) for f in Counts.__annotations__)
-    )
+    ):
+        per_group.setdefault(group, {})[of_status] = count
+    groups = tuple(design.groups) + tuple(sorted(set(per_group) - set(design.groups)))
+    kind = SessionCounts if design.sessions else Counts
+    by_group = {
+        group: kind(
+            sum(per_group.get(group, {}).values()),
+            **{
+                f.name: per_group.get(group, {}).get(f.name, 0)
+                for f in fields(kind)
+                if f.name != "participants"
+            },
+        )
+        for group in groups
+    }
+    totals = kind(*(sum(getattr(c, f.name) for c in by_group.values()) for f in fields(kind)))
 
     in_phase = _count_by_group_and_phase(
         session,
         select(Participant.group, Participant.current_phase, func.count())
-        .where(active, real_participants())
+        .where(status == "active", real_participants())
         .group_by(Participant.group, Participant.current_phase),
     )
     submitted = _count_by_group_and_phase(
@@ -139,22 +180,17 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
         )
         for number, phase in enumerate(design.phases, start=1)
     )
-    recent_rows = session.scalars(
-        select(Participant)
+    recent_rows = session.execute(
+        select(Participant, status)
         .where(real_participants())
         .order_by(Participant.last_seen_at.desc())
         .limit(RECENT_LIMIT)
     ).all()
     recent = tuple(
         RecentParticipant(
-            p.id,
-            p.external_id,
-            p.group,
-            p.current_phase,
-            participant_status(p.completed_at, p.last_seen_at, cutoff),
-            p.last_seen_at,
+            p.id, p.external_id, p.group, p.current_phase, cast(Status, of_status), p.last_seen_at
         )
-        for p in recent_rows
+        for p, of_status in recent_rows
     )
     return Progress(
         now, design.inactivity_timeout_minutes, groups, totals, by_group, phases, recent
@@ -323,7 +359,9 @@ def participant_detail(
     participant = session.get(Participant, participant_id)
     if participant is None:
         return None
-    cutoff = inactivity_cutoff(design, now or utcnow())
+    status = session.scalar(
+        select(participant_status(design, now or utcnow())).where(Participant.id == participant_id)
+    )
     events = session.scalars(
         select(Event)
         .where(Event.participant_id == participant_id)
@@ -343,9 +381,7 @@ def participant_detail(
             "group": participant.group,
             "current_phase": participant.current_phase,
             "phases_total": design.phases_total,
-            "status": participant_status(
-                participant.completed_at, participant.last_seen_at, cutoff
-            ),
+            "status": status,
             "assigned_at": participant.assigned_at,
             "created_at": participant.created_at,
             "consented_at": participant.consented_at,

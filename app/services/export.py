@@ -44,9 +44,12 @@ from app.questionnaire_design import (
     QuestionnaireItem,
     SingleChoiceItem,
 )
-from app.services.dashboard import inactivity_cutoff, participant_status
+from app.services.dashboard import participant_status
 from app.services.previews import real_participants
 from app.teaching import PendulumFeatures
+
+#: The key of a snapshot's moment in its ``Session.info`` (see :func:`read_snapshot`).
+AS_OF = "teachlab_as_of"
 
 #: Rows fetched from the database per round trip.
 FETCH_ROWS = 1000
@@ -83,6 +86,22 @@ _TIMESTAMP = "timestamp"
 _UTC = "UTC, ISO 8601"
 
 
+def _status_coding(design: StudyDesign) -> str:
+    timeout = f"{design.inactivity_timeout_minutes:g} minutes"
+    if not design.sessions:
+        return (
+            f"completed, active, or dropped_out (unfinished and not seen for {timeout}) "
+            "at the time of the export."
+        )
+    return (
+        "At the time of the export: completed; waiting (finished a session, the next one "
+        "not open yet or open now); overdue (the next session's window has passed and the "
+        "study lets a late return go on); closed (past that window in a study that closes "
+        "then, or closed on a late return); active (inside a session, seen within "
+        f"{timeout}); or dropped_out (stopped inside a session, not seen for {timeout})."
+    )
+
+
 def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
     return (
         Column("participant_id", "integer", "", "The participant's number in this database."),
@@ -104,13 +123,7 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
             "numpy.random.default_rng([noise_seed, k]).",
         ),
         Column("current_phase", "integer", "", "The phase the participant is on (or last did)."),
-        Column(
-            "status",
-            "text",
-            "",
-            "completed, active, or dropped_out (unfinished and not seen for "
-            f"{design.inactivity_timeout_minutes:g} minutes) at the time of the export.",
-        ),
+        Column("status", "text", "", _status_coding(design)),
         Column("assigned_at", _TIMESTAMP, _UTC, "When the group was assigned."),
         Column("created_at", _TIMESTAMP, _UTC, "When the participant record was created."),
         Column("consented_at", _TIMESTAMP, _UTC, "When the participant gave consent."),
@@ -483,9 +496,11 @@ def _rows_in(column: Any, include_previews: bool) -> tuple[ColumnElement[bool], 
 def _participant_rows(
     session: Session, design: StudyDesign, include_previews: bool
 ) -> Iterator[Row]:
-    cutoff = inactivity_cutoff(design, utcnow())
+    as_of = session.info.get(AS_OF) or utcnow()
+    status = participant_status(design, as_of).label("status")
     rows = session.execute(
         select(
+            status,
             Participant.id,
             Participant.external_id,
             Participant.recruiter_params,
@@ -512,7 +527,7 @@ def _participant_rows(
             "group": row.group,
             "noise_seed": row.noise_seed,
             "current_phase": row.current_phase,
-            "status": participant_status(row.completed_at, row.last_seen_at, cutoff),
+            "status": row.status,
             "assigned_at": row.assigned_at,
             "created_at": row.created_at,
             "consented_at": row.consented_at,
@@ -939,18 +954,19 @@ _ENCODERS = {"csv": encode_csv, "json": encode_json}
 
 
 @contextmanager
-def read_snapshot(engine: Engine) -> Iterator[Session]:
+def read_snapshot(engine: Engine, as_of: datetime | None = None) -> Iterator[Session]:
     """A session that reads one consistent snapshot of the database and holds no write lock.
 
     SQLite begins it deferred (:func:`app.db.reading`); PostgreSQL runs it REPEATABLE READ,
-    read only, so every table of a bundle comes from the same moment.
+    read only, so every table of a bundle comes from the same moment. ``session.info[AS_OF]``
+    is that moment (now, or the app's clock) for what depends on it: a participant's status.
     """
     with reading(engine).connect() as connection:
         if connection.dialect.name == "postgresql":
             connection.execution_options(
                 isolation_level="REPEATABLE READ", postgresql_readonly=True
             )
-        with Session(bind=connection) as session:
+        with Session(bind=connection, info={AS_OF: as_of or utcnow()}) as session:
             yield session
 
 
@@ -961,6 +977,7 @@ def iter_table(
     design: StudyDesign,
     *,
     include_previews: bool = False,
+    as_of: datetime | None = None,
 ) -> Iterator[str]:
     """Stream ``table`` as ``"csv"`` or ``"json"`` text chunks from one snapshot (the
     previews' rows too with ``include_previews``).
@@ -975,7 +992,7 @@ def iter_table(
     names = [column.name for column in spec.columns(design)]
 
     def chunks() -> Iterator[str]:
-        with read_snapshot(engine) as session:
+        with read_snapshot(engine, as_of) as session:
             yield from encoder(names, spec.rows(session, design, include_previews))
 
     return chunks()
@@ -1011,7 +1028,11 @@ def _counting(rows: Iterator[Row], counts: dict[str, int], table: str) -> Iterat
 
 
 def iter_zip(
-    engine: Engine, design: StudyDesign, *, include_previews: bool = False
+    engine: Engine,
+    design: StudyDesign,
+    *,
+    include_previews: bool = False,
+    as_of: datetime | None = None,
 ) -> Iterator[bytes]:
     """Stream a zip of every table as CSV and JSON, and ``codebook.md``, from one snapshot.
 
@@ -1022,7 +1043,7 @@ def iter_zip(
     sink = _ZipSink()
     counts: dict[str, int] = {}
     with (
-        read_snapshot(engine) as session,
+        read_snapshot(engine, as_of) as session,
         zipfile.ZipFile(sink, "w", compression=zipfile.ZIP_DEFLATED) as bundle,
     ):
         for table, spec in tables_of(design).items():

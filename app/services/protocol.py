@@ -64,9 +64,14 @@ def release_inactive_slots(session: Session, design: StudyDesign, now: datetime)
         .join(Participant, AssignmentSlot.participant_id == Participant.id)
         .where(Participant.completed_at.is_(None), Participant.last_seen_at < cutoff)
     )
-    # Away between sessions is not gone: who finished a session keeps their place.
+    # Away between sessions is not gone: who finished a session keeps their place until
+    # they begin the next (then stopping inside it is dropping out), and so does one the
+    # study closed. The dashboard's "dropped out" is this rule (app.services.dashboard).
     if design.sessions:
-        query = query.where(Participant.id.not_in(select(ReturnVisit.participant_id)))
+        between_or_closed = select(ReturnVisit.participant_id).where(
+            ReturnVisit.returned_at.is_(None) | ReturnVisit.closed_at.is_not(None)
+        )
+        query = query.where(Participant.id.not_in(between_or_closed))
     stale = session.execute(query).all()
     for slot, _ in stale:
         slot.participant_id = None

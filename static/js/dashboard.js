@@ -5,7 +5,10 @@ import { drawIntervalChart, formatNumber } from "./admin-chart.js";
 const root = document.getElementById("dashboard");
 const refreshMs = Number(root.dataset.refreshSeconds || 3) * 1000;
 const live = document.getElementById("live-status");
-const STATUS_LABEL = { completed: "completed", active: "active", dropped_out: "dropped out" };
+const STATUS_LABEL = {
+  completed: "completed", active: "active", dropped_out: "dropped out",
+  waiting: "waiting", overdue: "overdue", closed: "closed",
+};
 const AXIS_LABEL = { abs_det_phibar: "|det Φ̄|", e_rmse: "E_RMSE" };
 
 function cell(text, className = "") {

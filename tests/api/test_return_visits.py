@@ -18,7 +18,7 @@ from sqlalchemy.orm import Session, sessionmaker
 from study_client import BASE_URL, ORDINARY, Enrolled, app_on, enrol
 
 from app.config import Settings
-from app.models import Event, Participant, ReturnVisit, Submission
+from app.models import AssignmentSlot, Event, Participant, ReturnVisit, Submission
 from app.services.events import first_broken_event
 from app.services.integrity import verify_database
 from app.services.trials import draw_noise
@@ -316,3 +316,85 @@ def test_a_closed_return_is_sent_to_the_recruiters_closed_code(
     assert state["completion_url"] == closed_link
     page = client.get("/done", headers=who.headers, follow_redirects=False)
     assert (page.status_code, page.headers["location"]) == (303, closed_link)
+
+
+def _statuses(client: TestClient, bearer: dict[str, str]) -> tuple[dict, dict[int, str]]:
+    """The dashboard's totals and the export's status of each participant."""
+    totals = client.get("/api/admin/progress", headers=bearer).json()["totals"]
+    table = client.get("/api/admin/export/participants.json", headers=bearer).json()
+    return totals, {row["participant_id"]: row["status"] for row in table}
+
+
+def _slot_holders(db: sessionmaker[Session]) -> set[int | None]:
+    with db() as session:
+        return set(session.scalars(select(AssignmentSlot.participant_id)))
+
+
+def test_between_sessions_is_waiting_then_overdue_and_only_who_stops_inside_drops_out(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock, settings: Settings
+) -> None:
+    assert settings.admin_token is not None
+    bearer = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    between = _through_session_one(client, db)  # its window: days 7 to 10
+    stopped = enrol(client, db)  # never submits session 1
+    clock.advance(days=1)
+    newcomer = enrol(client, db)  # its arrival frees the slots of who dropped out
+    totals, status = _statuses(client, bearer)
+    assert totals == {
+        "participants": 3, "completed": 0, "active": 1, "dropped_out": 1,
+        "waiting": 1, "overdue": 0, "closed": 0,
+    }  # fmt: skip
+    assert status == {
+        between.participant_id: "waiting",
+        stopped.participant_id: "dropped_out",
+        newcomer.participant_id: "active",
+    }
+    holders = _slot_holders(db)
+    assert between.participant_id in holders and stopped.participant_id not in holders
+
+    clock.advance(days=7)  # day 8: due, still waiting
+    assert _statuses(client, bearer)[1][between.participant_id] == "waiting"
+    clock.advance(days=3)  # day 11: past the window, and the study lets a late one go on
+    enrol(client, db)
+    totals, status = _statuses(client, bearer)
+    assert (totals["overdue"], totals["waiting"], status[between.participant_id]) == (
+        1,
+        0,
+        "overdue",
+    )
+    assert between.participant_id in _slot_holders(db)
+    with zipfile.ZipFile(
+        io.BytesIO(client.get("/api/admin/export.zip", headers=bearer).content)
+    ) as archive:
+        codebook = archive.read("codebook.md").decode()
+    assert "waiting (finished a session, the next one not open yet or open now)" in codebook
+
+    _state(client, between)  # back, late, in session 2; then it stops inside it
+    clock.advance(days=1)
+    enrol(client, db)
+    assert _statuses(client, bearer)[1][between.participant_id] == "dropped_out"
+    assert between.participant_id not in _slot_holders(db)
+    page = client.get("/admin", headers=bearer).text
+    assert 'data-total="waiting"' in page and "Waiting for a session" in page
+
+
+@pytest.mark.parametrize("late_rule", ["closed"], indirect=True)
+def test_past_the_window_of_a_closing_study_is_closed_and_keeps_its_slot(
+    client: TestClient, db: sessionmaker[Session], clock: SetClock, settings: Settings
+) -> None:
+    assert settings.admin_token is not None
+    bearer = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    who = _through_session_one(client, db)
+    clock.advance(days=10, minutes=1)
+    enrol(client, db)
+    totals, status = _statuses(client, bearer)
+    assert (totals["closed"], totals["dropped_out"], status[who.participant_id]) == (
+        1,
+        0,
+        "closed",
+    )
+    assert who.participant_id in _slot_holders(db)
+    _state(client, who)  # comes back and is closed: still closed
+    assert _statuses(client, bearer)[1][who.participant_id] == "closed"
+    detail = client.get(f"/api/admin/participants/{who.participant_id}", headers=bearer)
+    assert detail.json()["participant"]["status"] == "closed"
