@@ -562,7 +562,8 @@ def _run_analyse(args: argparse.Namespace) -> int:
         analysis = analyse(records, plan_from_design(design), design.groups)
     except ValueError as exc:
         raise CommandError(str(exc)) from None
-    return _write_outputs(args.out, lambda: write_report(analysis, args.out))
+    decade_measures = design.robot_model.decade_measures
+    return _write_outputs(args.out, lambda: write_report(analysis, args.out, decade_measures))
 
 
 # --- pilot and power ------------------------------------------------------------------------

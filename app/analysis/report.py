@@ -8,7 +8,8 @@ from __future__ import annotations
 
 import html
 import json
-from collections.abc import Sequence
+import math
+from collections.abc import Callable, Collection, Sequence
 from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
@@ -52,14 +53,34 @@ def compared_measures(analysis: StudyAnalysis) -> tuple[str, ...]:
     return tuple(m for m in MEASURE_LABELS if m in named) or tuple(MEASURES)
 
 
+#: Writes one value of a measure (or None, undefined) for the report.
+ValueFormat = Callable[[float | None], str]
+
+
 def _number(value: float | None, digits: int = 3) -> str:
     return _MISSING if value is None else f"{value:.{digits}f}"
 
 
-def _mean_sd(summary: Summary) -> str:
+def _significant(value: float | None, digits: int = 3) -> str:
+    """``value`` to ``digits`` significant digits: plain decimals down to 1e-4, then an
+    exponent, so that 0.000123 and 0.170 stand side by side and neither reads as 0.000."""
+    if value is None or value == 0 or not math.isfinite(value):
+        return _number(value)
+    exponent = math.floor(math.log10(abs(value)))
+    if exponent < -4:
+        return f"{value:.{digits - 1}e}"
+    return f"{value:.{max(digits - 1 - exponent, 0)}f}"
+
+
+def _value_format(measure: str, decade_measures: Collection[str]) -> ValueFormat:
+    """Significant digits for a measure whose values span decades, three decimals otherwise."""
+    return _significant if measure in decade_measures else _number
+
+
+def _mean_sd(summary: Summary, value: ValueFormat = _number) -> str:
     if summary.mean is None:
         return f"{_MISSING} (n = 0)"
-    return f"{_number(summary.mean)} ± {_number(summary.sd)} (n = {summary.n})"
+    return f"{value(summary.mean)} ± {value(summary.sd)} (n = {summary.n})"
 
 
 def _removed(samples: Sequence[GroupSample]) -> str:
@@ -72,21 +93,34 @@ def _t(t: float | None, df: float | None, p: float | None) -> str:
     return f"t({df:.4g}) = {t:.3f}, p = {_number(p)}"
 
 
-def _test_cells(contrast: Contrast) -> tuple[str, ...]:
+def _test_cells(contrast: Contrast, value: ValueFormat) -> tuple[str, ...]:
+    """The difference and its interval in the measure's units (``value``); the test's own
+    statistics, dimensionless, to three decimals."""
     test = contrast.test
     if test is None:
         return (_MISSING,) * 5
     return (
-        _number(test.mean_difference),
-        f"[{_number(test.ci_low)}, {_number(test.ci_high)}]",
+        value(test.mean_difference),
+        f"[{value(test.ci_low)}, {value(test.ci_high)}]",
         _t(test.t, test.df, test.p) + (f" {test.stars}" if test.stars else ""),
         _t(test.welch_t, test.welch_df, test.welch_p),
         _number(test.cohens_d),
     )
 
 
-def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
-    """Every table of the report, in order."""
+def report_tables(
+    analysis: StudyAnalysis, decade_measures: Collection[str] = ()
+) -> tuple[Table, ...]:
+    """Every table of the report, in order.
+
+    ``decade_measures`` are the measures whose values span decades on the study's robot
+    (:attr:`app.teaching.Robot.decade_measures`): they are written to three significant
+    digits, every other value to three decimals.
+    """
+
+    def value_of(measure: str) -> ValueFormat:
+        return _value_format(measure, decade_measures)
+
     groups = analysis.groups
     pair = " - ".join(groups[:2])
     test_headers = ("difference", "95% CI", "Student", "Welch", "Cohen's d")
@@ -110,7 +144,7 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
                 f"P{phase}",
                 c["skill"],
                 group,
-                *(_mean_sd(c[m]) for m in MEASURES),
+                *(_mean_sd(c[m], value_of(m)) for m in MEASURES),
                 str(c["diverged"]),
             )
             for (phase, group), c in by_phase.items()
@@ -124,8 +158,8 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
             (
                 f"P{b.later} ({b.skill})",
                 MEASURE_LABELS[b.measure],
-                *(_mean_sd(s.summary) for s in b.samples),
-                *_test_cells(b),
+                *(_mean_sd(s.summary, value_of(b.measure)) for s in b.samples),
+                *_test_cells(b, value_of(b.measure)),
                 _removed(b.samples),
             )
             for b in analysis.baselines
@@ -148,8 +182,8 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
             (
                 c.label,
                 MEASURE_LABELS[c.measure],
-                *(_mean_sd(s.summary) for s in c.samples),
-                *_test_cells(c),
+                *(_mean_sd(s.summary, value_of(c.measure)) for s in c.samples),
+                *_test_cells(c, value_of(c.measure)),
                 _removed(c.samples),
                 ", ".join(f"{s.group} {s.n_missing}" for s in c.samples),
                 ", ".join(f"{s.group} {s.n_diverged}" for s in c.samples),
@@ -171,12 +205,17 @@ def report_tables(analysis: StudyAnalysis) -> tuple[Table, ...]:
     return participants, phases, baselines, comparisons, outliers
 
 
-def render_markdown(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> str:
-    """The report as Markdown; ``figure`` is the PNG's path relative to the report, if any."""
+def render_markdown(
+    analysis: StudyAnalysis,
+    figure: str | None = FIGURE_NAME,
+    decade_measures: Collection[str] = (),
+) -> str:
+    """The report as Markdown; ``figure`` is the PNG's path relative to the report, if any;
+    ``decade_measures`` as in :func:`report_tables`."""
     lines = ["# Analysis of the human study", ""]
     if figure is not None:
         lines += [f"![Change per comparison and group, mean ± sd]({figure})", ""]
-    for table in report_tables(analysis):
+    for table in report_tables(analysis, decade_measures):
         lines += [f"## {table.title}", "", table.note, ""]
         if not table.rows:
             lines += ["None.", ""]
@@ -198,8 +237,13 @@ _STYLE = (
 )
 
 
-def render_html(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> str:
-    """The report as a standalone HTML page; every cell is escaped."""
+def render_html(
+    analysis: StudyAnalysis,
+    figure: str | None = FIGURE_NAME,
+    decade_measures: Collection[str] = (),
+) -> str:
+    """The report as a standalone HTML page; every cell is escaped; ``decade_measures`` as
+    in :func:`report_tables`."""
     parts = [
         "<!doctype html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -211,7 +255,7 @@ def render_html(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> st
         parts.append(
             f'<img src="{html.escape(figure)}" alt="Change per comparison and group, mean ± sd">'
         )
-    for table in report_tables(analysis):
+    for table in report_tables(analysis, decade_measures):
         parts += [f"<h2>{html.escape(table.title)}</h2>", f"<p>{html.escape(table.note)}</p>"]
         if not table.rows:
             parts.append("<p>None.</p>")
@@ -226,10 +270,14 @@ def render_html(analysis: StudyAnalysis, figure: str | None = FIGURE_NAME) -> st
     return "\n".join(parts)
 
 
-def write_report(analysis: StudyAnalysis, out_dir: Path) -> list[Path]:
+def write_report(
+    analysis: StudyAnalysis, out_dir: Path, decade_measures: Collection[str] = ()
+) -> list[Path]:
     """Write ``report.md``, ``report.html``, ``analysis.json`` and the figure into ``out_dir``.
 
-    The figure is left out when the study has no comparisons. Returns the written paths.
+    The figure is left out when the study has no comparisons; ``decade_measures`` as in
+    :func:`report_tables` (``analysis.json`` keeps every value exact). Returns the written
+    paths.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
@@ -243,8 +291,8 @@ def write_report(analysis: StudyAnalysis, out_dir: Path) -> list[Path]:
         written.append(path)
         figure = FIGURE_NAME
     for name, text in (
-        ("report.md", render_markdown(analysis, figure)),
-        ("report.html", render_html(analysis, figure)),
+        ("report.md", render_markdown(analysis, figure, decade_measures)),
+        ("report.html", render_html(analysis, figure, decade_measures)),
         ("analysis.json", json.dumps(analysis_json(analysis), indent=2, allow_nan=False)),
     ):
         path = out_dir / name

@@ -54,7 +54,7 @@ def write_pilot_report(
         When ``out_dir`` cannot be written.
     """
     analysis = analyse(data.records, plan_from_design(design), design.groups)
-    written = write_report(analysis, out_dir)
+    written = write_report(analysis, out_dir, design.robot_model.decade_measures)
     document = analysis_json(analysis)
     powers = contrast_powers(document, alpha, power)
     pilot_md = out_dir / "pilot.md"

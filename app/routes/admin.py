@@ -564,7 +564,11 @@ def analysis_page(request: Request, session: SessionDep, design: DesignDep) -> R
         "analysis.html",
         {
             "design": design,
-            "tables": report_tables(study) if study is not None else (),
+            "tables": (
+                report_tables(study, design.robot_model.decade_measures)
+                if study is not None
+                else ()
+            ),
             "has_figure": study is not None and bool(study.comparisons),
             "measures": compared_measures(study) if study is not None else (),
         },

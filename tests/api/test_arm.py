@@ -256,6 +256,8 @@ def test_a_finished_arm_participant_exports_verifies_and_shows(
     assert signed_in.status_code == 303
     page = arm_client.get(f"/admin/participants/{participant.participant_id}").text
     assert "(1.20, 0.40) m, (0.50, -0.20) m/s" in page and "Θ̃ (rows)" in page
+    # |det Phibar| of the arm spans decades: three significant digits, never 0.000.
+    assert f'<td class="num">{first["abs_det_phibar"]:.3g}</td>' in page
     assert "the arm, velocities ±1.5 m/s" in arm_client.get("/admin").text
     analysis = arm_client.get("/admin/analysis")
     assert analysis.status_code == 200 and "P1 -&gt; P3 (A1)" in analysis.text

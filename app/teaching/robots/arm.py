@@ -501,6 +501,7 @@ class TwoLinkArm(Robot):
     duration = 10.0
     dt = 1e-3
     joint_angles = ("q1", "q2")
+    decade_measures = ("abs_det_phibar",)
 
     def domain(self, v_max: float | None = None) -> Domain:
         """px, py in [0, 2] with |p| <= 2; pxd, pyd in [-V, V], V = 1.5 m/s unless given."""

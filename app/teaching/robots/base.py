@@ -105,6 +105,10 @@ class Robot(ABC):
     joint_angles: tuple[str, ...] = ()
     """Names of the joint angles, the first columns of a rollout's ``robot_states``, for a
     robot whose via-point coordinates are not its joints (the arm's q1, q2)."""
+    decade_measures: tuple[str, ...] = ()
+    """The measures (``abs_det_phibar``, ...) whose values on this robot span decades (the
+    arm's |det Phibar|, 1e-4 to 0.17): the analysis report writes them to significant digits,
+    every other measure to three decimals."""
 
     @property
     def coordinate_names(self) -> tuple[str, ...]:
