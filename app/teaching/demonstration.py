@@ -16,7 +16,7 @@ from app.teaching.features import PendulumFeatures, as_states
 from app.teaching.learner import RidgeLearner
 from app.teaching.metrics import l2_error
 from app.teaching.pendulum import rollout_rmse, target_rollout
-from app.teaching.quality import abs_det_phibar, phibar_volume, teaching_index
+from app.teaching.quality import box_demonstration_quality, demonstration_quality
 from app.teaching.robots.base import Domain
 from app.teaching.skills import Skill
 
@@ -163,18 +163,17 @@ def evaluate_demonstration(
     noise = np.asarray(eps, dtype=float)
     if noise.shape != (states.shape[0],) or not np.all(np.isfinite(noise)):
         raise ValueError(f"eps must be {states.shape[0]} finite numbers, one per point")
-    abs_det = abs_det_phibar(states, v_max)
-    features = PendulumFeatures()
-    F = features.transform(states)
+    quality = box_demonstration_quality(states, v_max)
+    F = PendulumFeatures().transform(states)
     u = F @ np.asarray(skill.theta_star, dtype=float) + noise
     theta = RidgeLearner(lam=lam).fit(F, u).coef_
     e_rmse, diverged = rollout_rmse(theta, target_rollout(skill))
     return DemonstrationResult(
         phi=F.T.tolist(),
-        phibar=features.normalised(states, v_max).T.tolist(),
-        abs_det_phibar=abs_det,
-        score=100.0 * abs_det,
-        theta=tuple(float(t) for t in theta),
+        phibar=quality.phibar.T.tolist(),
+        abs_det_phibar=quality.volume,
+        score=quality.index,
+        theta=tuple(theta.tolist()),
         e_rmse=e_rmse,
         e_l2=l2_error(theta, skill.theta_star),
         diverged=diverged,
@@ -186,19 +185,24 @@ def _evaluate_robot_demonstration(
 ) -> DemonstrationResult:
     """:func:`evaluate_demonstration` for any robot: U = Phi^T Theta*^T + eps, Theta~ by
     ridge for each output, the learnt rollout against the target in the via-point
-    coordinates (E_RMSE), the Frobenius norm of Theta~ - Theta* (E_l2)."""
+    coordinates (E_RMSE), the Frobenius norm of Theta~ - Theta* (E_l2).
+
+    The points are validated once and Phibar, its volume and the index are computed once
+    (:func:`demonstration_quality`): a submission's CPU beyond its rollout is these small
+    numpy calls, so none is repeated."""
     robot = skill.robot_model
     region = robot.domain() if domain is None else domain
     states = robot.validate_points(points, region)
     noise = np.asarray(eps, dtype=float)
     shape = (states.shape[0], robot.n_outputs)
-    if noise.shape != shape or not np.all(np.isfinite(noise)):
+    if noise.shape != shape or not np.isfinite(noise).all():
         raise ValueError(f"eps must be finite numbers of shape {shape}, one row per point")
     if states.shape[0] < robot.n_features:
         raise ValueError(
             f"the {robot.name} needs at least s = {robot.n_features} via points, "
             f"got {states.shape[0]}"
         )
+    quality = demonstration_quality(robot, states, region)
     theta_star = skill.theta_star_matrix
     F = robot.features(states)
     U = F @ theta_star.T + noise
@@ -206,10 +210,10 @@ def _evaluate_robot_demonstration(
     e_rmse, diverged = robot.rollout_rmse(theta, target_rollout(skill))
     return DemonstrationResult(
         phi=F.T.tolist(),
-        phibar=robot.normalised_features(states, region).T.tolist(),
-        abs_det_phibar=phibar_volume(robot, states, region),
-        score=teaching_index(robot, states, region),
-        theta=tuple(float(t) for t in theta.ravel()),
+        phibar=quality.phibar.T.tolist(),
+        abs_det_phibar=quality.volume,
+        score=quality.index,
+        theta=tuple(theta.ravel().tolist()),
         e_rmse=e_rmse,
         e_l2=l2_error(theta, theta_star),
         diverged=diverged,

@@ -64,7 +64,7 @@ class RidgeLearner:
                 f"u must have shape (N,) or (N, m) with N = {features.shape[0]} rows of F, "
                 f"got {actions.shape}"
             )
-        if not (np.all(np.isfinite(features)) and np.all(np.isfinite(actions))):
+        if not (np.isfinite(features).all() and np.isfinite(actions).all()):
             raise ValueError("F and u must be finite numbers (found NaN or inf)")
         gram = features.T @ features + self.lam * np.eye(features.shape[1])
         try:

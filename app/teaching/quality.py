@@ -78,10 +78,7 @@ def abs_det_phibar(
         If a point's normalised features have norm > 1 (it lies outside the box, e.g.
         |qd| > v_max at sin q = +-1), or the input is malformed.
     """
-    phibar = _normalised_features(points, v_max, feature_map)
-    if phibar.shape[0] < phibar.shape[1]:
-        return 0.0
-    return min(1.0, math.exp(float(_log_abs_det(phibar))))
+    return _volume_of_phibar(_normalised_features(points, v_max, feature_map))
 
 
 def teaching_score(
@@ -278,10 +275,14 @@ def phibar_volume(robot: Robot, points: ArrayLike, domain: Domain) -> float:
 
 
 def _volume_of_valid_points(robot: Robot, states: NDArray[np.float64], domain: Domain) -> float:
-    # phibar_volume of points already validated (a submission validates them once).
+    # phibar_volume of points already validated.
     if states.shape[0] == 0:
         raise ValueError("a demonstration needs at least one point")
-    phibar = robot.normalised_features(states, domain)
+    return _volume_of_phibar(robot.normalised_features(states, domain))
+
+
+def _volume_of_phibar(phibar: NDArray[np.float64]) -> float:
+    # sqrt(det((s/N) Phibar Phibar^T)) of normalised feature rows, capped at 1; 0 for N < s.
     if phibar.shape[0] < phibar.shape[1]:
         return 0.0
     return min(1.0, math.exp(float(_log_abs_det(phibar))))
@@ -339,9 +340,63 @@ def teaching_index(robot: Robot, points: ArrayLike, domain: Domain) -> float:
     ValueError
         For a point outside ``domain`` or N < s.
     """
-    states = robot.validate_points(points, domain)
+    return demonstration_quality(robot, robot.validate_points(points, domain), domain).index
+
+
+@dataclass(frozen=True)
+class DemonstrationQuality:
+    """What a submission stores about the quality of its via points.
+
+    Attributes
+    ----------
+    phibar : ndarray, shape (N, s)
+        The normalised feature rows phibar(x_i).
+    volume : float
+        sqrt(det((s/N) Phibar Phibar^T)), in [0, 1] (:func:`phibar_volume`).
+    index : float
+        The index relative to the machine teacher's optimum, in [0, 100]
+        (:func:`teaching_index`).
+    """
+
+    phibar: NDArray[np.float64]
+    volume: float
+    index: float
+
+
+def box_demonstration_quality(
+    points: ArrayLike, v_max: float = 5.0, feature_map: FeatureMap | None = None
+) -> DemonstrationQuality:
+    """Phibar, |det Phibar| and the index 100 |det Phibar| of a demonstration in the
+    pendulum's box, Phibar computed once: the numbers of :func:`abs_det_phibar` and
+    :func:`teaching_score`.
+
+    Raises
+    ------
+    ValueError
+        As :func:`abs_det_phibar`.
+    """
+    phibar = _normalised_features(points, v_max, feature_map)
+    volume = _volume_of_phibar(phibar)
+    return DemonstrationQuality(phibar, volume, 100.0 * volume)
+
+
+def demonstration_quality(
+    robot: Robot, states: NDArray[np.float64], domain: Domain
+) -> DemonstrationQuality:
+    """Phibar, its volume and the index of via points that ``robot.validate_points``
+    has already accepted in ``domain``, each computed once: the same numbers as
+    :func:`phibar_volume` and :func:`teaching_index`, which a submission would otherwise
+    pay for twice (validation, features and a singular value decomposition each).
+
+    Raises
+    ------
+    ValueError
+        For N < s (from :func:`machine_teacher_optimum`).
+    """
     optimum = machine_teacher_optimum(robot.name, domain, states.shape[0])
-    return min(100.0, 100.0 * _volume_of_valid_points(robot, states, domain) / optimum.volume)
+    phibar = robot.normalised_features(states, domain)
+    volume = _volume_of_phibar(phibar)
+    return DemonstrationQuality(phibar, volume, min(100.0, 100.0 * volume / optimum.volume))
 
 
 def _multistart_optimum(robot: Robot, domain: Domain, n_points: int) -> NDArray[np.float64]:

@@ -16,7 +16,9 @@ from app.teaching import (
     A2,
     S1,
     NotFittedError,
+    PendulumFeatures,
     RidgeLearner,
+    abs_det_phibar,
     evaluate_demonstration,
     get_robot,
     machine_teacher_optimum,
@@ -174,3 +176,32 @@ def test_the_pendulum_robot_is_the_papers_pendulum() -> None:
     )
     assert "qd = 6 is outside [-5, 5]" in str(PENDULUM.violation((0.0, 6.0), PENDULUM.domain()))
     assert PENDULUM.violation((3.0, -5.0), PENDULUM.domain()) is None
+
+
+def test_an_arm_submission_stores_exactly_the_numbers_of_its_parts() -> None:
+    # A submission validates its points and computes Phibar and its volume once; what it
+    # stores must be bit for bit what the public functions give one by one. (N = 5 only:
+    # the optimum of another N is a search of seconds.)
+    for seed in range(6):
+        points = _arm_points(100 + seed)
+        eps = np.random.default_rng(seed).normal(0.0, 0.1, size=(5, 2))
+        result = evaluate_demonstration(A1, points, eps)
+        F = ARM.features(points)
+        theta = RidgeLearner(lam=1e-6).fit(F, F @ A1.theta_star_matrix.T + eps).coef_
+        assert result.phi == F.T.tolist()
+        assert result.phibar == ARM.normalised_features(points, ARM_DOMAIN).T.tolist()
+        assert result.abs_det_phibar == phibar_volume(ARM, points, ARM_DOMAIN)
+        assert result.score == teaching_index(ARM, points, ARM_DOMAIN)
+        assert result.theta == tuple(float(t) for t in theta.ravel())
+        target = ARM.simulate(A1.theta_star_matrix, A1.x0, A1.duration)
+        assert (result.e_rmse, result.diverged) == ARM.rollout_rmse(theta, target)
+
+
+def test_a_pendulum_submission_stores_exactly_the_numbers_of_its_parts() -> None:
+    rng = np.random.default_rng(5)
+    for _ in range(8):
+        points = np.column_stack((rng.uniform(-math.pi, math.pi, 2), rng.uniform(-5.0, 5.0, 2)))
+        result = evaluate_demonstration(S1, points, rng.normal(0.0, 0.1, 2))
+        assert result.abs_det_phibar == abs_det_phibar(points)
+        assert result.score == teaching_score(points)
+        assert result.phibar == PendulumFeatures().normalised(points, 5.0).T.tolist()

@@ -553,7 +553,7 @@ class TwoLinkArm(Robot):
         states = self.as_states(points)
         low = np.asarray(domain.low) - _EDGE_SLACK
         high = np.asarray(domain.high) + _EDGE_SLACK
-        in_box = np.all((low <= states) & (states <= high), axis=1)
+        in_box = ((low <= states) & (states <= high)).all(axis=1)
         distance = np.hypot(states[:, 0], states[:, 1])
         inside: NDArray[np.bool_] = in_box & (distance <= self._reach(domain) + _EDGE_SLACK)
         return inside
@@ -562,7 +562,7 @@ class TwoLinkArm(Robot):
         """The base class's check and message, with the common case (all inside) tested on
         all rows at once: a submission validates its points several times."""
         states = self.as_states(points)
-        if np.all(self.contains(states, domain)):
+        if self.contains(states, domain).all():
             return states
         return super().validate_points(states, domain)
 
@@ -584,7 +584,10 @@ class TwoLinkArm(Robot):
     def features(self, X: ArrayLike) -> NDArray[np.float64]:
         """phi(x) = (px, py, pxd, pyd, 1)."""
         states = self.as_states(X)
-        return np.column_stack((states, np.ones(states.shape[0])))
+        phi = np.empty((states.shape[0], 5))
+        phi[:, :4] = states
+        phi[:, 4] = 1.0
+        return phi
 
     def normalised_features(self, X: ArrayLike, domain: Domain) -> NDArray[np.float64]:
         """phibar(x) = (px / R, py / R, pxd / Vx, pyd / Vy, 1) / sqrt(5): R the reach, V the
@@ -598,7 +601,11 @@ class TwoLinkArm(Robot):
                 max(abs(domain.low[3]), abs(domain.high[3])),
             ]
         )
-        return np.column_stack((states / scale, np.ones(states.shape[0]))) / math.sqrt(5.0)
+        phibar = np.empty((states.shape[0], 5))
+        np.divide(states, scale, out=phibar[:, :4])
+        phibar[:, 4] = 1.0
+        phibar /= math.sqrt(5.0)
+        return phibar
 
     def simulate(
         self,

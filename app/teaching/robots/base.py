@@ -182,7 +182,7 @@ class Robot(ABC):
             raise ValueError(f"states must have shape (N, {n}), rows ({names}), got {arr.shape}")
         if rows is not None and arr.shape[0] != rows:
             raise ValueError(f"expected {rows} state(s), got {arr.shape[0]}")
-        if not np.all(np.isfinite(arr)):
+        if not np.isfinite(arr).all():
             raise ValueError("states must be finite numbers (found NaN or inf)")
         return arr
 
@@ -217,7 +217,7 @@ class Robot(ABC):
         arr = np.asarray(theta, dtype=float)
         if self.n_outputs == 1 and arr.shape == (self.n_features,):
             arr = arr[None, :]
-        if arr.shape != self.theta_shape or not np.all(np.isfinite(arr)):
+        if arr.shape != self.theta_shape or not np.isfinite(arr).all():
             raise ValueError(
                 f"Theta of the {self.name} must be finite numbers of shape {self.theta_shape}, "
                 f"got shape {arr.shape}"
