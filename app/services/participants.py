@@ -76,6 +76,12 @@ def create_participant(
     if external_id is not None and session.scalar(
         select(Participant.id).where(Participant.external_id == external_id)
     ):
+        # On PostgreSQL each statement reads what is committed when it starts: a copy of
+        # this request may have committed between the look for a repeat and this one.
+        if enrolment_key is not None and (
+            repeat := _repeated_enrolment(session, enrolment_key, external_id, now)
+        ):
+            return repeat
         raise _external_id_taken(external_id)
     token = secrets.token_urlsafe(TOKEN_BYTES)
     slot = take_slot(session, design, assignment_seed, now)

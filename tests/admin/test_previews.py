@@ -66,7 +66,7 @@ def test_a_preview_walks_the_study_as_its_group_and_takes_no_place_in_the_balanc
     assert _state(client, target)["completed"]
     with db() as session:
         assert session.scalars(select(AssignmentSlot)).all() == []
-        previews = session.scalars(select(Participant)).all()
+        previews = session.scalars(select(Participant).order_by(Participant.id)).all()
         assert [(p.group, p.is_preview) for p in previews] == [
             ("target", True),
             ("control", True),

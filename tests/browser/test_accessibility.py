@@ -390,13 +390,16 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     )
     page.goto(server.url("/admin"))
     page.get_by_role("button", name=f"Preview as {group}").click()
-    page.wait_for_url(server.url("/instructions"))
+    # A study that asks questions first (retention.toml) opens the preview on them, as it
+    # does a participant; so does a jump past them.
+    page.wait_for_url(re.compile(r"/(instructions|questionnaire)$"))
     bar = page.get_by_role("complementary", name=f"Preview as {group}")
     expect(bar).to_be_visible()
     bar.get_by_label("Jump to").select_option(str(phase))
     bar.get_by_role("button", name="Go").click()
-    page.wait_for_url(server.url("/study"))
-    expect(page.get_by_role("button", name="Check score")).to_be_visible()
+    page.wait_for_url(re.compile(r"/(study|questionnaire)$"))
+    if page.url.endswith("/study"):
+        expect(page.get_by_role("button", name="Check score")).to_be_visible()
     expect(page.get_by_label("Jump to")).to_have_value(str(phase))
     checker.check(page, "25-preview-guided-trial")  # the bar, on the page axe checks most
     checker.assert_clean()
