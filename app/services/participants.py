@@ -144,18 +144,7 @@ def _repeated_enrolment(
             f"{ENROLMENT_REPEAT_WINDOW.total_seconds() / 60:g} minutes ago and cannot be "
             "repeated; return to the browser you started in to continue"
         )
-    token = secrets.token_urlsafe(TOKEN_BYTES)
-    participant.token_hash = hash_token(token)
-    append_event(
-        session,
-        participant_id=participant.id,
-        kind="consent_repeated",
-        phase=None,
-        payload=None,
-        created_at=now,
-    )
-    session.commit()
-    return Enrolment(participant, token, created=False)
+    return _renew_token(session, participant, "consent_repeated", now)
 
 
 def return_with_key(session: Session, design: StudyDesign, key: str, now: datetime) -> Enrolment:
@@ -166,15 +155,16 @@ def return_with_key(session: Session, design: StudyDesign, key: str, now: dateti
     link's key stands for the token, which is renewed (the old one stops working).
     """
     participant = participant_by_return_key(session, design, key)
+    return _renew_token(session, participant, "return_link", now)
+
+
+def _renew_token(session: Session, participant: Participant, kind: str, now: datetime) -> Enrolment:
+    """A new token for ``participant`` (the old one stops working), logged as ``kind``;
+    commits."""
     token = secrets.token_urlsafe(TOKEN_BYTES)
     participant.token_hash = hash_token(token)
     append_event(
-        session,
-        participant_id=participant.id,
-        kind="return_link",
-        phase=None,
-        payload=None,
-        created_at=now,
+        session, participant_id=participant.id, kind=kind, phase=None, payload=None, created_at=now
     )
     session.commit()
     return Enrolment(participant, token, created=False)
