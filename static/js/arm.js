@@ -5,9 +5,8 @@
 // angles of a pose come from the rollout (q1, q2) or, for a via point, from the inverse
 // kinematics on the elbow branch q2 in [0, pi] that the server uses too.
 
-import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+import { drawArrow, drawPath, fitCanvas, loadAndPlay, Playback } from "./canvas.js";
 import { formatNumber, t } from "./messages.js";
-import { fitCanvas } from "./pendulum.js";
 
 const LINK_COLOUR = "#334155";
 const GRID_COLOUR = "#e2e8f0";
@@ -15,7 +14,6 @@ const GRID_MAJOR_COLOUR = "#cbd5e1";
 const FRAME_COLOUR = "#94a3b8";
 const OUT_OF_REACH = "rgb(148 163 184 / 18%)";
 const LABEL_COLOUR = "#64748b";
-const TRAIL_COLOUR = "rgb(31 95 139 / 35%)";
 // Seconds of motion an arrow shows: its tip is where the end-effector would be after them
 // at its velocity (1.5 m/s draws a 0.45 m arrow).
 export const ARROW_SECONDS = 0.3;
@@ -168,106 +166,34 @@ export function drawArm(geometry, body, q1, q2, { colour = LINK_COLOUR, ghost = 
 export function drawVelocity(geometry, px, py, pxd, pyd, colour = LINK_COLOUR) {
   const { context: ctx, toCanvas } = geometry;
   const start = toCanvas(px, py);
-  const tip = toCanvas(px + ARROW_SECONDS * pxd, py + ARROW_SECONDS * pyd);
-  const length = Math.hypot(tip.x - start.x, tip.y - start.y);
-  if (length < 1) return;
-  const ux = (tip.x - start.x) / length;
-  const uy = (tip.y - start.y) / length;
-  const head = Math.min(12, 4 + length / 3);
-  ctx.save();
-  ctx.strokeStyle = colour;
-  ctx.fillStyle = colour;
-  ctx.lineWidth = 3;
-  ctx.lineCap = "round";
-  ctx.beginPath();
-  ctx.moveTo(start.x, start.y);
-  ctx.lineTo(tip.x - ux * head * 0.6, tip.y - uy * head * 0.6);
-  ctx.stroke();
-  ctx.beginPath();
-  ctx.moveTo(tip.x, tip.y);
-  ctx.lineTo(tip.x - ux * head - uy * head * 0.55, tip.y - uy * head + ux * head * 0.55);
-  ctx.lineTo(tip.x - ux * head + uy * head * 0.55, tip.y - uy * head - ux * head * 0.55);
-  ctx.closePath();
-  ctx.fill();
-  ctx.restore();
+  drawArrow(ctx, start, toCanvas(px + ARROW_SECONDS * pxd, py + ARROW_SECONDS * pyd), colour);
 }
 
-// The faint path of the end-effector so far in a playback.
-function drawTrail(geometry, xs, ys, last) {
-  if (last < 1) return;
-  const { context: ctx, toCanvas } = geometry;
-  ctx.save();
-  ctx.strokeStyle = TRAIL_COLOUR;
-  ctx.lineWidth = 3;
-  ctx.lineJoin = "round";
-  ctx.beginPath();
-  for (let i = 0; i <= last; i += 1) {
-    const p = toCanvas(xs[i], ys[i]);
-    if (i === 0) ctx.moveTo(p.x, p.y);
-    else ctx.lineTo(p.x, p.y);
-  }
-  ctx.stroke();
-  ctx.restore();
-}
-
-// Plays a rollout {times, px, py, pxd, pyd, q1, q2} in real time; `play()` starts it again.
-export class ArmTrajectoryPlayer {
-  constructor(canvas, trajectory, body, { onFrame = () => {} }) {
-    this.canvas = canvas;
-    this.trajectory = trajectory;
-    this.body = body;
-    this.onFrame = onFrame;
-    this.frame = 0;
-    this.request = null;
-    window.addEventListener("resize", () => this.draw());
-  }
-
-  play() {
-    if (this.request !== null) cancelAnimationFrame(this.request);
-    const started = performance.now();
-    const { times } = this.trajectory;
-    const step = (now) => {
-      const elapsed = (now - started) / 1000;
-      while (this.frame < times.length - 1 && times[this.frame + 1] <= elapsed) this.frame += 1;
-      this.draw();
-      this.request = this.frame < times.length - 1 ? requestAnimationFrame(step) : null;
-    };
-    this.frame = 0;
-    this.request = requestAnimationFrame(step);
-  }
-
-  draw() {
-    const { times, px, py, pxd, pyd } = this.trajectory;
-    const i = this.frame;
-    const geometry = fitWorkspace(this.canvas);
-    drawWorkspace(geometry, this.body);
-    drawTrail(geometry, px, py, i);
-    const { q1, q2 } = this.trajectory.q1
-      ? { q1: this.trajectory.q1[i], q2: this.trajectory.q2[i] }
-      : inverseKinematics(this.body, px[i], py[i]);
-    drawArm(geometry, this.body, q1, q2);
-    drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i]);
-    this.onFrame(times[i]);
-  }
+// Plays a rollout {times, px, py, pxd, pyd, q1, q2} in real time on `canvas`, leaving the
+// end-effector's path behind.
+export function armPlayer(canvas, trajectory, body, { onFrame = () => {} }) {
+  const { px, py, pxd, pyd, q1, q2 } = trajectory;
+  return new Playback(
+    trajectory,
+    (i) => {
+      const geometry = fitWorkspace(canvas);
+      drawWorkspace(geometry, body);
+      drawPath(
+        geometry.context,
+        px.slice(0, i + 1).map((x, k) => geometry.toCanvas(x, py[k])),
+      );
+      const pose = q1 ? { q1: q1[i], q2: q2[i] } : inverseKinematics(body, px[i], py[i]);
+      drawArm(geometry, body, pose.q1, pose.q2);
+      drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i]);
+    },
+    { onFrame },
+  );
 }
 
 // Loads the skill's movement from the server and plays it on `canvas`; `replayButton`
 // starts it again. Resolves once the movement is on screen.
 export function playArmMovement(canvas, replayButton, { skill, body, onFrame = () => {} }) {
-  replayButton.disabled = true;
-  return untilAnswered(
-    () => apiRequest("GET", trajectoryUrl(skill)),
-    t("action.load_movement"),
-  ).then(
-    (trajectory) => {
-      const player = new ArmTrajectoryPlayer(canvas, trajectory, body, { onFrame });
-      replayButton.addEventListener("click", () => player.play());
-      replayButton.disabled = false;
-      player.play();
-    },
-    (error) => {
-      showStatus(error.message);
-      throw error;
-    },
+  return loadAndPlay(skill, replayButton, (trajectory) =>
+    armPlayer(canvas, trajectory, body, { onFrame }),
   );
 }

@@ -2,7 +2,7 @@
 // of the chosen points: the pendulum pose of each with an arrow for its velocity.
 
 import { formatNumber, t } from "./messages.js";
-import { drawPendulum, drawScene, drawVelocityArrow, fitCanvas } from "./pendulum.js";
+import { drawPendulum, drawScene, drawVelocityArrow, fitPendulum } from "./pendulum.js";
 
 // Exactly representable for the box edges: 180 / 180 * pi is pi, so q never leaves the domain.
 export const degreesToRadians = (degrees) => (degrees / 180) * Math.PI;
@@ -83,7 +83,7 @@ export class ViaPointControls {
 
 // Draws every point's pose, numbered and in its colour.
 export function drawViaPoints(canvas, points, colours, vMax) {
-  const geometry = fitCanvas(canvas);
+  const geometry = fitPendulum(canvas);
   drawScene(geometry);
   points.forEach((point, index) => {
     const colour = colours[index];

@@ -1,0 +1,123 @@
+// What every robot's drawing shares: a sharp canvas at any pixel ratio, an arrow, a faint
+// path, and the playback of a rollout at its true speed. Each robot's module (pendulum.js,
+// arm.js) draws its own body and scene with these.
+
+import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+import { t } from "./messages.js";
+
+// The trail a playback leaves behind the moving part.
+export const TRAIL_COLOUR = "rgb(31 95 139 / 35%)";
+
+// Sizes the canvas's backing store to its displayed size, so lines stay sharp on any
+// screen, and returns the context and the size of the drawing in CSS pixels.
+export function fitCanvas(canvas) {
+  const ratio = window.devicePixelRatio || 1;
+  const width = canvas.clientWidth;
+  const height = canvas.clientHeight;
+  if (canvas.width !== Math.round(width * ratio) || canvas.height !== Math.round(height * ratio)) {
+    canvas.width = Math.round(width * ratio);
+    canvas.height = Math.round(height * ratio);
+  }
+  const context = canvas.getContext("2d");
+  context.setTransform(ratio, 0, 0, ratio, 0, 0);
+  return { context, width, height };
+}
+
+// An arrow from `start` to `tip` (canvas pixels) with a head that grows with its length.
+export function drawArrow(ctx, start, tip, colour) {
+  const length = Math.hypot(tip.x - start.x, tip.y - start.y);
+  if (length < 1) return;
+  const ux = (tip.x - start.x) / length;
+  const uy = (tip.y - start.y) / length;
+  const head = Math.min(12, 4 + length / 3);
+  ctx.save();
+  ctx.strokeStyle = colour;
+  ctx.fillStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineCap = "round";
+  ctx.beginPath();
+  ctx.moveTo(start.x, start.y);
+  ctx.lineTo(tip.x - ux * head * 0.6, tip.y - uy * head * 0.6);
+  ctx.stroke();
+  ctx.beginPath();
+  ctx.moveTo(tip.x, tip.y);
+  ctx.lineTo(tip.x - ux * head - uy * head * 0.55, tip.y - uy * head + ux * head * 0.55);
+  ctx.lineTo(tip.x - ux * head + uy * head * 0.55, tip.y - uy * head - ux * head * 0.55);
+  ctx.closePath();
+  ctx.fill();
+  ctx.restore();
+}
+
+// A faint line through `points` (canvas pixels): the motion so far in a playback.
+export function drawPath(ctx, points, colour = TRAIL_COLOUR) {
+  if (points.length < 2) return;
+  ctx.save();
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineJoin = "round";
+  ctx.beginPath();
+  points.forEach((p, i) => {
+    if (i === 0) ctx.moveTo(p.x, p.y);
+    else ctx.lineTo(p.x, p.y);
+  });
+  ctx.stroke();
+  ctx.restore();
+}
+
+// Plays a rollout sampled at `trajectory.times` in real time: `drawFrame(i)` draws sample i,
+// `play()` starts again from the beginning, a resize redraws the current sample.
+export class Playback {
+  constructor(trajectory, drawFrame, { onFrame = () => {} } = {}) {
+    this.trajectory = trajectory;
+    this.drawFrame = drawFrame;
+    this.onFrame = onFrame;
+    this.frame = 0;
+    this.request = null;
+    window.addEventListener("resize", () => this.draw());
+  }
+
+  get duration() {
+    const { times } = this.trajectory;
+    return times[times.length - 1];
+  }
+
+  play() {
+    if (this.request !== null) cancelAnimationFrame(this.request);
+    const started = performance.now();
+    const { times } = this.trajectory;
+    const step = (now) => {
+      const elapsed = (now - started) / 1000;
+      while (this.frame < times.length - 1 && times[this.frame + 1] <= elapsed) this.frame += 1;
+      this.draw();
+      this.request = this.frame < times.length - 1 ? requestAnimationFrame(step) : null;
+    };
+    this.frame = 0;
+    this.request = requestAnimationFrame(step);
+  }
+
+  draw() {
+    this.drawFrame(this.frame);
+    this.onFrame(this.trajectory.times[this.frame]);
+  }
+}
+
+// Loads the skill's movement from the server and plays it with the player `makePlayer`
+// builds from it; `replayButton` starts it again. Resolves once the movement is on screen.
+export function loadAndPlay(skill, replayButton, makePlayer) {
+  replayButton.disabled = true;
+  return untilAnswered(
+    () => apiRequest("GET", trajectoryUrl(skill)),
+    t("action.load_movement"),
+  ).then(
+    (trajectory) => {
+      const player = makePlayer(trajectory);
+      replayButton.addEventListener("click", () => player.play());
+      replayButton.disabled = false;
+      player.play();
+    },
+    (error) => {
+      showStatus(error.message);
+      throw error;
+    },
+  );
+}
