@@ -8,6 +8,17 @@ database, so a researcher can use it from a notebook::
     result = evaluate_demonstration(get_skill("S1"), [(1.5, 4.0), (-1.5, 4.0)], [0.05, -0.1])
 """
 
+from app.teaching.actions import (
+    ActionDemonstrationResult,
+    InvalidActions,
+    action_error,
+    clip_actions,
+    evaluate_actions,
+    learn_from_actions,
+    optimal_action,
+    optimal_actions,
+    validate_actions,
+)
 from app.teaching.demonstration import DemonstrationResult, evaluate_demonstration, teacher_actions
 from app.teaching.features import FeatureMap, PendulumFeatures
 from app.teaching.learner import NotFittedError, RidgeLearner
@@ -43,9 +54,11 @@ __all__ = [
     "S1",
     "S2",
     "SKILLS",
+    "ActionDemonstrationResult",
     "DemonstrationResult",
     "Domain",
     "FeatureMap",
+    "InvalidActions",
     "MachineTeacherOptimum",
     "NotFittedError",
     "OptimalDemonstrations",
@@ -55,14 +68,20 @@ __all__ = [
     "Rollout",
     "Skill",
     "abs_det_phibar",
+    "action_error",
     "batch_rmse",
+    "clip_actions",
     "downsample_rollout",
+    "evaluate_actions",
     "evaluate_demonstration",
     "expected_teaching_risk",
     "get_robot",
     "get_skill",
     "l2_error",
+    "learn_from_actions",
     "machine_teacher_optimum",
+    "optimal_action",
+    "optimal_actions",
     "optimal_demonstrations",
     "phibar_volume",
     "register_skill",
@@ -73,4 +92,5 @@ __all__ = [
     "teacher_actions",
     "teaching_index",
     "teaching_score",
+    "validate_actions",
 ]

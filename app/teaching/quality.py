@@ -78,7 +78,7 @@ def abs_det_phibar(
         If a point's normalised features have norm > 1 (it lies outside the box, e.g.
         |qd| > v_max at sin q = +-1), or the input is malformed.
     """
-    return _volume_of_phibar(_normalised_features(points, v_max, feature_map))
+    return volume_of_phibar(_normalised_features(points, v_max, feature_map))
 
 
 def teaching_score(
@@ -278,11 +278,12 @@ def _volume_of_valid_points(robot: Robot, states: NDArray[np.float64], domain: D
     # phibar_volume of points already validated.
     if states.shape[0] == 0:
         raise ValueError("a demonstration needs at least one point")
-    return _volume_of_phibar(robot.normalised_features(states, domain))
+    return volume_of_phibar(robot.normalised_features(states, domain))
 
 
-def _volume_of_phibar(phibar: NDArray[np.float64]) -> float:
-    # sqrt(det((s/N) Phibar Phibar^T)) of normalised feature rows, capped at 1; 0 for N < s.
+def volume_of_phibar(phibar: NDArray[np.float64]) -> float:
+    """sqrt(det((s/N) Phibar Phibar^T)) of normalised feature rows ``phibar`` (N, s) that
+    lie in the unit ball, capped at 1; 0 for N < s (:func:`phibar_volume` of their points)."""
     if phibar.shape[0] < phibar.shape[1]:
         return 0.0
     return min(1.0, math.exp(float(_log_abs_det(phibar))))
@@ -376,7 +377,7 @@ def box_demonstration_quality(
         As :func:`abs_det_phibar`.
     """
     phibar = _normalised_features(points, v_max, feature_map)
-    volume = _volume_of_phibar(phibar)
+    volume = volume_of_phibar(phibar)
     return DemonstrationQuality(phibar, volume, 100.0 * volume)
 
 
@@ -395,7 +396,7 @@ def demonstration_quality(
     """
     optimum = machine_teacher_optimum(robot.name, domain, states.shape[0])
     phibar = robot.normalised_features(states, domain)
-    volume = _volume_of_phibar(phibar)
+    volume = volume_of_phibar(phibar)
     return DemonstrationQuality(phibar, volume, min(100.0, 100.0 * volume / optimum.volume))
 
 

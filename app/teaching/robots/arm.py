@@ -497,6 +497,10 @@ class TwoLinkArm(Robot):
     )
     n_outputs = 2
     n_features = 5
+    action_names = ("fx", "fy")
+    action_symbol = "F"
+    action_unit = "N"
+    action_bound_key = "F_max"
     default_x0 = (*START_POSITION, 0.0, 0.0)
     duration = 10.0
     dt = 1e-3

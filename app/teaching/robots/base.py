@@ -96,6 +96,15 @@ class Robot(ABC):
     """Rows of Theta: 1 for a torque, 2 for a planar force."""
     n_features: int
     """Columns s of Theta."""
+    action_names: tuple[str, ...]
+    """The API's keys of an action's components, one per output: ("u",) for the pendulum's
+    torque, ("fx", "fy") for the arm's force."""
+    action_symbol: str
+    """The action's letter in messages and formulas: |u| <= u_max, |F| <= F_max."""
+    action_unit: str
+    """SI unit of an action: "N m" for a torque, "N" for a force."""
+    action_bound_key: str
+    """The study file's key of the bound on the action's Euclidean norm: "u_max" or "F_max"."""
     default_x0: tuple[float, ...]
     """Start state of its skills' rollouts, as a via-point state."""
     duration: float

@@ -32,6 +32,10 @@ class Pendulum(Robot):
     )
     n_outputs = 1
     n_features = 2
+    action_names = ("u",)
+    action_symbol = "u"
+    action_unit = "N m"
+    action_bound_key = "u_max"
     default_x0 = (math.pi / 2, 0.0)
     duration = 3.0
     dt = kernels.DEFAULT_DT
