@@ -8,11 +8,17 @@ loop, so the fast path cannot drift from what the pilot does over HTTP.
 
 from __future__ import annotations
 
+from collections.abc import Awaitable, Callable
 from typing import Protocol
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
-from app.bots.teachers import Points, Teacher, Trial
+from app.bots.teachers import Action, ActionTrial, Points, Teacher, Trial
+
+RevealOptimal = Callable[[int, Action], Awaitable[ArrayLike]]
+"""Records the confirmed action at given state ``index`` and answers the optimal action
+there: ``POST /api/participants/me/optimal-action`` over HTTP."""
 
 
 class ProtocolError(RuntimeError):
@@ -52,6 +58,33 @@ async def take_part(teacher: Teacher, session: StudySession) -> int:
             points = search.best_points
         await session.submit(trial, points)
     return checks
+
+
+async def give_actions(
+    teacher: Teacher, trial: ActionTrial, reveal: RevealOptimal | None = None
+) -> NDArray[np.float64]:
+    """The teacher's actions at every given state of ``trial``, in order, shape (N, m).
+
+    Where the trial shows the optimal action, each action is confirmed through ``reveal``
+    as soon as it is set, and the teacher is shown the answer before it moves to the next
+    state; elsewhere ``reveal`` is never called. Then the teacher is told that the trial is
+    over (a learner's knowledge decays between trials).
+
+    Raises
+    ------
+    ValueError
+        If the trial shows the optimal action and no ``reveal`` is given.
+    """
+    if trial.shows_optimal_action and reveal is None:
+        raise ValueError("this trial shows the optimal action: give the reveal to ask for it")
+    actions = []
+    for index in range(trial.n_states):
+        action = teacher.choose_action(trial, index)
+        if trial.shows_optimal_action and reveal is not None:
+            teacher.see_optimal_action(trial, index, await reveal(index, action))
+        actions.append(action)
+    teacher.finish_action_trial(trial)
+    return np.array(actions, dtype=float).reshape(trial.n_states, trial.n_outputs)
 
 
 def bot_seeds(

@@ -10,6 +10,12 @@ because the driver only opens a search in one.
 
 Every teacher draws from its own seeded generator, so a pilot is reproducible, and every
 point it returns lies on the sliders' grid inside the box, as a browser would send it.
+
+In a trial of actions (SPEC section 7) the teacher is shown given states instead and sets
+an action at each (:meth:`Teacher.choose_action`), inside the trial's bound |a| <= u_max or
+F_max; where the study shows the optimal action after each, the driver tells it
+(:meth:`Teacher.see_optimal_action`), and it is told when the trial's actions are submitted
+(:meth:`Teacher.finish_action_trial`). :func:`app.bots.session.give_actions` runs that loop.
 """
 
 from __future__ import annotations
@@ -18,16 +24,27 @@ import math
 from abc import ABC, abstractmethod
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from functools import partial
 from typing import ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from app.teaching import Domain, machine_teacher_optimum, optimal_demonstrations
+from app.teaching import (
+    Domain,
+    Skill,
+    clip_actions,
+    machine_teacher_optimum,
+    optimal_actions,
+    optimal_demonstrations,
+)
 
 Points = NDArray[np.float64]
 """Via points as rows of the robot's coordinates: (q, qd) for the pendulum, shape (N, 2);
 (px, py, pxd, pyd) for the arm, shape (N, 4)."""
+
+Action = NDArray[np.float64]
+"""One action, shape (m,): the pendulum's torque (u,), the arm's force (fx, fy)."""
 
 
 @dataclass(frozen=True)
@@ -227,6 +244,56 @@ class Trial:
     states: NDArray[np.float64] = field(compare=False, repr=False)
 
 
+@dataclass(frozen=True)
+class ActionTrial:
+    """What a participant is shown in one trial of an actions phase.
+
+    Attributes
+    ----------
+    phase, trial : int
+        The 1-based phase and trial numbers.
+    skill : Skill
+        The skill being taught (a machine teacher knows its Theta*; a simulated person
+        aims at it).
+    given_states : ndarray, shape (N, n)
+        The study's given states, in the robot's coordinates.
+    bound : float
+        The largest |a| the page lets the participant set: u_max or F_max.
+    shows_optimal_action : bool
+        Whether the optimal action is shown after each confirmed action (feedback
+        ``optimal_action``).
+    """
+
+    phase: int
+    trial: int
+    skill: Skill
+    given_states: NDArray[np.float64] = field(compare=False, repr=False)
+    bound: float
+    shows_optimal_action: bool
+
+    def __post_init__(self) -> None:
+        if not (math.isfinite(self.bound) and self.bound > 0):
+            raise ValueError(f"the action bound must be a finite number > 0, got {self.bound}")
+
+    @property
+    def n_outputs(self) -> int:
+        """m, the components of an action: 1 for a torque, 2 for a planar force."""
+        return self.skill.robot_model.n_outputs
+
+    @property
+    def n_states(self) -> int:
+        return int(self.given_states.shape[0])
+
+    def optimal_action(self, index: int) -> Action:
+        """Theta* phi(x) at given state ``index`` (0-based), not clipped to the bound."""
+        return optimal_actions(self.skill, self.given_states[index : index + 1])[0]
+
+    def within_bound(self, action: ArrayLike) -> Action:
+        """``action`` pulled back onto |a| <= bound along its ray (as the page's arrow or
+        slider stops at its end)."""
+        return clip_actions(np.reshape(action, (1, self.n_outputs)), self.bound)[0]
+
+
 class ScoreSearch(Protocol):
     """An ask/tell search for high-scoring points in a guided trial.
 
@@ -361,14 +428,36 @@ class Teacher(ABC):
         """The score search of a guided trial, starting from ``points``; by default none."""
         return KeepPoints(points)
 
+    @abstractmethod
+    def choose_action(self, trial: ActionTrial, index: int) -> Action:
+        """The action set at given state ``index`` (0-based) of ``trial``, with
+        |a| <= ``trial.bound``."""
+
+    def see_optimal_action(self, trial: ActionTrial, index: int, optimal: ArrayLike) -> None:
+        """Shown the optimal action at given state ``index`` after confirming its own
+        there (feedback ``optimal_action``); by default the teacher takes no notice."""
+        return None
+
+    def finish_action_trial(self, trial: ActionTrial) -> None:
+        """Told that ``trial``'s actions are submitted; by default nothing changes."""
+        return None
+
 
 class RandomTeacher(Teacher):
-    """Points drawn uniformly from the slider box, whatever the skill."""
+    """Points drawn uniformly from the slider box, whatever the skill; actions drawn
+    uniformly from the disc |a| <= bound (an interval for a torque)."""
 
     name = "random"
 
     def choose_points(self, trial: Trial) -> Points:
         return trial.box.uniform(self._rng, trial.n_points)
+
+    def choose_action(self, trial: ActionTrial, index: int) -> Action:
+        # A uniform direction and radius bound U^(1/m), U ~ U(0, 1): uniform on the ball.
+        direction = self._rng.normal(size=trial.n_outputs)
+        direction /= np.linalg.norm(direction)
+        radius = trial.bound * self._rng.uniform() ** (1.0 / trial.n_outputs)
+        return trial.within_bound(radius * direction)
 
 
 class NoviceTeacher(Teacher):
@@ -382,6 +471,11 @@ class NoviceTeacher(Teacher):
     parallel feature vectors, so |det Phibar| is low (about 0.2 for S1, below 0.05 for S2,
     whose states all lie close to one line through the origin of the feature plane).
 
+    At a given state of an actions trial it aims at the optimal action and misses: it sets
+    a = a* + e, e ~ Normal(0, (``action_noise`` bound)^2 I_m), pulled back onto the bound,
+    a fresh draw every time (the teacher model of SPEC section 1 with a noise in the
+    bound's units, so one share fits the pendulum's torque and the arm's force).
+
     Parameters
     ----------
     seed : int, SeedSequence or None
@@ -392,6 +486,9 @@ class NoviceTeacher(Teacher):
     settle : float
         Share of the initial distance from the final state below which the motion counts as
         over.
+    action_noise : float
+        Standard deviation of an action's error in each component, as a share of the
+        trial's bound, >= 0.
     """
 
     name = "novice"
@@ -404,14 +501,26 @@ class NoviceTeacher(Teacher):
         angle_error: float = math.radians(5.0),
         velocity_error: float = 0.2,
         settle: float = 0.05,
+        action_noise: float = 0.2,
     ) -> None:
         super().__init__(seed)
         if not 0 <= gap[0] <= gap[1]:
             raise ValueError(f"gap must be (min, max) with 0 <= min <= max, got {gap}")
+        if not (math.isfinite(action_noise) and action_noise >= 0):
+            raise ValueError(f"action_noise must be a finite share >= 0, got {action_noise}")
         self.gap = gap
         self.angle_error = angle_error
         self.velocity_error = velocity_error
         self.settle = settle
+        self.action_noise = action_noise
+
+    def choose_action(self, trial: ActionTrial, index: int) -> Action:
+        return self._aim_at_optimal(trial, index)
+
+    def _aim_at_optimal(self, trial: ActionTrial, index: int) -> Action:
+        """a* + e, e ~ Normal(0, (action_noise bound)^2 I), within the bound."""
+        error = self._rng.normal(0.0, self.action_noise * trial.bound, trial.n_outputs)
+        return trial.within_bound(trial.optimal_action(index) + error)
 
     def choose_points(self, trial: Trial) -> Points:
         times, states = trial.times, trial.states
@@ -447,6 +556,16 @@ class _Lesson:
     search: HillClimb
 
 
+@dataclass
+class _ActionMemory:
+    """What a learner knows at one given state of one skill: its first guess (the prior),
+    the action it would set now, and the one it set last."""
+
+    prior: Action
+    knowledge: Action
+    last_set: Action
+
+
 class LearnerTeacher(NoviceTeacher):
     """A novice who learns from guidance.
 
@@ -457,6 +576,13 @@ class LearnerTeacher(NoviceTeacher):
     skill it was guided on and ``r = transfer`` for another skill. So on average it keeps the
     share ``r`` of what guidance added to |det Phibar|: E[det] = (1 - r) det_novice +
     r det_lesson.
+
+    In actions trials it keeps, for every (skill, given state) it has met, a prior p (its
+    first guess, a novice's a* + e, drawn once) and its knowledge k (first k = p). It sets
+    a = k (within the bound). Shown the optimal action a* after setting a there, it learns
+    k = a + ``learning_rate`` (a* - a); when a trial's actions are submitted, all it knows
+    decays toward its priors, k = p + ``action_retention`` (k - p). With the optimal action
+    shown every trial and no decay its error at a state shrinks as (1 - rate)^t.
 
     Parameters
     ----------
@@ -469,6 +595,13 @@ class LearnerTeacher(NoviceTeacher):
         Hill-climbing step as a share of a slider's range.
     satisfied : float
         Score at which the learner stops checking.
+    action_noise : float
+        The novice's action error (its priors), as a share of the bound.
+    learning_rate : float
+        Share in [0, 1] of the way from its action to the optimal one it moves when shown it.
+    action_retention : float
+        Share in [0, 1] of what it learnt about actions that it keeps from one trial to the
+        next; 1 forgets nothing, 0 is back at its priors.
     """
 
     name = "learner"
@@ -482,9 +615,18 @@ class LearnerTeacher(NoviceTeacher):
         max_checks: int = 30,
         step: float = 0.15,
         satisfied: float = 95.0,
+        action_noise: float = 0.2,
+        learning_rate: float = 0.5,
+        action_retention: float = 0.9,
     ) -> None:
-        super().__init__(seed)
-        for name, share in (("retention", retention), ("transfer", transfer)):
+        super().__init__(seed, action_noise=action_noise)
+        shares = (
+            ("retention", retention),
+            ("transfer", transfer),
+            ("learning_rate", learning_rate),
+            ("action_retention", action_retention),
+        )
+        for name, share in shares:
             if not 0.0 <= share <= 1.0:
                 raise ValueError(f"{name} must be a share between 0 and 1, got {share}")
         if max_checks < 1:
@@ -494,7 +636,10 @@ class LearnerTeacher(NoviceTeacher):
         self.max_checks = max_checks
         self.step = step
         self.satisfied = satisfied
+        self.learning_rate = learning_rate
+        self.action_retention = action_retention
         self._lesson: _Lesson | None = None
+        self._memory: dict[tuple[str, tuple[float, ...]], _ActionMemory] = {}
 
     def choose_points(self, trial: Trial) -> Points:
         fresh = super().choose_points(trial)
@@ -517,6 +662,39 @@ class LearnerTeacher(NoviceTeacher):
         self._lesson = _Lesson(trial.skill, search)
         return search
 
+    def choose_action(self, trial: ActionTrial, index: int) -> Action:
+        key = self._memory_key(trial, index)
+        memory = self._memory.get(key)
+        if memory is None:
+            prior = self._aim_at_optimal(trial, index)
+            memory = self._memory[key] = _ActionMemory(prior, prior.copy(), prior)
+        memory.last_set = trial.within_bound(memory.knowledge)
+        return memory.last_set.copy()
+
+    def see_optimal_action(self, trial: ActionTrial, index: int, optimal: ArrayLike) -> None:
+        memory = self._memory.get(self._memory_key(trial, index))
+        if memory is None:
+            raise RuntimeError(f"shown the optimal action at given state {index} before acting")
+        shown = np.reshape(np.asarray(optimal, dtype=float), memory.last_set.shape)
+        memory.knowledge = memory.last_set + self.learning_rate * (shown - memory.last_set)
+
+    def finish_action_trial(self, trial: ActionTrial) -> None:
+        for memory in self._memory.values():
+            memory.knowledge = memory.prior + self.action_retention * (
+                memory.knowledge - memory.prior
+            )
+
+    def action_knowledge(self, skill: str, state: ArrayLike) -> Action | None:
+        """The action it would set now at ``state`` when teaching ``skill`` (before the
+        bound), or None at a state it has not met."""
+        memory = self._memory.get((skill, tuple(float(v) for v in np.ravel(state))))
+        return None if memory is None else memory.knowledge.copy()
+
+    @staticmethod
+    def _memory_key(trial: ActionTrial, index: int) -> tuple[str, tuple[float, ...]]:
+        # The same given state in a later trial of the block is the same place to it.
+        return trial.skill.name, tuple(float(v) for v in trial.given_states[index])
+
 
 class OptimalTeacher(Teacher):
     """The machine teacher's optimum (``app.teaching.optimal_demonstrations``) on the sliders."""
@@ -535,6 +713,10 @@ class OptimalTeacher(Teacher):
         )
         return trial.box.snap(best.points)
 
+    def choose_action(self, trial: ActionTrial, index: int) -> Action:
+        """Theta* phi(x) at the given state, pulled back onto the bound where beyond it."""
+        return trial.within_bound(trial.optimal_action(index))
+
 
 TeacherFactory = Callable[[np.random.SeedSequence], Teacher]
 
@@ -545,29 +727,43 @@ TEACHERS: dict[str, type[Teacher]] = {
 
 
 def teacher_factory(
-    name: str, *, retention: float = 0.3, transfer: float = 0.5, max_checks: int = 30
+    name: str,
+    *,
+    retention: float = 0.3,
+    transfer: float = 0.5,
+    max_checks: int = 30,
+    action_noise: float = 0.2,
+    learning_rate: float = 0.5,
+    action_retention: float = 0.9,
 ) -> TeacherFactory:
     """A function from a seed to a new teacher called ``name``.
 
-    ``retention``, ``transfer`` and ``max_checks`` apply to the learner only.
+    ``retention``, ``transfer``, ``max_checks``, ``learning_rate`` and ``action_retention``
+    apply to the learner only; ``action_noise`` to the novice and the learner.
 
     Raises
     ------
     KeyError
         For an unknown name; the message lists the known teachers.
     ValueError
-        For a share outside [0, 1] or ``max_checks`` < 1.
+        For a share outside [0, 1], ``max_checks`` < 1 or a negative ``action_noise``.
     """
     if name not in TEACHERS:
         raise KeyError(f"unknown teacher {name!r}; known teachers: {', '.join(TEACHERS)}")
     if name == LearnerTeacher.name:
-        # Build one now so that bad values fail here, not in the middle of a pilot.
-        LearnerTeacher(0, retention=retention, transfer=transfer, max_checks=max_checks)
-
-        def learner(seed: np.random.SeedSequence) -> Teacher:
-            return LearnerTeacher(
-                seed, retention=retention, transfer=transfer, max_checks=max_checks
-            )
-
+        learner = partial(
+            LearnerTeacher,
+            retention=retention,
+            transfer=transfer,
+            max_checks=max_checks,
+            action_noise=action_noise,
+            learning_rate=learning_rate,
+            action_retention=action_retention,
+        )
+        learner(0)  # build one now, so that bad values fail here, not in the middle of a pilot
         return learner
+    if name == NoviceTeacher.name:
+        novice = partial(NoviceTeacher, action_noise=action_noise)
+        novice(0)
+        return novice
     return TEACHERS[name]
