@@ -84,7 +84,9 @@ def optimal_action(skill: Skill, state: ArrayLike) -> float | tuple[float, ...]:
 
 def action_norms(actions: ArrayLike) -> NDArray[np.float64]:
     """|a_i|, the Euclidean norm of each row of ``actions`` (N, m): |u| for a torque."""
-    norms: NDArray[np.float64] = np.linalg.norm(np.asarray(actions, dtype=float), axis=1)
+    arr = np.asarray(actions, dtype=float)
+    # The sum of squares directly: np.linalg.norm's generality costs a submission more.
+    norms: NDArray[np.float64] = np.sqrt(np.add.reduce(arr * arr, axis=1))
     return norms
 
 
@@ -131,17 +133,19 @@ def validate_actions(
         raise InvalidActions(
             f"expected {n_states} actions, one per given state, got {arr.shape[0]}"
         )
-    symbol = robot.action_symbol
-    for index, row in enumerate(arr):
-        if not np.isfinite(row).all():
-            raise InvalidActions(f"action {index + 1} is not a finite number", index)
-        norm = float(np.linalg.norm(row))
-        if norm > bound + BOUND_SLACK:
-            raise InvalidActions(
-                f"action {index + 1}: |{symbol}| = {norm:.6g} {robot.action_unit} exceeds "
-                f"{robot.action_bound_key} = {bound:.6g} by {norm - bound:.3g}",
-                index,
-            )
+    # Checked for the whole set at once; only a refusal looks for the first at fault.
+    if not np.isfinite(arr).all():
+        index = int(np.argmin(np.isfinite(arr).all(axis=1)))
+        raise InvalidActions(f"action {index + 1} is not a finite number", index)
+    norms = action_norms(arr)
+    if norms.max(initial=0.0) > bound + BOUND_SLACK:
+        index = int(np.argmax(norms > bound + BOUND_SLACK))
+        norm = float(norms[index])
+        raise InvalidActions(
+            f"action {index + 1}: |{robot.action_symbol}| = {norm:.6g} {robot.action_unit} "
+            f"exceeds {robot.action_bound_key} = {bound:.6g} by {norm - bound:.3g}",
+            index,
+        )
     return arr
 
 
@@ -233,12 +237,12 @@ def action_error(actions: ArrayLike, optimal: ArrayLike) -> float:
             f"actions and optimal actions must have the same shape (N, m), N >= 1, got "
             f"{given.shape} and {best.shape}"
         )
-    largest = float(np.max(action_norms(best)))
+    largest = float(action_norms(best).max())
     if largest == 0.0:
         raise ValueError(
             "the action error is undefined: the optimal action is zero at every given state"
         )
-    return float(np.mean(action_norms(given - best))) / largest
+    return float(action_norms(given - best).sum()) / float(given.shape[0]) / largest
 
 
 @dataclass(frozen=True)
