@@ -28,6 +28,13 @@ from pydantic import (
 
 from app.comparison_design import ComparisonDesign, ComparisonProblem, PhaseShape, check_comparisons
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
+from app.phase_design import (
+    FeedbackKind,
+    GroupName,
+    PhaseDesign,
+    PhaseInvalid,
+    robot_phase_problems,
+)
 from app.questionnaire_design import ITEM_KINDS, QuestionnaireDesign
 from app.session_design import SessionDesign, session_problem
 from app.skill_design import (
@@ -45,8 +52,6 @@ from app.skill_design import (
 if TYPE_CHECKING:
     from app.teaching import Domain, Robot, Skill
 
-GroupName = Annotated[str, Field(min_length=1, max_length=32, pattern=r"^[a-z][a-z0-9_]*$")]
-
 
 class DesignError(ValueError):
     """A study file that cannot be read or does not describe a valid study."""
@@ -58,15 +63,6 @@ class _InvalidAt(ValueError):
     def __init__(self, loc: tuple[int | str, ...], message: str) -> None:
         super().__init__(message)
         self.loc = loc
-
-
-class PhaseDesign(BaseModel):
-    """One phase = one trial: the skill shown and the groups that may ask for the score."""
-
-    model_config = ConfigDict(extra="forbid", frozen=True)
-
-    skill: str = Field(min_length=1)
-    guided_groups: tuple[GroupName, ...] = ()
 
 
 # Where a participant's visit ends: the study done, consent declined, or a return visit too late
@@ -382,6 +378,13 @@ class StudyDesign(BaseModel):
                     f"phase {number} uses skill {phase.skill!r}, which is not in skills "
                     f"{list(self.skills)}",
                 )
+            for group in phase.feedback:
+                if group not in self.groups and group not in phase.guided_groups:
+                    raise _InvalidAt(
+                        ("phases", number - 1, "feedback", group),
+                        f"phase {number} gives feedback to unknown group {group!r}; groups are "
+                        f"{list(self.groups)}",
+                    )
             unknown = sorted(set(phase.guided_groups) - set(self.groups))
             if unknown:
                 raise _InvalidAt(
@@ -425,8 +428,8 @@ class StudyDesign(BaseModel):
 
     @property
     def phase_shapes(self) -> tuple[PhaseShape, ...]:
-        """Each phase's trials and demonstration: one trial of chosen states, as the paper's."""
-        return tuple(PhaseShape() for _ in self.phases)
+        """Each phase's trials and demonstration, as the comparisons are checked against."""
+        return tuple(PhaseShape(phase.trials, phase.demonstration) for phase in self.phases)
 
     @property
     def q_range(self) -> tuple[float, float]:
@@ -477,7 +480,25 @@ class StudyDesign(BaseModel):
         return self.phases[number - 1]
 
     def is_guided(self, number: int, group: str) -> bool:
-        return group in self.phase(number).guided_groups
+        """Whether ``group`` may ask for the score in phase ``number``."""
+        return "score" in self.feedback(number, group)
+
+    def feedback(self, number: int, group: str) -> tuple[FeedbackKind, ...]:
+        """The feedback ``group`` gets in every trial of phase ``number`` ([] for none)."""
+        return self.phase(number).feedback_of(group)
+
+    def trials_of(self, number: int) -> int:
+        """How many trials phase ``number`` has."""
+        return self.phase(number).trials
+
+    @property
+    def has_multi_trial_phase(self) -> bool:
+        """Whether some phase has more than one trial (the paper's have one each)."""
+        return any(phase.trials > 1 for phase in self.phases)
+
+    def trials_before(self, number: int) -> int:
+        """How many trials the phases before phase ``number`` hold together."""
+        return sum(phase.trials for phase in self.phases[: number - 1])
 
     def questionnaire(self, name: str) -> QuestionnaireDesign | None:
         """The enabled questionnaire called ``name``, if there is one."""
@@ -607,7 +628,10 @@ def _robot_problems(design: StudyDesign) -> list[Problem]:
                 f"to identify Theta, got {design.points_per_trial}",
             )
         ]
-    return list(domain_problems(robot, design.v_max, design.domain))
+    problems = list(domain_problems(robot, design.v_max, design.domain))
+    if problems:
+        return problems
+    return list(robot_phase_problems(design.phases, robot, design.via_domain))
 
 
 _TABLE_HEADER = re.compile(r"^\s*(\[\[?)\s*([A-Za-z0-9_.\-\"' ]+?)\s*\]\]?\s*(#.*)?$")
@@ -705,7 +729,12 @@ def parse_design(
     except ValidationError as exc:
         error = exc.errors()[0]
         cause = error.get("ctx", {}).get("error")
-        loc = cause.loc if isinstance(cause, _InvalidAt) else _without_item_kinds(error["loc"])
+        if isinstance(cause, _InvalidAt):
+            loc = cause.loc
+        elif isinstance(cause, PhaseInvalid):
+            loc = (*error["loc"], *cause.key)
+        else:
+            loc = _without_item_kinds(error["loc"])
         message = error["msg"].removeprefix("Value error, ")
         raise _located(text, source, loc, message) from None
     for loc, message in _robot_problems(design):
@@ -733,3 +762,29 @@ def load_design(path: Path | str) -> StudyDesign:
 def design_from_settings(study_file: Path | None) -> StudyDesign:
     """The study named by ``TEACHLAB_STUDY_FILE``, or the paper's when it is unset."""
     return default_design() if study_file is None else load_design(study_file)
+
+
+def require_served(design: StudyDesign, study_file: Path | None = None) -> None:
+    """Refuse, before the server takes participants, a study it cannot yet run.
+
+    Action demonstrations (``demonstration = "actions"``) are read and checked like every
+    key, but the participant API and pages do not take actions yet: a participant reaching
+    such a phase would find no way on. The error names the key and, with the study file,
+    its line.
+    """
+    for index, phase in enumerate(design.phases):
+        if phase.demonstration == "actions":
+            source, text = "<study file>", ""
+            if study_file is not None:
+                source = str(study_file)
+                try:
+                    text = Path(study_file).read_text(encoding="utf-8")
+                except OSError:
+                    text = ""
+            raise _located(
+                text,
+                source,
+                ("phases", index, "demonstration"),
+                'demonstration = "actions" is not yet supported by the server (the study file '
+                "is valid; the participant pages and API take chosen states only)",
+            )
