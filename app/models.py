@@ -47,6 +47,10 @@ class Participant(Base):
     assigned_at: Mapped[datetime]
     noise_seed: Mapped[int] = mapped_column(BigInteger)
     current_phase: Mapped[int] = mapped_column(Integer, default=1)
+    # The trial of the current phase the participant is on (1 in a phase of one trial). No
+    # CHECK as current_phase has: SQLite adds one only by rebuilding participant, which would
+    # cascade-delete every row that refers to it; only advance() writes it.
+    current_trial: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     created_at: Mapped[datetime] = mapped_column(default=utcnow)
     consented_at: Mapped[datetime]
     # Indexed: every enrolment looks for the slots of participants silent since a cutoff,
@@ -59,7 +63,7 @@ class Participant(Base):
     is_preview: Mapped[bool] = mapped_column(Boolean, default=False, server_default=false())
 
     submissions: Mapped[list[Submission]] = relationship(
-        back_populates="participant", order_by="Submission.phase"
+        back_populates="participant", order_by=lambda: (Submission.phase, Submission.trial)
     )
 
     __table_args__ = (CheckConstraint("current_phase >= 1", name="current_phase_positive"),)
@@ -86,7 +90,7 @@ class AssignmentSlot(Base):
 
 
 class Submission(Base):
-    """The one set of via points a participant submitted in a phase, and what it taught."""
+    """The one set of via points a participant submitted in a trial, and what it taught."""
 
     __tablename__ = "submission"
 
@@ -95,6 +99,8 @@ class Submission(Base):
         ForeignKey("participant.id", ondelete="CASCADE"), index=True
     )
     phase: Mapped[int] = mapped_column(Integer)
+    # The trial of the phase, 1-based (1 in a phase of one trial): its noise stream depends on it.
+    trial: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     # The visit it was made in (1 in a study of one sitting): its noise stream depends on it.
     session: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     skill: Mapped[str] = mapped_column(String(64))
@@ -138,11 +144,15 @@ class Submission(Base):
 
     participant: Mapped[Participant] = relationship(back_populates="submissions")
 
-    __table_args__ = (UniqueConstraint("participant_id", "phase"),)
+    __table_args__ = (UniqueConstraint("participant_id", "phase", "trial"),)
 
 
 class Draft(Base):
-    """The sliders' latest values in the participant's current phase, for resuming."""
+    """The sliders' latest values in the participant's current trial, for resuming.
+
+    One row per participant: it holds the (phase, trial) it was saved in and counts only
+    while that is the participant's current trial (a new trial starts from no draft).
+    """
 
     __tablename__ = "draft"
 
@@ -150,6 +160,7 @@ class Draft(Base):
         ForeignKey("participant.id", ondelete="CASCADE"), primary_key=True
     )
     phase: Mapped[int] = mapped_column(Integer)
+    trial: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     points: Mapped[list[list[float]]] = mapped_column(JSON)
     updated_at: Mapped[datetime]
 

@@ -5,6 +5,7 @@ from __future__ import annotations
 import math
 from datetime import UTC, datetime
 
+import pytest
 import sqlalchemy as sa
 from alembic.autogenerate import compare_metadata
 from alembic.migration import MigrationContext
@@ -263,5 +264,74 @@ def test_submissions_stored_before_return_visits_belong_to_session_one(
             assert "return_visit" not in inspect(connection).get_table_names()
             names = {c["name"] for c in inspect(connection).get_columns("submission")}
             assert "session" not in names
+    finally:
+        engine.dispose()
+
+
+def test_participants_and_submissions_before_trials_are_on_trial_one(database_url: str) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0008")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, session, skill, target, robot, guided, points, noise, sigma, "
+        "v_max, domain, lam, phi, phibar, abs_det_phibar, score, theta, theta_k, theta_d, "
+        "e_rmse, e_l2, diverged, submitted_at"
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at, is_preview) VALUES ('t', '{}', 'target', :now, 7, 2, :now, "
+                    ":now, :now, false)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}) VALUES (1, 1, 1, 'S1', '{{}}', "
+                    "'pendulum', false, '[]', '[]', 0.1, 5.0, '{}', 1e-6, '[]', '[]', 0.5, "
+                    "50.0, '[]', 1.0, 0.1, 0.2, 0.3, false, :now)"
+                ),
+                {"now": "2026-12-01 10:05:00"},
+            )
+            connection.execute(
+                text(
+                    "INSERT INTO draft (participant_id, phase, points, updated_at) "
+                    "VALUES (1, 2, '[[0.5, 1.0]]', :now)"
+                ),
+                {"now": "2026-12-01 10:06:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.begin() as connection:
+            assert connection.execute(text("SELECT current_trial FROM participant")).all() == [
+                (1,)
+            ]
+            rows = connection.execute(text("SELECT phase, trial FROM submission")).all()
+            assert [tuple(row) for row in rows] == [(1, 1)]
+            draft = connection.execute(text("SELECT phase, trial FROM draft")).all()
+            assert [tuple(row) for row in draft] == [(2, 1)]
+            # Trial 2 of the same phase is a submission of its own; a second trial 1 is not.
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}, trial) SELECT {columns}, 2 "
+                    "FROM submission"
+                )
+            )
+        with engine.connect() as connection, pytest.raises(sa.exc.IntegrityError):
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}, trial) SELECT {columns}, 2 "
+                    "FROM submission WHERE trial = 1"
+                )
+            )
     finally:
         engine.dispose()
