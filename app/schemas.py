@@ -185,6 +185,24 @@ class ParticipantState(BaseModel):
     robot: str = Field(description="The learner robot of the study: pendulum or arm.")
     session: int = Field(description="The session the participant is in or waits for.")
     sessions_total: int = Field(description="1 for a study of one sitting.")
+    trial: int = Field(description="The trial of the current phase, 1..trials_total.")
+    trials_total: int = Field(description="The current phase's trials (1 in the paper's).")
+    demonstration: Literal["states", "actions"] = Field(
+        description="What the current trial asks for: states (via points the participant "
+        "chooses) or actions (set at the study's given states)."
+    )
+    given_states: list[dict[str, float]] | None = Field(
+        description="In an actions trial, the states at which the actions are set (by "
+        "coordinate name); null in a states trial."
+    )
+    action_bound: float | None = Field(
+        description="In an actions trial, the bound of an action (the pendulum's |u| <= "
+        "u_max, the arm's |F| <= F_max); null in a states trial."
+    )
+    feedback: list[Literal["score", "optimal_action", "replay"]] = Field(
+        description="The feedback the participant gets in the current trial; [] for none "
+        "(and once completed)."
+    )
 
 
 class ReturnRequest(_Body):
@@ -227,7 +245,10 @@ class ScoreResponse(BaseModel):
 
 
 class DemonstrationOutcome(BaseModel):
-    next_phase: int | None
+    next_phase: int | None = Field(
+        description="The phase of the next trial (the same phase while its trials go on; "
+        "GET /api/participants/me gives the trial); null after the last."
+    )
     completed: bool
     completion_code: str | None
 
@@ -366,10 +387,12 @@ class PointsBody(_Body):
     with the study's exact count and bounds."""
 
     points: list[ViaPointFields]
+    trial: int | None = None
 
 
 class PhasePointsBody(PointsBody):
-    """What a route reads of a body with a phase and via points (a draft, a submission)."""
+    """What a route reads of a body with a phase, a trial and via points (a draft, a
+    submission)."""
 
     phase: int
 
@@ -470,18 +493,38 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         # After the Field: pydantic would not write the bounds into the schema otherwise.
         BeforeValidator(_whole_float_as_int),
     ]
+    most_trials = max(p.trials for p in design.phases)
+    trial = Annotated[
+        int | None,
+        Field(
+            strict=True,
+            ge=1,
+            le=most_trials,
+            description="the trial of the phase, 1..its trials; may be left out where the "
+            "phase has one trial, required where it has several (else 422)"
+            + ("" if most_trials == 1 else f"; the study's phases have up to {most_trials}"),
+        ),
+        BeforeValidator(_whole_float_as_int),
+    ]
     return RequestBodies(
         enrolment=_enrolment_body(design),
         point=point,
-        score=create_model("ScoreRequest", __base__=PointsBody, points=(points, ...)),
+        score=create_model(
+            "ScoreRequest", __base__=PointsBody, points=(points, ...), trial=(trial, None)
+        ),
         demonstration=create_model(
             "DemonstrationRequest",
             __base__=PhasePointsBody,
             phase=(phase, ...),
+            trial=(trial, None),
             points=(points, ...),
         ),
         draft=create_model(
-            "DraftRequest", __base__=PhasePointsBody, phase=(phase, ...), points=(points, ...)
+            "DraftRequest",
+            __base__=PhasePointsBody,
+            phase=(phase, ...),
+            trial=(trial, None),
+            points=(points, ...),
         ),
         client_event=create_model(
             "ClientEvent", __base__=ClientEventFields, phase=(phase | None, None)

@@ -62,7 +62,12 @@ from app.services.participants import (
     return_with_key,
     save_draft,
 )
-from app.services.protocol import current_phase_design, is_guided_now, mark_seen_after_reading
+from app.services.protocol import (
+    current_phase_design,
+    feedback_now,
+    is_guided_now,
+    mark_seen_after_reading,
+)
 from app.services.questionnaires import (
     answers_draft,
     pending_questionnaire,
@@ -219,8 +224,10 @@ def participant_state(
     draft = None if completed else current_draft(session, participant)
     code = participant.completion_code if completed or visits.closed else None
     outcome: Outcome = "closed" if visits.closed else "completed"
-    skill = current_phase_design(participant, design).skill
+    phase = current_phase_design(participant, design)
+    skill = phase.skill
     guided = is_guided_now(participant, design)
+    actions = phase.demonstration == "actions"
     return ParticipantState(
         phase=participant.current_phase,
         phases_total=design.phases_total,
@@ -236,6 +243,12 @@ def participant_state(
         robot=design.robot,
         session=visits.session,
         sessions_total=visits.sessions_total,
+        trial=participant.current_trial,
+        trials_total=phase.trials,
+        demonstration=phase.demonstration,
+        given_states=[dict(state) for state in phase.given_states or ()] if actions else None,
+        action_bound=phase.action_bound if actions else None,
+        feedback=list(feedback_now(participant, design)),
     )
 
 
@@ -371,7 +384,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         operation_id="save_draft",
         status_code=status.HTTP_204_NO_CONTENT,
         dependencies=[Depends(limit_events.dependency)],
-        responses={409: _refusal("not the current phase"), **RATE_LIMITED},
+        responses={409: _refusal("not the current phase or trial"), **RATE_LIMITED},
     )
     def put_draft(
         body: DraftBody,  # type: ignore[valid-type]
@@ -387,6 +400,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             authenticate(session, token),
             design,
             phase=draft.phase,
+            trial=draft.trial,
             points=_as_tuples(draft.points, design),
             now=now,
         )
@@ -434,8 +448,9 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ) -> ScoreResponse:
         """100 |det Phibar| of the points; only in a guided trial."""
         participant = authenticate(session, token)
-        points = _as_tuples(cast(PointsBody, body).points, design)
-        score = score_points(session, participant, design, points, now)
+        request = cast(PointsBody, body)
+        points = _as_tuples(request.points, design)
+        score = score_points(session, participant, design, points, now, request.trial)
         return ScoreResponse(score=score)
 
     @own.post(
@@ -444,8 +459,8 @@ def participant_router(design: StudyDesign) -> APIRouter:
         status_code=status.HTTP_201_CREATED,
         responses={
             201: {"links": _NEXT_PHASE_LINKS},
-            200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted phase"},
-            409: _refusal("not the current phase, or the study is completed"),
+            200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted trial"},
+            409: _refusal("not the current phase or trial, or the study is completed"),
         },
     )
     def submit(
@@ -456,7 +471,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
         now: NowDep,
     ) -> DemonstrationOutcome:
-        """Submit the phase's via points (once); the answer says what comes next."""
+        """Submit the trial's via points (once); the answer says what comes next."""
         demonstration = cast(PhasePointsBody, body)
         begin_reading(session)
         outcome = submit_demonstration(
@@ -464,6 +479,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
             authenticate(session, token),
             design,
             phase=demonstration.phase,
+            trial=demonstration.trial,
             points=_as_tuples(demonstration.points, design),
             now=now,
         )

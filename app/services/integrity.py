@@ -4,7 +4,8 @@
 database alone:
 
 1. every submission recomputes: its noise is the participant's own stream
-   (``default_rng([noise_seed, phase])`` of :func:`app.services.trials.draw_noise`) and
+   (``default_rng([noise_seed, phase])``, or for a return visit or a later trial the stream
+   :func:`app.services.trials.noise_entropy` names, of :func:`~app.services.trials.draw_noise`) and
    ``app.teaching.evaluate_demonstration`` of its stored points and noise gives the stored
    Phi, Phibar, |det Phibar|, score, theta~, E_RMSE, E_l2 and diverged flag;
 2. the event log's SHA-256 chain is intact: each row's hash is
@@ -143,7 +144,13 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
     pendulum = skill.robot == "pendulum"
     try:
         expected_noise = draw_noise(
-            noise_seed, submission.phase, skill, points, submission.sigma, submission.session
+            noise_seed,
+            submission.phase,
+            skill,
+            points,
+            submission.sigma,
+            submission.session,
+            submission.trial,
         )
         result = evaluate_demonstration(
             skill,
@@ -159,7 +166,7 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
     if not _all_close(submission.noise, expected_noise):
         yield (
             f"noise {submission.noise} is not the participant's draw for phase "
-            f"{submission.phase} ({expected_noise})"
+            f"{submission.phase}{_trial_text(submission.trial)} ({expected_noise})"
         )
     theta_rows = np.reshape(result.theta, (-1, len(result.phi))).tolist()
     recomputed: dict[str, Any] = {
@@ -181,6 +188,11 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
         yield f"diverged is {submission.diverged} but recomputes to {result.diverged}"
 
 
+def _trial_text(trial: int | None) -> str:
+    """`` trial k`` for a later trial of a phase; nothing for trial 1 (the paper's words)."""
+    return "" if trial in (None, 1) else f" trial {trial}"
+
+
 # --- the event chain ----------------------------------------------------------------------
 
 
@@ -189,6 +201,7 @@ class _LoggedSubmission:
     event_id: int
     participant_id: int | None
     phase: int | None
+    trial: int  # 1 where the payload names none (a phase of one trial)
     points: Any
 
 
@@ -218,7 +231,11 @@ def _chain_problems(
         submission_id = payload.get("submission_id")
         if event.kind == "submission" and isinstance(submission_id, int):
             logged[submission_id] = _LoggedSubmission(
-                event.id, event.participant_id, event.phase, payload.get("points")
+                event.id,
+                event.participant_id,
+                event.phase,
+                payload.get("trial", 1),
+                payload.get("points"),
             )
     return count, previous_hash, findings
 
@@ -226,10 +243,11 @@ def _chain_problems(
 def _log_agreement(submission: Submission, entry: _LoggedSubmission | None) -> str | None:
     if entry is None:
         return "no 'submission' event in the log refers to it"
-    if (entry.participant_id, entry.phase) != (submission.participant_id, submission.phase):
+    logged_as = (entry.participant_id, entry.phase, entry.trial)
+    if logged_as != (submission.participant_id, submission.phase, submission.trial):
         return (
             f"event {entry.event_id} logs it for participant {entry.participant_id}, "
-            f"phase {entry.phase}"
+            f"phase {entry.phase}{_trial_text(entry.trial)}"
         )
     if not _all_close(submission.points, entry.points):
         return f"points {submission.points} differ from the logged {entry.points}"

@@ -21,9 +21,9 @@ from app.design import StudyDesign
 from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
-from app.services.protocol import mark_seen, require_current_phase, take_slot
+from app.services.protocol import mark_seen, require_current_trial, resolve_trial, take_slot
 from app.services.sessions import participant_by_return_key, require_session_open
-from app.services.trials import Points, validate_points
+from app.services.trials import Points, trial_payload, validate_points
 
 TOKEN_BYTES = 32
 NOISE_SEED_BITS = 63  # fits a signed 64-bit column on every backend
@@ -202,30 +202,44 @@ def save_draft(
     design: StudyDesign,
     *,
     phase: int,
+    trial: int | None = None,
     points: Points,
     now: datetime,
 ) -> None:
-    """Keep the sliders' values of the current phase so that a reload restores them."""
+    """Keep the sliders' values of the current trial so that a reload restores them.
+
+    ``trial`` may be None where the phase has one trial; a draft of another trial is a 409.
+    """
     validate_points(points, design)
-    require_current_phase(participant, phase)
+    trial = resolve_trial(design, phase, trial)
+    require_current_trial(participant, phase, trial)
     require_session_open(session, participant, design)
     draft = session.get(Draft, participant.id)
     values = [[float(value) for value in point] for point in points]
     if draft is None:
         session.add(
-            Draft(participant_id=participant.id, phase=phase, points=values, updated_at=now)
+            Draft(
+                participant_id=participant.id,
+                phase=phase,
+                trial=trial,
+                points=values,
+                updated_at=now,
+            )
         )
     else:
-        draft.phase, draft.points, draft.updated_at = phase, values, now
+        draft.phase, draft.trial, draft.points, draft.updated_at = phase, trial, values, now
     mark_seen(session, participant, design, now)
     session.commit()
 
 
 def current_draft(session: Session, participant: Participant) -> list[tuple[float, ...]] | None:
-    """The saved via points of the participant's current phase, if any, as coordinates in
+    """The saved via points of the participant's current trial, if any, as coordinates in
     the robot's order."""
     draft = session.get(Draft, participant.id)
-    if draft is None or draft.phase != participant.current_phase:
+    if draft is None or (draft.phase, draft.trial) != (
+        participant.current_phase,
+        participant.current_trial,
+    ):
         return None
     return [tuple(float(value) for value in point) for point in draft.points]
 
@@ -244,7 +258,10 @@ def record_client_event(
     """Log what the participant's browser reports (page views, focus, trial display...).
 
     ``detail`` is bounded (``max_detail_bytes`` of compact JSON): the study's pages send a
-    few dozen bytes, and a client that sends more would fill the log, not inform it.
+    few dozen bytes, and a client that sends more would fill the log, not inform it. An
+    event of the participant's current phase, where it has several trials, gets the
+    current ``trial`` in its payload from the server (what the page says of it is replaced),
+    so that a trial's display and first move are its own.
     """
     if phase is not None and phase > design.phases_total:
         raise InvalidInput("phase", f"must be in 1..{design.phases_total}, got {phase}")
@@ -256,6 +273,9 @@ def record_client_event(
                 f"is {size} bytes as JSON; an event's detail may hold at most "
                 f"{max_detail_bytes} bytes",
             )
+    if phase is not None and phase == participant.current_phase and phase >= 1:
+        if trial := trial_payload(design, phase, participant.current_trial):
+            detail = {**(detail or {}), **trial}
     append_event(
         session,
         participant_id=participant.id,

@@ -11,9 +11,10 @@ own group again when there is one. Releasing and taking a slot happen in one
 transaction that holds the write lock (SQLite: BEGIN IMMEDIATE; PostgreSQL: an advisory
 lock), so simultaneous arrivals, in one process or many, never share a slot.
 
-State machine. A participant is in exactly one phase at a time, 1..phases_total; the
-phase advances only by submitting it, and after the last one the participant is
-completed and can do nothing more.
+State machine. A participant is in exactly one trial of one phase at a time: phase
+1..phases_total, trial 1..trials of that phase. Submitting trial k of n moves to trial
+k + 1, and submitting the last trial to trial 1 of the next phase; after the last trial of
+the last phase the participant is completed and can do nothing more.
 """
 
 from __future__ import annotations
@@ -27,8 +28,9 @@ from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
 from app.design import PhaseDesign, StudyDesign
+from app.phase_design import FeedbackKind
 from app.models import AssignmentSlot, Participant, ReturnVisit
-from app.services.errors import Conflict
+from app.services.errors import Conflict, InvalidInput
 from app.services.events import append_event
 
 # last_seen_at is renewed at most this often (see last_seen_resolution).
@@ -195,9 +197,14 @@ def current_phase_design(participant: Participant, design: StudyDesign) -> Phase
 
 def is_guided_now(participant: Participant, design: StudyDesign) -> bool:
     """Whether the participant may ask for the score in the trial they are in."""
+    return "score" in feedback_now(participant, design)
+
+
+def feedback_now(participant: Participant, design: StudyDesign) -> tuple[FeedbackKind, ...]:
+    """The feedback kinds the participant gets in the trial they are in (none once done)."""
     if participant.completed_at is not None:
-        return False
-    return design.is_guided(participant.current_phase, participant.group)
+        return ()
+    return design.feedback(participant.current_phase, participant.group)
 
 
 def require_active(participant: Participant) -> None:
@@ -214,6 +221,37 @@ def require_current_phase(participant: Participant, phase: int) -> None:
         )
 
 
+def require_current_trial(participant: Participant, phase: int, trial: int) -> None:
+    """Refuse to act in any trial but the participant's current one (409)."""
+    require_current_phase(participant, phase)
+    if trial != participant.current_trial:
+        raise Conflict(
+            f"trial {trial} of phase {phase} is not your current trial; you are in trial "
+            f"{participant.current_trial}"
+        )
+
+
+def resolve_trial(design: StudyDesign, phase: int, trial: int | None) -> int:
+    """The trial a request names: ``trial``, which may be left out (meaning 1) only where
+    the phase has one trial. InvalidInput (422) when it is missing or not of the phase."""
+    if not 1 <= phase <= design.phases_total:
+        return 1 if trial is None else trial  # the phase itself is refused by its check
+    trials = design.trials_of(phase)
+    if trial is None:
+        if trials > 1:
+            raise InvalidInput(
+                "trial", f"is required: phase {phase} has {trials} trials (1..{trials})"
+            )
+        return 1
+    if not 1 <= trial <= trials:
+        raise InvalidInput(
+            "trial",
+            f"must be in 1..{trials}: phase {phase} has {trials} trial"
+            f"{'s' if trials != 1 else ''}, got {trial}",
+        )
+    return trial
+
+
 def require_guided(participant: Participant, design: StudyDesign) -> None:
     require_active(participant)
     if not is_guided_now(participant, design):
@@ -227,22 +265,31 @@ def next_phase_after(phase: int, design: StudyDesign) -> int | None:
     return phase + 1 if phase < design.phases_total else None
 
 
+def next_trial_after(phase: int, trial: int, design: StudyDesign) -> tuple[int, int] | None:
+    """The (phase, trial) after trial ``trial`` of ``phase``; None after the study's last."""
+    if trial < design.trials_of(phase):
+        return phase, trial + 1
+    following = next_phase_after(phase, design)
+    return None if following is None else (following, 1)
+
+
 def new_completion_code() -> str:
     """A random code to paste into the recruiter's site (no look-alike characters)."""
     return "".join(secrets.choice(COMPLETION_CODE_ALPHABET) for _ in range(COMPLETION_CODE_LENGTH))
 
 
 def advance(participant: Participant, design: StudyDesign, now: datetime) -> None:
-    """Move past the current phase; after the last one the participant is completed.
+    """Move past the current trial: to the phase's next trial, else to trial 1 of the next
+    phase; after the last trial of the last phase the participant is completed.
 
-    A study with questionnaires at the end keeps the participant on the last phase: the
+    A study with questionnaires at the end keeps the participant on the last trial: the
     last of those questionnaires completes the study (app.services.questionnaires).
     """
-    following = next_phase_after(participant.current_phase, design)
+    following = next_trial_after(participant.current_phase, participant.current_trial, design)
     if following is None:
         if design.has_end_questionnaires:
             return
         participant.completed_at = now
         participant.completion_code = new_completion_code()
     else:
-        participant.current_phase = following
+        participant.current_phase, participant.current_trial = following

@@ -52,7 +52,8 @@ _PARTICIPANT_FOR_UPDATE = (
 def phases_done(session: Session, participant: Participant, design: StudyDesign) -> int:
     """How many phases the participant has submitted.
 
-    After the last phase a participant stays on it until the end questionnaires complete
+    A phase counts once its last trial is submitted. After the last phase a participant
+    stays on it (and its last trial) until the end questionnaires complete
     the study, so only there is the submission itself looked at.
     """
     if participant.completed_at is not None:
@@ -61,7 +62,9 @@ def phases_done(session: Session, participant: Participant, design: StudyDesign)
     if last == design.phases_total and design.has_end_questionnaires:
         submitted = session.scalar(
             select(Submission.id).where(
-                Submission.participant_id == participant.id, Submission.phase == last
+                Submission.participant_id == participant.id,
+                Submission.phase == last,
+                Submission.trial == design.trials_of(last),
             )
         )
         if submitted is not None:

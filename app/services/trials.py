@@ -1,7 +1,8 @@
 """A trial: checking the via points, the score of a guided trial, and the submission.
 
 On submission the server does the work of SPEC section 4: noise eps drawn from the
-participant's own generator ``default_rng([noise_seed, phase])``, then
+participant's own generator ``default_rng([noise_seed, phase])`` (:func:`noise_entropy` for
+return visits and a phase's later trials), then
 ``app.teaching.evaluate_demonstration`` (learner, rollouts, |det Phibar|, score, E_RMSE,
 E_l2). Everything it needs and everything it gives is stored, so that a result can be
 recomputed from the database alone. The simulation runs outside any transaction, so
@@ -31,9 +32,10 @@ from app.services.protocol import (
     is_guided_now,
     mark_seen,
     mark_seen_after_reading,
-    next_phase_after,
-    require_current_phase,
+    next_trial_after,
+    require_current_trial,
     require_guided,
+    resolve_trial,
 )
 from app.services.questionnaires import require_no_questionnaire_due
 from app.services.sessions import open_next_session, require_session_open
@@ -89,14 +91,23 @@ def points_score(points: Points, design: StudyDesign) -> float:
 
 
 def score_points(
-    session: Session, participant: Participant, design: StudyDesign, points: Points, now: datetime
+    session: Session,
+    participant: Participant,
+    design: StudyDesign,
+    points: Points,
+    now: datetime,
+    trial: int | None = None,
 ) -> float:
     """100 |det Phibar| of ``points``, only in a guided trial; every request is logged.
 
+    ``trial`` is the trial the page scores (required where the current phase has several:
+    a page left open on an earlier trial gets a 409, not another trial's score).
     ``participant`` was read in this writing transaction (``authenticate``).
     """
     validate_points(points, design)
     require_guided(participant, design)
+    phase = participant.current_phase
+    require_current_trial(participant, phase, resolve_trial(design, phase, trial))
     require_no_questionnaire_due(session, participant, design)
     require_session_open(session, participant, design)
     score = points_score(points, design)
@@ -105,7 +116,11 @@ def score_points(
         participant_id=participant.id,
         kind="score_check",
         phase=participant.current_phase,
-        payload={"points": [list(point) for point in points], "score": score},
+        payload={
+            "points": [list(point) for point in points],
+            "score": score,
+            **trial_payload(design, phase, participant.current_trial),
+        },
         created_at=now,
     )
     mark_seen(session, participant, design, now)
@@ -113,18 +128,35 @@ def score_points(
     return score
 
 
+def noise_entropy(noise_seed: int, phase: int, session: int = 1, trial: int = 1) -> list[int]:
+    """The seed of the noise stream of trial ``trial`` of ``phase``, made in ``session``.
+
+    Trial 1 keeps the streams the paper's data were drawn from, bit for bit:
+    ``[noise_seed, phase]`` in session 1 and ``[noise_seed, phase, session]`` in a return
+    visit. A later trial of a phase draws from ``[noise_seed, phase, session, trial]``
+    (session included even when 1, so that no trial k > 1 shares a seed with a trial 1).
+    """
+    if trial > 1:
+        return [noise_seed, phase, session, trial]
+    return [noise_seed, phase] if session == 1 else [noise_seed, phase, session]
+
+
 def draw_noise(
-    noise_seed: int, phase: int, skill: Skill, points: Points, sigma: float, session: int = 1
+    noise_seed: int,
+    phase: int,
+    skill: Skill,
+    points: Points,
+    sigma: float,
+    session: int = 1,
+    trial: int = 1,
 ) -> list[float] | list[list[float]]:
-    """The eps_i of the teacher's actions in ``phase``: the participant's own stream.
+    """The eps_i of the teacher's actions in a trial: the participant's own stream
+    (:func:`noise_entropy`).
 
     One number per point for the pendulum (as it has always been drawn); for a robot with
-    several outputs one row per point, eps_i ~ N(0, sigma^2 I). A return visit (``session``
-    2, 3, ...) draws from a stream of its own, ``default_rng([noise_seed, phase, session])``;
-    session 1 keeps the one-sitting stream.
+    several outputs one row per point, eps_i ~ N(0, sigma^2 I).
     """
-    entropy = [noise_seed, phase] if session == 1 else [noise_seed, phase, session]
-    rng = np.random.default_rng(entropy)
+    rng = np.random.default_rng(noise_entropy(noise_seed, phase, session, trial))
     if skill.robot == "pendulum":
         features = PendulumFeatures().transform(np.asarray(points, dtype=float))
         _, eps = teacher_actions(np.asarray(skill.theta_star), features, sigma, rng)
@@ -134,22 +166,30 @@ def draw_noise(
     return [[float(value) for value in row] for row in eps]
 
 
+def trial_payload(design: StudyDesign, phase: int, trial: int) -> dict[str, int]:
+    """``{"trial": trial}`` for an event of a phase of several trials; nothing in a phase of
+    one, whose events stay as they have always been logged."""
+    return {"trial": trial} if design.trials_of(phase) > 1 else {}
+
+
 @dataclass(frozen=True)
 class SubmissionOutcome:
     next_phase: int | None
+    next_trial: int | None
     completed: bool
     completion_code: str | None
-    created: bool  # False for a repeat of a phase already submitted
+    created: bool  # False for a repeat of a trial already submitted
 
 
 def _outcome(
     submission: Submission, participant: Participant, design: StudyDesign, *, created: bool
 ) -> SubmissionOutcome:
-    following = next_phase_after(submission.phase, design)
+    following = next_trial_after(submission.phase, submission.trial, design)
     # Questionnaires at the end stand between the last phase and completion.
     completed = following is None and not design.has_end_questionnaires
     return SubmissionOutcome(
-        next_phase=following,
+        next_phase=None if following is None else following[0],
+        next_trial=None if following is None else following[1],
         completed=completed,
         completion_code=participant.completion_code if completed else None,
         created=created,
@@ -157,9 +197,10 @@ def _outcome(
 
 
 # Built once (constructing a statement costs more than running it on SQLite).
-_SUBMISSION_OF_PHASE = select(Submission).where(
+_SUBMISSION_OF_TRIAL = select(Submission).where(
     Submission.participant_id == bindparam("participant_id"),
     Submission.phase == bindparam("phase"),
+    Submission.trial == bindparam("trial"),
 )
 # Reloads the participant's row into the identity map (their phase may have moved on).
 _PARTICIPANT_FOR_UPDATE = (
@@ -178,18 +219,40 @@ _FIRST_SHOWN_AND_MOVED = select(
 )
 
 
-def _existing(session: Session, participant: Participant, phase: int) -> Submission | None:
-    return session.scalar(_SUBMISSION_OF_PHASE, {"participant_id": participant.id, "phase": phase})
+_SHOWN_AND_MOVED = select(Event.kind, Event.created_at, Event.payload).where(
+    Event.participant_id == bindparam("participant_id"),
+    Event.phase == bindparam("phase"),
+    Event.kind.in_(("trial_shown", "slider_move")),
+)
+
+
+def _existing(
+    session: Session, participant: Participant, phase: int, trial: int
+) -> Submission | None:
+    return session.scalar(
+        _SUBMISSION_OF_TRIAL, {"participant_id": participant.id, "phase": phase, "trial": trial}
+    )
 
 
 def _first_shown_and_moved(
-    session: Session, participant: Participant, phase: int
+    session: Session, participant: Participant, design: StudyDesign, phase: int, trial: int
 ) -> tuple[datetime | None, datetime | None]:
-    """When the phase's trial was first displayed and a slider first moved, if ever."""
-    shown_at, first_move_at = session.execute(
-        _FIRST_SHOWN_AND_MOVED, {"participant_id": participant.id, "phase": phase}
-    ).one()
-    return shown_at, first_move_at
+    """When the trial was first displayed and a slider first moved in it, if ever.
+
+    In a phase of one trial the database finds both; in a phase of several, the events'
+    ``trial`` (put there by the server, :func:`trial_payload`) tells the trials apart.
+    """
+    parameters = {"participant_id": participant.id, "phase": phase}
+    if design.trials_of(phase) == 1:
+        shown_at, first_move_at = session.execute(_FIRST_SHOWN_AND_MOVED, parameters).one()
+        return shown_at, first_move_at
+    first: dict[str, datetime] = {}
+    for kind, created_at, payload in session.execute(_SHOWN_AND_MOVED, parameters):
+        if (payload or {}).get("trial") == trial and (
+            kind not in first or created_at < first[kind]
+        ):
+            first[kind] = created_at
+    return first.get("trial_shown"), first.get("slider_move")
 
 
 def _seconds_since(start: datetime | None, end: datetime) -> float | None:
@@ -202,22 +265,25 @@ def submit_demonstration(
     design: StudyDesign,
     *,
     phase: int,
+    trial: int | None = None,
     points: Points,
     now: datetime,
 ) -> SubmissionOutcome:
-    """Store the one submission of ``phase`` and advance; a repeat returns the first outcome.
+    """Store the one submission of trial ``trial`` of ``phase`` and advance; a repeat returns
+    the first outcome. ``trial`` may be None where the phase has one trial.
 
     ``participant`` was read in a reading transaction (``begin_reading``, then
     ``authenticate``), which this ends before the simulation; the checks are repeated in
     the writing transaction that stores the result, so no lock is held while it runs.
     """
     validate_points(points, design)
-    existing = _existing(session, participant, phase)
+    trial = resolve_trial(design, phase, trial)
+    existing = _existing(session, participant, phase, trial)
     if existing is not None:
         session.commit()
         mark_seen_after_reading(session, participant, design, now)
         return _outcome(existing, participant, design, created=False)
-    require_current_phase(participant, phase)
+    require_current_trial(participant, phase, trial)
     require_no_questionnaire_due(session, participant, design)
     require_session_open(session, participant, design)
     skill_name = current_phase_design(participant, design).skill
@@ -226,7 +292,7 @@ def submit_demonstration(
     session.commit()
 
     skill = design.skill(skill_name)
-    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma, visit)
+    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma, visit, trial)
     result = evaluate_demonstration(
         skill,
         np.asarray(points, dtype=float),
@@ -243,18 +309,19 @@ def submit_demonstration(
     # answer tells the participant the submission is saved: its commit is durable.
     begin_durable(session)
     participant = session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
-    existing = _existing(session, participant, phase)
+    existing = _existing(session, participant, phase, trial)
     if existing is not None:  # a concurrent copy of this request got there first
         mark_seen(session, participant, design, now)
         session.commit()
         return _outcome(existing, participant, design, created=False)
-    require_current_phase(participant, phase)
+    require_current_trial(participant, phase, trial)
     require_no_questionnaire_due(session, participant, design)
     require_session_open(session, participant, design)
-    shown_at, first_move_at = _first_shown_and_moved(session, participant, phase)
+    shown_at, first_move_at = _first_shown_and_moved(session, participant, design, phase, trial)
     submission = Submission(
         participant_id=participant.id,
         phase=phase,
+        trial=trial,
         session=visit,
         skill=skill_name,
         target={
@@ -294,11 +361,17 @@ def submit_demonstration(
         kind="submission",
         phase=phase,
         # No score here: outside a guided trial it must appear in no log.
-        payload={"submission_id": submission.id, "points": submission.points},
+        payload={
+            "submission_id": submission.id,
+            "points": submission.points,
+            **trial_payload(design, phase, trial),
+        },
         created_at=now,
     )
+    phase_done = trial == design.trials_of(phase)
     advance(participant, design, now)
-    if not design.questionnaires_after(phase):
+    # Questionnaires and return visits come between phases: after a phase's last trial.
+    if phase_done and not design.questionnaires_after(phase):
         open_next_session(session, participant, design, phase, now)
     mark_seen(session, participant, design, now)
     if participant.completed_at is not None:
@@ -307,7 +380,7 @@ def submit_demonstration(
             participant_id=participant.id,
             kind="completed",
             phase=phase,
-            payload=None,
+            payload=trial_payload(design, phase, trial) or None,
             created_at=now,
         )
     session.commit()

@@ -88,6 +88,13 @@ def test_state_follows_the_paper_design_and_hides_the_group(
         "robot": "pendulum",
         "session": 1,
         "sessions_total": 1,
+        # Issue 11: the trial of the phase, what it asks for and the feedback it gives.
+        "trial": 1,
+        "trials_total": 1,
+        "demonstration": "states",
+        "given_states": None,
+        "action_bound": None,
+        "feedback": [],
     }
     assert "group" not in str(body) and "control" not in str(body)
 
