@@ -312,9 +312,7 @@ def test_participants_and_submissions_before_trials_are_on_trial_one(database_ur
             )
         migrate_to_head(database_url)
         with engine.begin() as connection:
-            assert connection.execute(text("SELECT current_trial FROM participant")).all() == [
-                (1,)
-            ]
+            assert connection.execute(text("SELECT current_trial FROM participant")).all() == [(1,)]
             rows = connection.execute(text("SELECT phase, trial FROM submission")).all()
             assert [tuple(row) for row in rows] == [(1, 1)]
             draft = connection.execute(text("SELECT phase, trial FROM draft")).all()
@@ -322,8 +320,7 @@ def test_participants_and_submissions_before_trials_are_on_trial_one(database_ur
             # Trial 2 of the same phase is a submission of its own; a second trial 1 is not.
             connection.execute(
                 text(
-                    f"INSERT INTO submission ({columns}, trial) SELECT {columns}, 2 "
-                    "FROM submission"
+                    f"INSERT INTO submission ({columns}, trial) SELECT {columns}, 2 FROM submission"
                 )
             )
         with engine.connect() as connection, pytest.raises(sa.exc.IntegrityError):

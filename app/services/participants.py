@@ -273,9 +273,13 @@ def record_client_event(
                 f"is {size} bytes as JSON; an event's detail may hold at most "
                 f"{max_detail_bytes} bytes",
             )
-    if phase is not None and phase == participant.current_phase and phase >= 1:
-        if trial := trial_payload(design, phase, participant.current_trial):
-            detail = {**(detail or {}), **trial}
+    trial = (
+        {}
+        if phase != participant.current_phase
+        else trial_payload(design, phase, participant.current_trial)
+    )
+    if trial:
+        detail = {**(detail or {}), **trial}
     append_event(
         session,
         participant_id=participant.id,

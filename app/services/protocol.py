@@ -28,8 +28,8 @@ from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
 from app.design import PhaseDesign, StudyDesign
-from app.phase_design import FeedbackKind
 from app.models import AssignmentSlot, Participant, ReturnVisit
+from app.phase_design import FeedbackKind
 from app.services.errors import Conflict, InvalidInput
 from app.services.events import append_event
 
