@@ -240,14 +240,17 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
             Submission.e_rmse,
             Submission.diverged,
             Submission.e_l2,
+            Submission.trial,
         )
         .join(Submission.participant)
         .where(real_participants())
-        .order_by(Submission.participant_id, Submission.phase)
+        .order_by(Submission.participant_id, Submission.phase, Submission.trial)
     )
     return [
-        SubmissionRecord(str(pid), group, phase, abs_det, e_rmse, bool(diverged), e_l2=e_l2)
-        for pid, group, phase, abs_det, e_rmse, diverged, e_l2 in rows
+        SubmissionRecord(
+            str(pid), group, phase, abs_det, e_rmse, bool(diverged), trial=trial, e_l2=e_l2
+        )
+        for pid, group, phase, abs_det, e_rmse, diverged, e_l2, trial in rows
     ]
 
 

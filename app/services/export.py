@@ -1,6 +1,6 @@
 """The study's data as files: CSV and JSON per table, and a zip bundle with a codebook.
 
-Four tables: ``participants``, ``submissions`` (one row per participant and phase),
+Four tables: ``participants``, ``submissions`` (one row per participant and phase, or trial),
 ``events`` (the append-only log) and ``summary`` (one wide row per participant with every
 phase's |det Phibar|, E_RMSE and diverged flag). Every export streams: rows are selected
 as plain column tuples with ``yield_per`` (a server-side cursor on PostgreSQL; SQLite reads
@@ -34,7 +34,7 @@ from sqlalchemy import ColumnElement, Engine, or_, select
 from sqlalchemy.orm import Session
 
 from app.db import reading, utcnow
-from app.design import StudyDesign
+from app.design import PhaseDesign, StudyDesign
 from app.models import Event, Participant, QuestionnaireResponse, Submission
 from app.questionnaire_design import (
     LikertItem,
@@ -123,6 +123,11 @@ def _participant_columns(design: StudyDesign) -> tuple[Column, ...]:
             "numpy.random.default_rng([noise_seed, k]).",
         ),
         Column("current_phase", "integer", "", "The phase the participant is on (or last did)."),
+        *(
+            (Column("current_trial", "integer", "", "The trial of that phase they are on."),)
+            if design.has_multi_trial_phase
+            else ()
+        ),
         Column("status", "text", "", _status_coding(design)),
         Column("assigned_at", _TIMESTAMP, _UTC, "When the group was assigned."),
         Column("created_at", _TIMESTAMP, _UTC, "When the participant record was created."),
@@ -158,6 +163,27 @@ def _session_column(design: StudyDesign) -> tuple[Column, ...]:
             "draws its noise from numpy.random.default_rng([noise_seed, phase, s]).",
         ),
     )
+
+
+def _trial_column(design: StudyDesign) -> tuple[Column, ...]:
+    """A study with a phase of several trials says which trial of its phase each row is (a
+    study of one trial per phase, the paper's, keeps its columns as they were)."""
+    if not design.has_multi_trial_phase:
+        return ()
+    trials = ", ".join(f"P{n}: {p.trials}" for n, p in enumerate(design.phases, start=1))
+    return (
+        Column(
+            "trial",
+            "integer",
+            "",
+            f"The trial of the phase, 1-based (trials per phase: {trials}). Trial k > 1 draws "
+            "its noise from numpy.random.default_rng([noise_seed, phase, session, k]).",
+        ),
+    )
+
+
+def _trial_value(design: StudyDesign, trial: int) -> Row:
+    return {"trial": trial} if design.has_multi_trial_phase else {}
 
 
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
@@ -201,6 +227,7 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("participant_id", "integer", "", "The participant (see participants)."),
         Column("group", "text", "", "The participant's group."),
         Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        *_trial_column(design),
         *_session_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
         Column("guided", "boolean", "", "Whether the participant could ask for the score."),
@@ -296,6 +323,7 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("participant_id", "integer", "", "The participant (see participants)."),
         Column("group", "text", "", "The participant's group."),
         Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
+        *_trial_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
         Column("guided", "boolean", "", "Whether the participant could ask for the score."),
         Column("robot", "text", "", "The learner robot taught (pendulum or arm)."),
@@ -394,16 +422,30 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
     )
 
 
+def _summary_trials(design: StudyDesign) -> Iterator[tuple[int, PhaseDesign, int]]:
+    """Every (phase number, phase, trial) of the study, in order."""
+    for number, phase in enumerate(design.phases, start=1):
+        for trial in range(1, phase.trials + 1):
+            yield number, phase, trial
+
+
+def _summary_prefix(number: int, trials: int, trial: int) -> str:
+    """``p3`` for a phase of one trial (the paper's columns), ``p3_t2`` in a longer phase."""
+    return f"p{number}" if trials == 1 else f"p{number}_t{trial}"
+
+
 def _summary_columns(design: StudyDesign) -> tuple[Column, ...]:
     per_phase = []
-    for number, phase in enumerate(design.phases, start=1):
+    for number, phase, trial in _summary_trials(design):
         guided = f", guided for {', '.join(phase.guided_groups)}" if phase.guided_groups else ""
-        what = f"phase {number} ({phase.skill}{guided})"
+        of_trial = "" if phase.trials == 1 else f" trial {trial}"
+        what = f"phase {number}{of_trial} ({phase.skill}{guided})"
+        prefix = _summary_prefix(number, phase.trials, trial)
         per_phase += [
-            Column(f"p{number}_abs_det_phibar", "number", "[0, 1]", f"|det Phibar| in {what}."),
-            Column(f"p{number}_e_rmse", "number", "state units", f"E_RMSE in {what}."),
+            Column(f"{prefix}_abs_det_phibar", "number", "[0, 1]", f"|det Phibar| in {what}."),
+            Column(f"{prefix}_e_rmse", "number", "state units", f"E_RMSE in {what}."),
             Column(
-                f"p{number}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."
+                f"{prefix}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."
             ),
         ]
     answers = [
@@ -507,6 +549,7 @@ def _participant_rows(
             Participant.group,
             Participant.noise_seed,
             Participant.current_phase,
+            Participant.current_trial,
             Participant.assigned_at,
             Participant.created_at,
             Participant.consented_at,
@@ -527,6 +570,7 @@ def _participant_rows(
             "group": row.group,
             "noise_seed": row.noise_seed,
             "current_phase": row.current_phase,
+            **({"current_trial": row.current_trial} if design.has_multi_trial_phase else {}),
             "status": row.status,
             "assigned_at": row.assigned_at,
             "created_at": row.created_at,
@@ -599,7 +643,7 @@ def _submission_rows(
         select(*Submission.__table__.columns, Participant.group)
         .join(Participant, Submission.participant_id == Participant.id)
         .where(*_participants_in(include_previews))
-        .order_by(Submission.participant_id, Submission.phase)
+        .order_by(Submission.participant_id, Submission.phase, Submission.trial)
         .execution_options(yield_per=FETCH_ROWS)
     )
     for row in rows:
@@ -608,6 +652,7 @@ def _submission_rows(
             "participant_id": row.participant_id,
             "group": row.group,
             "phase": row.phase,
+            **_trial_value(design, row.trial),
             **({"session": row.session} if design.sessions else {}),
             "skill": row.skill,
             "guided": row.guided,
@@ -642,7 +687,7 @@ def _robot_submission_rows(
         select(*Submission.__table__.columns, Participant.group)
         .join(Participant, Submission.participant_id == Participant.id)
         .where(*_participants_in(include_previews))
-        .order_by(Submission.participant_id, Submission.phase)
+        .order_by(Submission.participant_id, Submission.phase, Submission.trial)
         .execution_options(yield_per=FETCH_ROWS)
     )
     for row in rows:
@@ -651,6 +696,7 @@ def _robot_submission_rows(
             "participant_id": row.participant_id,
             "group": row.group,
             "phase": row.phase,
+            **_trial_value(design, row.trial),
             "skill": row.skill,
             "guided": row.guided,
             "robot": row.robot,
@@ -768,16 +814,17 @@ def _summary_rows(session: Session, design: StudyDesign, include_previews: bool)
             Participant.group,
             Participant.completed_at,
             Submission.phase,
+            Submission.trial,
             Submission.abs_det_phibar,
             Submission.e_rmse,
             Submission.diverged,
         )
         .outerjoin(Submission, Submission.participant_id == Participant.id)
         .where(*_participants_in(include_previews))
-        .order_by(Participant.id, Submission.phase)
+        .order_by(Participant.id, Submission.phase, Submission.trial)
         .execution_options(yield_per=FETCH_ROWS)
     )
-    phases = range(1, design.phases_total + 1)
+    trials = list(_summary_trials(design))
     answer_columns = [
         _summary_answer_column(q, item) for q in design.questionnaires for item in q.items
     ]
@@ -786,18 +833,23 @@ def _summary_rows(session: Session, design: StudyDesign, include_previews: bool)
     for participant_id, group in groupby(rows, key=lambda row: row.id):
         submitted = list(group)
         first = submitted[0]
-        by_phase = {row.phase: row for row in submitted if row.phase is not None}
+        by_trial = {(row.phase, row.trial): row for row in submitted if row.phase is not None}
         row: Row = {
             "participant_id": participant_id,
             "group": first.group,
             "completed_at": first.completed_at,
-            "phases_submitted": len(by_phase),
+            # A phase counts once its last trial is in.
+            "phases_submitted": sum(
+                (number, phase.trials) in by_trial
+                for number, phase in enumerate(design.phases, start=1)
+            ),
         }
-        for number in phases:
-            cell = by_phase.get(number)
-            row[f"p{number}_abs_det_phibar"] = None if cell is None else cell.abs_det_phibar
-            row[f"p{number}_e_rmse"] = None if cell is None else cell.e_rmse
-            row[f"p{number}_diverged"] = None if cell is None else cell.diverged
+        for number, phase, trial in trials:
+            cell = by_trial.get((number, trial))
+            prefix = _summary_prefix(number, phase.trials, trial)
+            row[f"{prefix}_abs_det_phibar"] = None if cell is None else cell.abs_det_phibar
+            row[f"{prefix}_e_rmse"] = None if cell is None else cell.e_rmse
+            row[f"{prefix}_diverged"] = None if cell is None else cell.diverged
         given = answers.get(participant_id, {})
         for column in answer_columns:
             row[column] = given.get(column)
@@ -1142,11 +1194,7 @@ def _robot_design_section(design: StudyDesign) -> list[str]:
         lines.append(
             f"| {name} | [{rows}] | ({start}), {skill.duration:g} s | {skill.description} |"
         )
-    lines += ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
-    for number, phase in enumerate(design.phases, start=1):
-        guided = ", ".join(phase.guided_groups) or "none"
-        lines.append(f"| {number} | {phase.skill} | {guided} |")
-    return [*lines, "", *_questionnaire_section(design)]
+    return [*lines, *_phase_table(design), "", *_questionnaire_section(design)]
 
 
 def _design_section(design: StudyDesign) -> list[str]:
@@ -1180,11 +1228,37 @@ def _design_section(design: StudyDesign) -> list[str]:
         skill = design.skill(name)
         k, d = skill.theta_star
         lines.append(f"| {name} | ({k:.6g}, {d:.6g}) | {skill.description} |")
-    lines += ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
+    return [*lines, *_phase_table(design), "", *_questionnaire_section(design)]
+
+
+def _phase_table(design: StudyDesign) -> list[str]:
+    """The phases: skill and guided groups; with a phase of several trials, or feedback
+    other than the score, also its trials, demonstration and every group's feedback."""
+    plain = not design.has_multi_trial_phase and all(
+        set(phase.feedback.values()) <= {("score",)} and phase.demonstration == "states"
+        for phase in design.phases
+    )
+    if plain:
+        lines = ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
+        for number, phase in enumerate(design.phases, start=1):
+            guided = ", ".join(phase.guided_groups) or "none"
+            lines.append(f"| {number} | {phase.skill} | {guided} |")
+        return lines
+    lines = [
+        "",
+        "| phase | skill | trials | demonstration | guided groups | feedback |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
     for number, phase in enumerate(design.phases, start=1):
         guided = ", ".join(phase.guided_groups) or "none"
-        lines.append(f"| {number} | {phase.skill} | {guided} |")
-    return [*lines, "", *_questionnaire_section(design)]
+        feedback = "; ".join(
+            f"{group}: {', '.join(kinds)}" for group, kinds in phase.feedback.items()
+        )
+        lines.append(
+            f"| {number} | {phase.skill} | {phase.trials} | {phase.demonstration} | {guided} "
+            f"| {feedback or 'none'} |"
+        )
+    return lines
 
 
 def _questionnaire_section(design: StudyDesign) -> list[str]:
