@@ -195,7 +195,7 @@ def _where_is(state: ParticipantState) -> str:
         return "questionnaire_page"
     if isinstance(state.step, WaitStep):
         return "wait_page"
-    if state.phase == 1 and state.draft is None:
+    if state.phase == 1 and state.trial == 1 and state.draft is None:
         return "instructions_page"
     return "study_page"
 

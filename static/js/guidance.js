@@ -3,7 +3,7 @@
 
 import { apiRequest, showStatus, untilAnswered } from "./api.js";
 import { formatNumber, t } from "./messages.js";
-import { controls } from "./trial.js";
+import { controls, trialNumber } from "./trial.js";
 
 const SCORE_URL = "/api/participants/me/score";
 
@@ -26,7 +26,14 @@ controls.onInput(() => {
 button.addEventListener("click", () => {
   button.disabled = true;
   untilAnswered(
-    () => apiRequest("POST", SCORE_URL, { points: controls.points() }),
+    () =>
+      apiRequest(
+        "POST",
+        SCORE_URL,
+        trialNumber === null
+          ? { points: controls.points() }
+          : { points: controls.points(), trial: trialNumber },
+      ),
     t("action.check_score"),
   )
     .then(

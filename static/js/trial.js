@@ -20,6 +20,8 @@ const DRAFT_DELAY_MS = 400;
 
 const trial = document.getElementById("trial");
 const phase = Number(trial.dataset.phase);
+// The trial of a phase of several (data-trial); a phase of one has none and sends none.
+export const trialNumber = trial.dataset.trial ? Number(trial.dataset.trial) : null;
 const robot = robotView(trial);
 const form = document.getElementById("via-points");
 export const controls = robot.controls(form);
@@ -72,7 +74,9 @@ let draftSaving = false;
 let draftMovedSince = false;
 
 function draftBody() {
-  return { phase, points: controls.points() };
+  const body = { phase, points: controls.points() };
+  if (trialNumber !== null) body.trial = trialNumber;
+  return body;
 }
 
 function saveDraft() {

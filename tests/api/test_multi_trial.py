@@ -258,3 +258,35 @@ def test_the_export_and_the_analysis_have_each_trial(
         ) == sorted(keys)
     comparison = plan_from_design(design).comparisons[0]
     assert (comparison.later, comparison.later_trial) == (2, 3)
+
+
+def test_the_trial_page_says_which_trial_and_moves_on(
+    client: TestClient,
+    db: sessionmaker[Session],
+    settings: Settings,
+    engine: Engine,
+    tmp_path: Path,
+) -> None:
+    target = enrol_in_group(client, db, "target")
+    client.cookies.set("teachlab_participant", target.token)
+    first = client.get("/study")
+    assert first.status_code == 200 and "Trial " not in first.text
+    _post(client, target, {"phase": 1, "points": ORDINARY})
+    block = client.get("/study").text
+    assert "Trial 1 of 3" in block and 'data-trial="1"' in block
+    assert "in this trial. After that the next trial of this phase starts." in block
+    _post(client, target, {"phase": 2, "trial": 1, "points": ORDINARY})
+    # A reload after the submission shows the next trial, not the instructions again.
+    assert client.get("/", follow_redirects=False).headers["location"].endswith("/study")
+    second = client.get("/study").text
+    assert "Trial 2 of 3" in second and 'data-trial="2"' in second
+    _post(client, target, {"phase": 2, "trial": 2, "points": ORDINARY})
+    last = client.get("/study").text
+    assert "Trial 3 of 3" in last and "in this phase. After that the next phase starts." in last
+
+    study = tmp_path / "de.toml"
+    study.write_text('language = "de"\n' + TRIALS_STUDY.read_text(encoding="utf-8"), "utf-8")
+    in_german = app_on(settings.model_copy(update={"study_file": study}), engine)
+    with TestClient(in_german, cookies={"teachlab_participant": target.token}) as browser:
+        assert "Durchgang 3 von 3" in browser.get("/study").text
+    in_german.state.engine.dispose()
