@@ -163,11 +163,17 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
         .where(status == "active", real_participants())
         .group_by(Participant.group, Participant.current_phase),
     )
+    # A phase counts as submitted once its last trial is (the paper's phases have one).
+    last_trials = (
+        (Submission.trial == case(_last_trials(design), value=Submission.phase, else_=1),)
+        if design.has_multi_trial_phase
+        else ()
+    )
     submitted = _count_by_group_and_phase(
         session,
         select(Participant.group, Submission.phase, func.count())
         .join(Submission.participant)
-        .where(real_participants())
+        .where(real_participants(), *last_trials)
         .group_by(Participant.group, Submission.phase),
     )
     phases = tuple(
@@ -195,6 +201,11 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
     return Progress(
         now, design.inactivity_timeout_minutes, groups, totals, by_group, phases, recent
     )
+
+
+def _last_trials(design: StudyDesign) -> dict[int, int]:
+    """Each phase's number mapped to its last trial."""
+    return {number: phase.trials for number, phase in enumerate(design.phases, start=1)}
 
 
 def _count_by_group_and_phase(session: Session, query: Any) -> dict[tuple[str, int], int]:

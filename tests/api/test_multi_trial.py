@@ -20,7 +20,7 @@ from app.analysis import parse_submissions_csv, plan_from_design
 from app.analysis.records import records_by_participant
 from app.config import Settings
 from app.models import Event, Submission
-from app.services.dashboard import submission_records
+from app.services.dashboard import progress, submission_records
 from app.services.events import first_broken_event
 from app.services.export import codebook_markdown, iter_table
 from app.services.integrity import verify_database
@@ -256,6 +256,10 @@ def test_the_export_and_the_analysis_have_each_trial(
         assert sorted(
             records_by_participant(submission_records(session))[str(target.participant_id)]
         ) == sorted(keys)
+    with db() as session:
+        block = progress(session, design).phases[1]
+    # The target walked all three trials of phase 2, the control two: one phase submitted.
+    assert (block.submitted["target"], block.submitted["control"]) == (1, 0)
     comparison = plan_from_design(design).comparisons[0]
     assert (comparison.later, comparison.later_trial) == (2, 3)
 
