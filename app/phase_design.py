@@ -14,10 +14,11 @@ One ``[[phases]]`` table (SPEC section 7)::
 
 ``guided_groups = ["target"]`` stays the paper's shorthand for ``score`` feedback. A table
 gives one or the other, not both (two places saying who sees the score could disagree):
-:class:`PhaseDesign` reads either into both fields, so ``guided_groups`` always lists the
-groups that get ``score`` and ``feedback`` always maps every group with feedback to its
-kinds. What depends on the robot (the bound's key, the given states' coordinates and their
-domain) is checked by :func:`robot_phase_problems`, once the robot is known.
+:class:`PhaseDesign` reads the shorthand into ``feedback``, so ``feedback`` always maps every
+group with feedback to its kinds (``guided_groups`` stays as written, so that an error in it
+names its key) and :attr:`PhaseDesign.score_groups` lists who may ask for the score. What
+depends on the robot (the bound's key, the given states' coordinates and their domain) is
+checked by :func:`robot_phase_problems`, once the robot is known.
 """
 
 from __future__ import annotations
@@ -61,7 +62,7 @@ class PhaseInvalid(ValueError):
 class PhaseDesign(BaseModel):
     """One ``[[phases]]`` table: the skill, its trials, the demonstration and the feedback."""
 
-    model_config = ConfigDict(extra="forbid", frozen=True, populate_by_name=True)
+    model_config = ConfigDict(extra="forbid", frozen=True)
 
     skill: str = Field(min_length=1)
     trials: int = Field(default=1, ge=1, le=MAX_TRIALS)
@@ -98,14 +99,8 @@ class PhaseDesign(BaseModel):
         feedback = data["feedback"]
         if not isinstance(feedback, dict):
             return data
-        guided = [
-            group
-            for group, kinds in feedback.items()
-            if isinstance(kinds, list | tuple) and "score" in kinds
-        ]
         # Every group with nothing is left out, so that "no feedback" has one form.
-        feedback = {group: kinds for group, kinds in feedback.items() if kinds != []}
-        return {**data, "feedback": feedback, "guided_groups": guided}
+        return {**data, "feedback": {g: kinds for g, kinds in feedback.items() if kinds != []}}
 
     @model_validator(mode="after")
     def _fits_its_demonstration(self) -> PhaseDesign:
@@ -152,6 +147,12 @@ class PhaseDesign(BaseModel):
                         f"{self.demonstration!r}",
                     )
         return self
+
+    @property
+    def score_groups(self) -> tuple[str, ...]:
+        """The groups that may ask for the score (``guided_groups``, or ``score`` given in
+        ``[phases.feedback]``)."""
+        return tuple(group for group, kinds in self.feedback.items() if "score" in kinds)
 
     @property
     def action_bound(self) -> float | None:

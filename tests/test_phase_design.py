@@ -90,7 +90,7 @@ def test_the_arm_takes_its_force_bound_and_states_by_its_coordinates() -> None:
 def test_feedback_with_score_is_the_same_as_guided_groups() -> None:
     text = TRIALS_FILE.read_text(encoding="utf-8")
     design = parse_design(text)
-    assert design.phase(2).guided_groups == ("target",)
+    assert design.phase(2).score_groups == ("target",) and design.phase(2).guided_groups == ()
     assert design.is_guided(2, "target") and not design.is_guided(2, "control")
     shorthand = default_design().phase(3)
     assert shorthand.feedback == {"target": ("score",)}

@@ -131,7 +131,7 @@ def plan_from_design(design: StudyDesign) -> AnalysisPlan:
     phases' skills and guided phases give (:func:`plan_from_phases`)."""
     derived = plan_from_phases(
         [phase.skill for phase in design.phases],
-        {number for number, phase in enumerate(design.phases, start=1) if phase.guided_groups},
+        {number for number, phase in enumerate(design.phases, start=1) if phase.score_groups},
     )
     if not design.comparisons:
         return derived

@@ -180,7 +180,7 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
         PhaseProgress(
             phase=number,
             skill=phase.skill,
-            guided_groups=tuple(phase.guided_groups),
+            guided_groups=phase.score_groups,
             in_phase={g: in_phase.get((g, number), 0) for g in groups},
             submitted={g: submitted.get((g, number), 0) for g in groups},
         )

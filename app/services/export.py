@@ -437,7 +437,7 @@ def _summary_prefix(number: int, trials: int, trial: int) -> str:
 def _summary_columns(design: StudyDesign) -> tuple[Column, ...]:
     per_phase = []
     for number, phase, trial in _summary_trials(design):
-        guided = f", guided for {', '.join(phase.guided_groups)}" if phase.guided_groups else ""
+        guided = f", guided for {', '.join(phase.score_groups)}" if phase.score_groups else ""
         of_trial = "" if phase.trials == 1 else f" trial {trial}"
         what = f"phase {number}{of_trial} ({phase.skill}{guided})"
         prefix = _summary_prefix(number, phase.trials, trial)
@@ -1241,7 +1241,7 @@ def _phase_table(design: StudyDesign) -> list[str]:
     if plain:
         lines = ["", "| phase | skill | guided groups |", "| --- | --- | --- |"]
         for number, phase in enumerate(design.phases, start=1):
-            guided = ", ".join(phase.guided_groups) or "none"
+            guided = ", ".join(phase.score_groups) or "none"
             lines.append(f"| {number} | {phase.skill} | {guided} |")
         return lines
     lines = [
@@ -1250,7 +1250,7 @@ def _phase_table(design: StudyDesign) -> list[str]:
         "| --- | --- | --- | --- | --- | --- |",
     ]
     for number, phase in enumerate(design.phases, start=1):
-        guided = ", ".join(phase.guided_groups) or "none"
+        guided = ", ".join(phase.score_groups) or "none"
         feedback = "; ".join(
             f"{group}: {', '.join(kinds)}" for group, kinds in phase.feedback.items()
         )
