@@ -163,18 +163,24 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
         .where(status == "active", real_participants())
         .group_by(Participant.group, Participant.current_phase),
     )
+    # A phase counts as submitted once its last trial is (the paper's phases have one).
+    last_trials = (
+        (Submission.trial == case(_last_trials(design), value=Submission.phase, else_=1),)
+        if design.has_multi_trial_phase
+        else ()
+    )
     submitted = _count_by_group_and_phase(
         session,
         select(Participant.group, Submission.phase, func.count())
         .join(Submission.participant)
-        .where(real_participants())
+        .where(real_participants(), *last_trials)
         .group_by(Participant.group, Submission.phase),
     )
     phases = tuple(
         PhaseProgress(
             phase=number,
             skill=phase.skill,
-            guided_groups=tuple(phase.guided_groups),
+            guided_groups=phase.score_groups,
             in_phase={g: in_phase.get((g, number), 0) for g in groups},
             submitted={g: submitted.get((g, number), 0) for g in groups},
         )
@@ -195,6 +201,11 @@ def progress(session: Session, design: StudyDesign, now: datetime | None = None)
     return Progress(
         now, design.inactivity_timeout_minutes, groups, totals, by_group, phases, recent
     )
+
+
+def _last_trials(design: StudyDesign) -> dict[int, int]:
+    """Each phase's number mapped to its last trial."""
+    return {number: phase.trials for number, phase in enumerate(design.phases, start=1)}
 
 
 def _count_by_group_and_phase(session: Session, query: Any) -> dict[tuple[str, int], int]:
@@ -240,14 +251,17 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
             Submission.e_rmse,
             Submission.diverged,
             Submission.e_l2,
+            Submission.trial,
         )
         .join(Submission.participant)
         .where(real_participants())
-        .order_by(Submission.participant_id, Submission.phase)
+        .order_by(Submission.participant_id, Submission.phase, Submission.trial)
     )
     return [
-        SubmissionRecord(str(pid), group, phase, abs_det, e_rmse, bool(diverged), e_l2=e_l2)
-        for pid, group, phase, abs_det, e_rmse, diverged, e_l2 in rows
+        SubmissionRecord(
+            str(pid), group, phase, abs_det, e_rmse, bool(diverged), trial=trial, e_l2=e_l2
+        )
+        for pid, group, phase, abs_det, e_rmse, diverged, e_l2, trial in rows
     ]
 
 
