@@ -10,7 +10,9 @@ Prints, each pair measured in the same run:
    pi/2 for S1 with sigma = 0.1, and whether each curve falls as w rises;
 5. the two-link arm (issue 10): one 10 s rollout of the compiled kernel against a
    plain-numpy RK4 of the same equations (goal >= 20x), the server CPU of one arm
-   submission (goal <= 5 ms) beside the pendulum's (which must not grow), the study's batch
+   submission (goal <= 5 ms), also with the serial kernel before the fused multiply-add one
+   (bench/arm_kernel_before.py) in the same run, beside the pendulum's (which must not
+   grow), the study's batch
    kernel against the serial one (CPU per rollout, the same numbers), and the arm's study
    of 10,000 random sets x 2 skills x 3 sigmas in wall and CPU seconds and peak memory
    (goal < 60 s and < 1 GB on 2 cores) with Spearman's rho of the index against E_RMSE
@@ -28,7 +30,9 @@ import resource
 import time
 from collections.abc import Callable
 from typing import TypeVar
+from unittest import mock
 
+import arm_kernel_before
 import numpy as np
 from scipy.stats import spearmanr
 
@@ -46,6 +50,7 @@ from app.teaching import (
     target_rollout,
 )
 from app.teaching.index_study import IndexStudyConfig, run_index_study
+from app.teaching.robots import arm as arm_module
 from app.teaching.robots import inverse_kinematics
 from app.teaching.study import StudyConfig, StudyResult, run_study
 
@@ -216,9 +221,12 @@ def submission_cpu(skill: Skill, sets: list[np.ndarray], noise: list[np.ndarray]
     return (time.process_time() - start) / len(sets)
 
 
-def bench_submissions(count: int = 200) -> None:
+def bench_submissions(count: int = 200, rounds: int = 4) -> None:
     """Server CPU of one submission of each robot as the server computes it (target rollout
-    and optimum cached, as they are after the first request of a study)."""
+    and optimum cached, as they are after the first request of a study), the arm's beside
+    the same submissions with the serial kernel before the fused multiply-add one
+    (bench/arm_kernel_before.py): the two alternate in rounds, so that the others' load on
+    the shared machine falls on both alike."""
     arm = get_robot("arm")
     domain = arm.domain()
     machine_teacher_optimum("arm", domain, 5)
@@ -230,11 +238,26 @@ def bench_submissions(count: int = 200) -> None:
         for _ in range(count)
     ]
     pendulum_noise = [rng.normal(0.0, 0.1, size=2) for _ in range(count)]
-    arm_s = submission_cpu(A1, arm_sets, arm_noise)
-    pendulum_s = submission_cpu(S1, pendulum_sets, pendulum_noise)
+    arm_s, before_s, pendulum_s = [], [], []
+    for _ in range(rounds):
+        arm_s.append(submission_cpu(A1, arm_sets, arm_noise))
+        with mock.patch.object(arm_module, "_rollout_rmse_kernel", arm_kernel_before.KERNEL):
+            before_s.append(submission_cpu(A1, arm_sets, arm_noise))
+        pendulum_s.append(submission_cpu(S1, pendulum_sets, pendulum_noise))
+
+    def e_rmse() -> np.ndarray:
+        pairs = zip(arm_sets, arm_noise, strict=True)
+        return np.array([evaluate_demonstration(A1, p, e).e_rmse for p, e in pairs])
+
+    after = e_rmse()
+    with mock.patch.object(arm_module, "_rollout_rmse_kernel", arm_kernel_before.KERNEL):
+        before = e_rmse()
+    change = np.max(np.abs(after - before) / before)
     print(
-        f"one submission (evaluate_demonstration, mean of {count}): arm {arm_s * 1e3:.2f} ms "
-        f"CPU (goal <= 5 ms), pendulum {pendulum_s * 1e3:.2f} ms CPU"
+        f"one submission (evaluate_demonstration, mean of {count}, median of {rounds} rounds): "
+        f"arm {np.median(arm_s) * 1e3:.2f} ms CPU (goal <= 5 ms; with the kernel before "
+        f"{np.median(before_s) * 1e3:.2f} ms, E_RMSE rel. change at most {change:.1e}), "
+        f"pendulum {np.median(pendulum_s) * 1e3:.2f} ms CPU"
     )
 
 

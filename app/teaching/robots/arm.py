@@ -18,17 +18,19 @@ Divergence rule (SPEC section 1 on this robot): a step that takes any of |q1|, |
 |qd1|, |qd2| or the task-space state beyond 1e6 is not taken; the rollout is marked
 diverged and held at its last state inside the bound to the end.
 
-The serial kernels share one compiled RK4 step (:func:`_step`): one that records every
-state (for the server and the pages) and an E_RMSE one (one submission). The batch E_RMSE
-kernel (the study) integrates blocks of controllers side by side, every quantity a row
-across the block, so its loops run in SIMD lanes (4 controllers per instruction, about 4x
-the serial kernel's throughput); it runs without the GIL on one chunk of controllers per
-core in threads. All of them do the same arithmetic in the same order, so the batch gives
-the serial kernel's numbers bit for bit. Only _sincos (into the evaluation) and the
-evaluation (once, into the batch kernel's loop over a block) are inlined at numba's IR
-level: each IR-inlined copy is typed and optimised again, and inlining the whole step into
-every kernel (with parallel=True for the batch) took about two minutes to compile on a cold
-cache; calls between compiled functions cost little next to a step's eight sines and cosines.
+The serial kernels share one RK4 step (:func:`_step`, inlined into each) around one compiled
+evaluation of the dynamics (:func:`_evaluate`, called four times a step): one kernel records
+every state (for the server and the pages), the other accumulates E_RMSE against the cached
+target as it integrates (one submission). The batch E_RMSE kernel (the study) integrates
+blocks of controllers side by side, every quantity a row across the block, so its loops run
+in SIMD lanes (4 controllers per instruction, about 4x the serial kernel's throughput); it
+runs without the GIL on one chunk of controllers per core in threads. All of them do the
+same arithmetic in the same order with the same fast-math flag (:data:`_FASTMATH`, fused
+multiply-adds), so the batch gives the serial kernel's numbers bit for bit. Only _sincos
+(into the evaluation), the step (into the serial kernels) and the evaluation (once, into the
+batch kernel's loop over a block) are inlined at numba's IR level: each IR-inlined copy is
+typed and optimised again, and inlining the evaluation four times into a kernel took half a
+minute to compile on a cold cache.
 """
 
 from __future__ import annotations
@@ -64,6 +66,14 @@ START_POSITION = (0.2, 0.3)
 _THREADS = os.cpu_count() or 1
 """Threads batch_rmse runs its chunks of controllers on: one per core."""
 
+_FASTMATH = {"contract"}
+"""The kernels' only fast-math flag: a multiply and the add that uses it may become one fused
+multiply-add (one rounding instead of two: the numbers change by rounding only). It halves
+the dependent operations of the sine and cosine polynomials and of RK4's updates, about half
+of a rollout's time. No "nnan" or "ninf" (the divergence test must see NaN and inf) and no
+"reassoc": reassociation would undo the Cody-Waite reduction below, and the batch kernel's
+SIMD loops must give the serial kernel's numbers bit for bit."""
+
 # sin and cos for the kernels at once: one Cody-Waite reduction x = n pi/2 + r, |r| <= pi/4
 # (pi/2 split as in fdlibm, as the pendulum's _sin does), the Taylor series of sin r to r^17
 # and of cos r to r^16 (truncation (pi/4)^18 / 18! < 1e-17), then the quadrant n mod 4
@@ -76,7 +86,7 @@ _SIN_TERMS = tuple((-1) ** i / math.factorial(2 * i + 1) for i in range(8, -1, -
 _COS_TERMS = tuple((-1) ** i / math.factorial(2 * i) for i in range(8, -1, -1))
 
 
-@numba.njit(cache=True, inline="always")
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH)
 def _sincos(x: float) -> tuple[float, float]:
     n = np.rint(x * (2.0 / math.pi))
     r = ((x - n * _PIO2_1) - n * _PIO2_2) - n * _PIO2_3
@@ -90,8 +100,10 @@ def _sincos(x: float) -> tuple[float, float]:
     for coefficient in _COS_TERMS[1:]:
         cos_poly = cos_poly * r2 + coefficient
     sin_r = r * sin_poly
+    # n mod 4 in floating point (np.floor, not math.floor, whose integer result costs two
+    # conversions on the critical path).
     quarter = 0.25 * n
-    quadrant = 4.0 * (quarter - math.floor(quarter))
+    quadrant = 4.0 * (quarter - np.floor(quarter))
     odd = (quadrant == 1.0) | (quadrant == 3.0)
     sin_x = (cos_poly if odd else sin_r) * (1.0 if quadrant < 1.5 else -1.0)
     cos_x = (sin_r if odd else cos_poly) * (1.0 if (quadrant < 0.5) | (quadrant > 2.5) else -1.0)
@@ -101,12 +113,12 @@ def _sincos(x: float) -> tuple[float, float]:
 Theta = tuple[float, float, float, float, float, float, float, float, float, float]
 
 
-Kinematics = tuple[float, float, float, float, float, float, float, float, float, float]
-"""What depends on the joint angles only: (px, py, J11, J12, J21, J22, M11, M12, M22, det M)."""
-
-
-def _kinematics_of(q1: float, q2: float) -> Kinematics:
-    # The end-effector's position, the Jacobian and the inertia matrix at the angles q.
+def _evaluate_state(
+    q1: float, q2: float, w1: float, w2: float, t: Theta
+) -> tuple[float, float, float, float, float, float]:
+    # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and its joint
+    # accelerations qdd = M^-1 J^T F with F = Theta phi(x); t is Theta row by row. One
+    # division: det M is scaled by its reciprocal, not divided by twice.
     s1, c1 = _sincos(q1)
     s2, c2 = _sincos(q2)
     s12 = s1 * c2 + c1 * s2
@@ -120,56 +132,28 @@ def _kinematics_of(q1: float, q2: float) -> Kinematics:
     m11 = M1 * L1 * L1 + M2 * (L1 * L1 + 2.0 * L1 * L2 * c2 + L2 * L2)
     m12 = M2 * (L1 * L2 * c2 + L2 * L2)
     m22 = M2 * L2 * L2
-    det = m11 * m22 - m12 * m12
-    return px, py, j11, j12, j21, j22, m11, m12, m22, det
-
-
-def _dynamics_of(
-    k: Kinematics, w1: float, w2: float, t: Theta
-) -> tuple[float, float, float, float]:
-    # The end-effector's velocity pd = J qd and the joint accelerations qdd = M^-1 J^T F
-    # with F = Theta phi(x); t is Theta row by row.
-    px, py, j11, j12, j21, j22, m11, m12, m22, det = k
+    inverse_det = 1.0 / (m11 * m22 - m12 * m12)
     vx = j11 * w1 + j12 * w2
     vy = j21 * w1 + j22 * w2
     fx = t[0] * px + t[1] * py + t[2] * vx + t[3] * vy + t[4]
     fy = t[5] * px + t[6] * py + t[7] * vx + t[8] * vy + t[9]
     tau1 = j11 * fx + j21 * fy
     tau2 = j12 * fx + j22 * fy
-    a1 = (m22 * tau1 - m12 * tau2) / det
-    a2 = (m11 * tau2 - m12 * tau1) / det
-    return vx, vy, a1, a2
+    a1 = (m22 * tau1 - m12 * tau2) * inverse_det
+    a2 = (m11 * tau2 - m12 * tau1) * inverse_det
+    return px, py, vx, vy, a1, a2
 
 
-_kinematics = numba.njit(cache=True, nogil=True)(_kinematics_of)
-_dynamics = numba.njit(cache=True, nogil=True)(_dynamics_of)
-_kinematics_inlined = numba.njit(nogil=True, inline="always")(_kinematics_of)
-_dynamics_inlined = numba.njit(nogil=True, inline="always")(_dynamics_of)
-
-
-def _evaluate_state(
-    q1: float, q2: float, w1: float, w2: float, t: Theta
-) -> tuple[float, float, float, float, float, float]:
-    # The task-space state (px, py, pxd, pyd) of the joint state (q, qd) and its joint
-    # accelerations (qdd1, qdd2).
-    k = _kinematics_inlined(q1, q2)
-    vx, vy, a1, a2 = _dynamics_inlined(k, w1, w2, t)
-    return k[0], k[1], vx, vy, a1, a2
-
-
-_evaluate = numba.njit(cache=True, nogil=True)(_evaluate_state)
-"""The compiled evaluation that the serial kernels call."""
+_evaluate = numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")(
+    _evaluate_state
+)
+"""The compiled evaluation that the serial kernels call: compiled once and called four times
+a step (inlining it four times into each kernel took numba half a minute to compile, for
+little: the call is a small part of an evaluation)."""
 _evaluate_inlined = numba.njit(nogil=True, inline="always")(_evaluate_state)
 """The same evaluation inlined into the batch kernel's loop over a block, so it runs in SIMD
-lanes (one inlined copy: numba types and optimises each copy again)."""
-
-
-@numba.njit(cache=True, nogil=True)
-def _inside(values: tuple[float, float, float, float, float, float, float, float]) -> bool:
-    ok = True
-    for value in values:
-        ok = ok & (abs(value) <= DIVERGENCE_BOUND)
-    return ok
+lanes (one inlined copy: numba types and optimises each copy again). An inlined copy is
+compiled with the flags of the function it lands in, so _block_stage has _FASTMATH too."""
 
 
 Step = tuple[float, float, float, float, float, float, float, float, float, float, bool]
@@ -177,7 +161,7 @@ Step = tuple[float, float, float, float, float, float, float, float, float, floa
 its accelerations (qdd1, qdd2) and whether all of it is inside the divergence bound."""
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, inline="always", fastmath=_FASTMATH, error_model="numpy")
 def _step(
     q1: float, q2: float, w1: float, w2: float, a1: float, a2: float, dt: float, t: Theta
 ) -> Step:
@@ -185,37 +169,32 @@ def _step(
     # (stage k1) the caller already has, the evaluation at the new state (the next step's
     # k1) and the divergence test; the test's numpy reference spells out the same. Stage
     # i's input is (q + c_i v_i, qd + c_i k_(i-1)) with v_2 = qd, v_3 = qd + h k1 = the
-    # velocity input of stage 2, v_4 = that of stage 3. The angles of stages 2 and 3 are
-    # known when the step starts, so their sines and cosines (most of the work) come
-    # first, independent of each other: the processor overlaps them, and one step's
-    # critical path holds two evaluations instead of four (the same values as evaluating
-    # the stages one after the other, bit for bit).
+    # velocity input of stage 2, v_4 = that of stage 3. Inlined into both serial kernels
+    # (it is a few dozen operations around four calls), so no tuple of eleven values is
+    # passed back through memory every step.
     h = 0.5 * dt
     v1 = w1 + h * a1
     v2 = w2 + h * a2
-    k2 = _kinematics(q1 + h * w1, q2 + h * w2)
-    k3 = _kinematics(q1 + h * v1, q2 + h * v2)
-    _, _, b1, b2 = _dynamics(k2, v1, v2, t)
+    _, _, _, _, b1, b2 = _evaluate(q1 + h * w1, q2 + h * w2, v1, v2, t)
     u1 = w1 + h * b1
     u2 = w2 + h * b2
-    k4 = _kinematics(q1 + dt * u1, q2 + dt * u2)
-    _, _, c1, c2 = _dynamics(k3, u1, u2, t)
+    _, _, _, _, c1, c2 = _evaluate(q1 + h * v1, q2 + h * v2, u1, u2, t)
     z1 = w1 + dt * c1
     z2 = w2 + dt * c2
-    _, _, d1, d2 = _dynamics(k4, z1, z2, t)
+    _, _, _, _, d1, d2 = _evaluate(q1 + dt * u1, q2 + dt * u2, z1, z2, t)
     sixth = dt / 6.0
     n1 = q1 + sixth * (w1 + 2.0 * v1 + 2.0 * u1 + z1)
     n2 = q2 + sixth * (w2 + 2.0 * v2 + 2.0 * u2 + z2)
     m1 = w1 + sixth * (a1 + 2.0 * b1 + 2.0 * c1 + d1)
     m2 = w2 + sixth * (a2 + 2.0 * b2 + 2.0 * c2 + d2)
-    kn = _kinematics(n1, n2)
-    vx, vy, na1, na2 = _dynamics(kn, m1, m2, t)
-    px, py = kn[0], kn[1]
-    inside = _inside((n1, n2, m1, m2, px, py, vx, vy))
+    px, py, vx, vy, na1, na2 = _evaluate(n1, n2, m1, m2, t)
+    inside = True
+    for value in (n1, n2, m1, m2, px, py, vx, vy):
+        inside = inside & (abs(value) <= DIVERGENCE_BOUND)
     return n1, n2, m1, m2, px, py, vx, vy, na1, na2, inside
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")
 def _rollout_kernel(
     t: Theta,
     start: tuple[float, float, float, float],
@@ -241,13 +220,14 @@ def _rollout_kernel(
     return False
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")
 def _rollout_rmse_kernel(
     t: Theta,
     start: tuple[float, float, float, float],
     dt: float,
     target: NDArray[np.float64],
 ) -> tuple[float, bool]:
+    # E_RMSE accumulated as it integrates, against the cached target's task-space states.
     n = target.shape[0] - 1
     q1, q2, w1, w2 = start
     px, py, vx, vy, a1, a2 = _evaluate(q1, q2, w1, w2, t)
@@ -285,7 +265,7 @@ _DIVERGED = 47  # 1.0 once the controller has diverged
 _ROWS = 48
 
 
-@numba.njit(cache=True, nogil=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")
 def _block_stage(s: NDArray[np.float64], coef: float) -> None:
     # One RK4 stage (or the evaluation at the new state) for every controller of the block.
     for k in range(_LANES):
@@ -324,7 +304,7 @@ def _copy_rows(s: NDArray[np.float64], source: int, destination: int, rows: int)
         s[destination * _LANES + k] = s[source * _LANES + k]
 
 
-@numba.njit(cache=True, nogil=True)
+@numba.njit(cache=True, nogil=True, fastmath=_FASTMATH, error_model="numpy")
 def _block_rmse(
     s: NDArray[np.float64],
     start: tuple[float, float, float, float],
