@@ -140,11 +140,12 @@ def _rollout_rmse_kernel(
     q0: float,
     v0: float,
     dt: float,
-    target_q: NDArray[np.float64],
-    target_v: NDArray[np.float64],
+    target: NDArray[np.float64],
 ) -> tuple[float, bool]:
-    # The arithmetic of one lane of _batch_rmse_kernel, so both give the same E_RMSE.
-    n = target_q.size - 1
+    # The arithmetic of one lane of _batch_rmse_kernel, so both give the same E_RMSE. The
+    # target's states are read in place (rows (q, qd)): copying out its two columns cost a
+    # submission more CPU than the rest of its numpy work.
+    n = target.shape[0] - 1
     q = q0
     v = v0
     acc = 0.0
@@ -156,8 +157,8 @@ def _rollout_rmse_kernel(
             v = vn
         else:
             diverged = True
-        eq = q - target_q[i]
-        ev = v - target_v[i]
+        eq = q - target[i, 0]
+        ev = v - target[i, 1]
         acc += math.sqrt(eq * eq + ev * ev)
     return acc / n, diverged
 
@@ -307,8 +308,7 @@ def rollout_rmse(theta: ArrayLike, target: Rollout) -> tuple[float, bool]:
         q0,
         v0,
         float(target.times[1] - target.times[0]),
-        np.ascontiguousarray(target.states[:, 0]),
-        np.ascontiguousarray(target.states[:, 1]),
+        np.ascontiguousarray(target.states),
     )
     return float(e_rmse), bool(diverged)
 
