@@ -122,14 +122,21 @@ def _configure_sqlite(engine: Engine, busy_timeout_seconds: float, synchronous: 
             wanted = synchronous if options.get(_DURABLE_OPTION) else routine
             if connection.info.get(_SYNCHRONOUS) != wanted:
                 # Outside a transaction, where SQLite lets the setting change.
-                connection.exec_driver_sql(f"PRAGMA synchronous={wanted}")
+                _execute_on_driver(connection, f"PRAGMA synchronous={wanted}")
                 connection.info[_SYNCHRONOUS] = wanted
-        connection.exec_driver_sql(f"BEGIN {mode}")
+        _execute_on_driver(connection, f"BEGIN {mode}")
 
     @event.listens_for(engine, "checkin")
     def _on_checkin(_dbapi_connection: Any, record: Any) -> None:
         if record.info.pop(_HOLDS_WRITER, False):
             writer.release()
+
+
+def _execute_on_driver(connection: Any, statement: str) -> None:
+    """Run ``statement`` on the sqlite3 connection itself, past SQLAlchemy's execution
+    machinery: every transaction begins with one (and the writes run with the write lock
+    held), and going through ``exec_driver_sql`` cost more than SQLite takes to run it."""
+    connection.connection.driver_connection.execute(statement)
 
 
 _SQLITE_BEGIN_OPTION = "teachlab_sqlite_begin"
