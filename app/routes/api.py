@@ -395,6 +395,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ) -> None:
         """Save the sliders' current values so that a reload or a second tab restores them."""
         draft = cast(PhasePointsBody, body)
+        begin_reading(session)
         save_draft(
             session,
             authenticate(session, token),
@@ -422,6 +423,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ) -> None:
         """Log a page view, focus change, trial display or slider move."""
         event = cast(ClientEventFields, body)
+        begin_reading(session)
         record_client_event(
             session,
             authenticate(session, token),
@@ -447,9 +449,10 @@ def participant_router(design: StudyDesign) -> APIRouter:
         now: NowDep,
     ) -> ScoreResponse:
         """100 |det Phibar| of the points; only in a guided trial."""
-        participant = authenticate(session, token)
         request = cast(PointsBody, body)
         points = _as_tuples(request.points, design)
+        begin_reading(session)
+        participant = authenticate(session, token)
         score = score_points(session, participant, design, points, now, request.trial)
         return ScoreResponse(score=score)
 

@@ -21,7 +21,13 @@ from app.design import StudyDesign
 from app.models import Draft, Participant
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
-from app.services.protocol import mark_seen, require_current_trial, resolve_trial, take_slot
+from app.services.protocol import (
+    mark_seen,
+    require_current_trial,
+    reread_for_writing,
+    resolve_trial,
+    take_slot,
+)
 from app.services.sessions import participant_by_return_key, require_session_open
 from app.services.trials import Points, trial_payload, validate_points
 
@@ -209,10 +215,17 @@ def save_draft(
     """Keep the sliders' values of the current trial so that a reload restores them.
 
     ``trial`` may be None where the phase has one trial; a draft of another trial is a 409.
+    ``participant`` was read in a reading transaction (``begin_reading``, then
+    ``authenticate``), in which the sliders are checked; this ends it, and the writing
+    transaction holds the write lock only to check the trial again and store them.
     """
     validate_points(points, design)
     trial = resolve_trial(design, phase, trial)
     require_current_trial(participant, phase, trial)
+    require_session_open(session, participant, design)
+    session.commit()
+    participant = reread_for_writing(session, participant)
+    require_current_trial(participant, phase, trial)  # a submission may have moved them on
     require_session_open(session, participant, design)
     draft = session.get(Draft, participant.id)
     values = [[float(value) for value in point] for point in points]
@@ -262,6 +275,11 @@ def record_client_event(
     event of the participant's current phase, where it has several trials, gets the
     current ``trial`` in its payload from the server (what the page says of it is replaced),
     so that a trial's display and first move are its own.
+    ``participant`` was read in a reading transaction (``begin_reading``, then
+    ``authenticate``), which this ends: the event's own transaction holds the write lock
+    only to append it. In a study with a phase of several trials the participant is read
+    again in it, since the trial goes into the payload and a submission may have moved
+    them on meanwhile.
     """
     if phase is not None and phase > design.phases_total:
         raise InvalidInput("phase", f"must be in 1..{design.phases_total}, got {phase}")
@@ -273,6 +291,9 @@ def record_client_event(
                 f"is {size} bytes as JSON; an event's detail may hold at most "
                 f"{max_detail_bytes} bytes",
             )
+    session.commit()
+    if design.has_multi_trial_phase:
+        participant = reread_for_writing(session, participant)
     trial = (
         {}
         if phase != participant.current_phase

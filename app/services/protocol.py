@@ -23,7 +23,7 @@ import secrets
 from datetime import datetime, timedelta
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import bindparam, func, select
 from sqlalchemy.orm import Session
 
 from app.db import lock_for_update
@@ -189,6 +189,27 @@ def mark_seen_after_reading(
     and this writes, in a short transaction of its own, only when there is a change."""
     if mark_seen(session, participant, design, now):
         session.commit()
+
+
+# Reloads the participant's row into the identity map (their phase may have moved on).
+_PARTICIPANT_FOR_UPDATE = (
+    select(Participant)
+    .where(Participant.id == bindparam("participant_id"))
+    .with_for_update()
+    .execution_options(populate_existing=True)
+)
+
+
+def reread_for_writing(session: Session, participant: Participant) -> Participant:
+    """``participant`` read afresh and locked, for the writing transaction it begins.
+
+    A write checks what it needs in a reading transaction first (no lock held while it
+    validates and computes), then begins its writing transaction with this: on SQLite the
+    statement takes the write lock (BEGIN IMMEDIATE), on PostgreSQL it locks the row, and
+    either way the caller checks the participant's phase again, as another tab may have
+    moved it on meanwhile.
+    """
+    return session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
 
 
 def current_phase_design(participant: Participant, design: StudyDesign) -> PhaseDesign:

@@ -18,7 +18,7 @@ from dataclasses import dataclass
 from datetime import datetime
 from typing import Any
 
-from sqlalchemy import bindparam, select
+from sqlalchemy import select
 from sqlalchemy.orm import Session
 
 from app.design import StudyDesign
@@ -36,18 +36,15 @@ from app.questionnaire_design import (
 )
 from app.services.errors import Conflict, InvalidInput, NotFound
 from app.services.events import append_event
-from app.services.protocol import mark_seen, new_completion_code, require_active
+from app.services.protocol import (
+    mark_seen,
+    new_completion_code,
+    require_active,
+    reread_for_writing,
+)
 from app.services.sessions import open_next_session
 
 Answers = dict[str, Any]
-
-_PARTICIPANT_FOR_UPDATE = (
-    select(Participant)
-    .where(Participant.id == bindparam("participant_id"))
-    .with_for_update()
-    .execution_options(populate_existing=True)
-)
-
 
 def phases_done(session: Session, participant: Participant, design: StudyDesign) -> int:
     """How many phases the participant has submitted.
@@ -283,7 +280,7 @@ def submit_questionnaire(
     locked here (PostgreSQL; SQLite has one writer at a time) so that two tabs submitting
     at once store one response.
     """
-    participant = session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
+    participant = reread_for_writing(session, participant)
     stored = session.get(QuestionnaireResponse, (participant.id, name))
     if stored is not None:
         questionnaire = design.questionnaire(name)

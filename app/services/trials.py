@@ -35,6 +35,7 @@ from app.services.protocol import (
     next_trial_after,
     require_current_trial,
     require_guided,
+    reread_for_writing,
     resolve_trial,
 )
 from app.services.questionnaires import require_no_questionnaire_due
@@ -102,15 +103,18 @@ def score_points(
 
     ``trial`` is the trial the page scores (required where the current phase has several:
     a page left open on an earlier trial gets a 409, not another trial's score).
-    ``participant`` was read in this writing transaction (``authenticate``).
+    ``participant`` was read in a reading transaction (``begin_reading``, then
+    ``authenticate``), in which the points are checked and scored; this ends it, and the
+    writing transaction that logs the check holds the write lock only to check the
+    participant's trial again and append the event.
     """
     validate_points(points, design)
-    require_guided(participant, design)
-    phase = participant.current_phase
-    require_current_trial(participant, phase, resolve_trial(design, phase, trial))
-    require_no_questionnaire_due(session, participant, design)
-    require_session_open(session, participant, design)
+    _require_scorable(session, participant, design, trial)
     score = points_score(points, design)
+    session.commit()
+    participant = reread_for_writing(session, participant)
+    _require_scorable(session, participant, design, trial)  # a submission may have moved on
+    phase = participant.current_phase
     append_event(
         session,
         participant_id=participant.id,
@@ -139,6 +143,16 @@ def noise_entropy(noise_seed: int, phase: int, session: int = 1, trial: int = 1)
     if trial > 1:
         return [noise_seed, phase, session, trial]
     return [noise_seed, phase] if session == 1 else [noise_seed, phase, session]
+
+
+def _require_scorable(
+    session: Session, participant: Participant, design: StudyDesign, trial: int | None
+) -> None:
+    require_guided(participant, design)
+    phase = participant.current_phase
+    require_current_trial(participant, phase, resolve_trial(design, phase, trial))
+    require_no_questionnaire_due(session, participant, design)
+    require_session_open(session, participant, design)
 
 
 def draw_noise(
@@ -201,13 +215,6 @@ _SUBMISSION_OF_TRIAL = select(Submission).where(
     Submission.participant_id == bindparam("participant_id"),
     Submission.phase == bindparam("phase"),
     Submission.trial == bindparam("trial"),
-)
-# Reloads the participant's row into the identity map (their phase may have moved on).
-_PARTICIPANT_FOR_UPDATE = (
-    select(Participant)
-    .where(Participant.id == bindparam("participant_id"))
-    .with_for_update()
-    .execution_options(populate_existing=True)
 )
 _FIRST_SHOWN_AND_MOVED = select(
     func.min(case((Event.kind == "trial_shown", Event.created_at))),
@@ -308,7 +315,7 @@ def submit_demonstration(
     # writers): another tab may have submitted this phase while the simulation ran. The
     # answer tells the participant the submission is saved: its commit is durable.
     begin_durable(session)
-    participant = session.scalars(_PARTICIPANT_FOR_UPDATE, {"participant_id": participant.id}).one()
+    participant = reread_for_writing(session, participant)
     existing = _existing(session, participant, phase, trial)
     if existing is not None:  # a concurrent copy of this request got there first
         mark_seen(session, participant, design, now)
