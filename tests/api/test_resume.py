@@ -2,11 +2,17 @@
 
 from __future__ import annotations
 
+import pytest
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import Engine
+from sqlalchemy.orm import Session
 from study_client import BEST, ORDINARY, Enrolled, app_on, submit
 
 from app.config import Settings
+from app.db import begin_reading, utcnow
+from app.services.errors import Conflict
+from app.services.participants import authenticate, save_draft
 
 
 def _put_draft(client: TestClient, enrolled: Enrolled, phase: int, points: list) -> int:
@@ -67,3 +73,21 @@ def test_a_second_tab_sees_the_same_phase_and_sliders(
     with TestClient(web_app) as second_tab:
         state = second_tab.get("/api/participants/me", headers=participant.headers).json()
     assert state["phase"] == 1 and state["draft"] == BEST
+
+
+def test_sliders_checked_before_another_tab_submitted_the_phase_are_not_saved(
+    client: TestClient, web_app: FastAPI, participant: Enrolled
+) -> None:
+    """A draft is checked in a reading transaction and stored in a writing one; a
+    submission that commits in between moves the phase on, so it is refused (409), not
+    saved over the next phase's sliders."""
+    design = web_app.state.design
+    with Session(web_app.state.engine, expire_on_commit=False) as session:
+        begin_reading(session)
+        read_in_phase_1 = authenticate(session, participant.token)
+        submit(client, participant, 1, ORDINARY)  # the other tab
+        points = [(point["q"], point["qd"]) for point in BEST]
+        with pytest.raises(Conflict, match="not your current phase"):
+            save_draft(session, read_in_phase_1, design, phase=1, points=points, now=utcnow())
+    state = client.get("/api/participants/me", headers=participant.headers).json()
+    assert state["phase"] == 2 and state["draft"] is None

@@ -6,12 +6,17 @@ import math
 
 import numpy as np
 import pytest
+from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import BEST, ORDINARY, Enrolled, spec_score, submit
 
+from app.db import begin_reading, utcnow
 from app.models import Event, Participant, Submission
+from app.services.errors import Conflict
+from app.services.participants import authenticate
+from app.services.trials import score_points
 from app.teaching import evaluate_demonstration, get_skill
 
 PAPER_SKILLS = ["S1", "S2", "S1", "S2", "S1", "S2"]
@@ -282,3 +287,21 @@ def test_submission_timings_come_from_the_first_display_and_first_slider_move(
     assert first.submitted_at.tzinfo is not None
     # Phase 2 was never shown nor touched: no timings rather than made-up ones.
     assert second.shown_at is None and second.seconds_from_display is None
+
+
+def test_a_score_check_scored_before_another_tab_submitted_the_trial_is_refused(
+    client: TestClient, web_app: FastAPI, db: sessionmaker[Session], target_participant: Enrolled
+) -> None:
+    """The score is computed in a reading transaction and logged in a writing one; a
+    submission of the guided trial in between ends it, so the check is refused (409) and
+    logged nowhere."""
+    for phase in (1, 2):
+        submit(client, target_participant, phase, ORDINARY)
+    points = [(point["q"], point["qd"]) for point in BEST]
+    with Session(web_app.state.engine, expire_on_commit=False) as session:
+        begin_reading(session)
+        read_in_phase_3 = authenticate(session, target_participant.token)
+        submit(client, target_participant, 3, ORDINARY)  # the other tab
+        with pytest.raises(Conflict, match="not available in phase 4"):
+            score_points(session, read_in_phase_3, web_app.state.design, points, utcnow())
+    assert _events(db, target_participant.participant_id, "score_check") == []
