@@ -192,9 +192,13 @@ def require_token(token: str | None) -> str:
 def authenticate(session: Session, token: str | None) -> Participant:
     """The participant holding ``token``, read in the session's current transaction.
 
-    A route that writes calls this inside its writing transaction, so the participant's
-    phase it acts on cannot change under it; a route that only reads begins a reading
-    transaction first (:func:`app.db.begin_reading`).
+    Called inside a writing transaction, the participant's phase a route acts on cannot
+    change under it. The busiest writes (events, saved sliders, score checks, the
+    submission) begin a reading transaction first (:func:`app.db.begin_reading`), so that
+    the look-up and their checks hold no write lock; their service ends it and, where the
+    phase matters, reads the participant again in its writing transaction
+    (:func:`~app.services.protocol.reread_for_writing`). A route that only reads begins a
+    reading transaction too.
     """
     participant = session.scalar(_BY_TOKEN_HASH, {"token_hash": hash_token(require_token(token))})
     if participant is None:
