@@ -1,8 +1,11 @@
 """A fresh database per test, the app wired to it, and a client that acts as participants.
 
-The database tests run on a temporary SQLite file and, when ``TEACHLAB_TEST_POSTGRES_URL``
-names a PostgreSQL server (scripts/test starts a throw-away one), on a fresh PostgreSQL
-database too.
+Every test runs on a temporary SQLite file. A test marked ``every_backend`` (one whose
+subject is what the database does: locks, transactions, constraints, SQL aggregates,
+integer ranges, migrations, faults) runs again on a fresh PostgreSQL database when
+``TEACHLAB_TEST_POSTGRES_URL`` names a server (scripts/test starts a throw-away one). The
+rest (page wording, validation, the science, security headers...) gives the same answer on
+either, so it runs once.
 """
 
 from __future__ import annotations
@@ -28,9 +31,17 @@ POSTGRES_URL = os.environ.get("TEACHLAB_TEST_POSTGRES_URL")
 BACKENDS = ["sqlite", "postgresql"] if POSTGRES_URL else ["sqlite"]
 
 
-@pytest.fixture(params=BACKENDS)
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """Run the tests of a database on SQLite, and those marked ``every_backend`` on each
+    backend (the test ids keep naming it: ``[sqlite]``, ``[postgresql]``)."""
+    if "database_url" in metafunc.fixturenames:
+        every = metafunc.definition.get_closest_marker("every_backend") is not None
+        metafunc.parametrize("database_url", BACKENDS if every else ["sqlite"], indirect=True)
+
+
+@pytest.fixture
 def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
-    """An empty database of each backend, removed after the test."""
+    """An empty database of the test's backend, removed after the test."""
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'study.db'}"
         return

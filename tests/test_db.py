@@ -12,6 +12,9 @@ from sqlalchemy.orm import Session
 from app.db import Base, begin_reading, create_db_engine, utcnow
 from app.models import Event
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 # Far below the busy timeout (30 s): a reader that queued on the writer would miss it.
 READER_SECONDS = 5.0
 

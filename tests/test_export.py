@@ -32,6 +32,9 @@ from app.services.export import (
     write_export,
 )
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 DESIGN = default_design()
 # The export contract (the lead's shared contracts): these columns first, in this order.
 SUBMISSION_CONTRACT = [

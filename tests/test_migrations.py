@@ -15,6 +15,9 @@ from sqlalchemy.orm import Session
 from app.db import Base, UTCDateTime, create_db_engine, migrate_to_head
 from app.models import Submission
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 TABLES = {
     "participant",
     "assignment_slot",

@@ -36,6 +36,7 @@ def study(client: TestClient, db: sessionmaker[Session]) -> dict[str, Enrolled]:
     return people
 
 
+@pytest.mark.every_backend
 def test_progress_counts_participants_by_group_and_phase(
     client: TestClient, bearer: dict[str, str], study: dict[str, Enrolled]
 ) -> None:
@@ -71,6 +72,7 @@ def test_progress_counts_participants_by_group_and_phase(
     }
 
 
+@pytest.mark.every_backend
 def test_participants_silent_past_the_timeout_count_as_dropped_out(
     web_app: FastAPI, db: sessionmaker[Session], study: dict[str, Enrolled]
 ) -> None:
@@ -84,6 +86,7 @@ def test_participants_silent_past_the_timeout_count_as_dropped_out(
     assert sum(sum(p.in_phase.values()) for p in progress.phases) == 0
 
 
+@pytest.mark.every_backend
 def test_results_summarise_index_and_error_by_group_and_phase(
     client: TestClient, bearer: dict[str, str], study: dict[str, Enrolled]
 ) -> None:
@@ -160,6 +163,7 @@ def test_an_unknown_participant_is_404(client: TestClient, bearer: dict[str, str
     assert client.get("/admin/participants/999", headers=bearer).status_code == 404
 
 
+@pytest.mark.every_backend
 def test_results_are_the_sample_mean_and_sd_of_what_was_stored(
     client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
 ) -> None:

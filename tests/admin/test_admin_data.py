@@ -12,6 +12,9 @@ from fastapi.testclient import TestClient
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import enrol, submit
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 TABLES = ("participants", "submissions", "events", "summary")
 PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
 

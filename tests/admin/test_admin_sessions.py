@@ -4,6 +4,7 @@ from __future__ import annotations
 
 from datetime import timedelta
 
+import pytest
 from sqlalchemy import Engine, func, select
 from sqlalchemy.orm import Session
 
@@ -11,6 +12,9 @@ from app.db import utcnow
 from app.models import AdminSessionEnd
 from app.services.admin_auth import SESSION_MAX_AGE_SECONDS
 from app.services.admin_sessions import end_session, session_ended
+
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
 
 
 def _rows(engine: Engine) -> int:

@@ -9,6 +9,7 @@ import zipfile
 from datetime import timedelta
 from pathlib import Path
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import Engine, select
 from sqlalchemy.orm import Session, sessionmaker
@@ -50,6 +51,7 @@ def _score(client: TestClient, who: Enrolled) -> int:
     ).status_code
 
 
+@pytest.mark.every_backend
 def test_a_preview_walks_the_study_as_its_group_and_takes_no_place_in_the_balance(
     client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
 ) -> None:
@@ -124,6 +126,7 @@ def test_a_preview_jumps_to_any_phase_and_a_participant_cannot(
     assert _state(client, participant)["phase"] == 1
 
 
+@pytest.mark.every_backend
 def test_previews_are_left_out_of_the_counts_the_analysis_and_the_export_unless_asked_for(
     client: TestClient,
     db: sessionmaker[Session],
@@ -171,6 +174,7 @@ def test_previews_are_left_out_of_the_counts_the_analysis_and_the_export_unless_
     assert report.findings == () and report.submissions == 2
 
 
+@pytest.mark.every_backend
 def test_a_preview_back_after_the_timeout_reclaims_no_slot(
     client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
 ) -> None:
@@ -206,6 +210,7 @@ def test_only_a_preview_sees_the_preview_bar(
     assert "preview" not in client.get("/study", headers=participant.headers).text.lower()
 
 
+@pytest.mark.every_backend
 def test_teachlab_export_includes_previews_when_asked(
     client: TestClient, bearer: dict[str, str], database_url: str, tmp_path: Path, capsys
 ) -> None:

@@ -205,6 +205,7 @@ def test_the_schema_states_the_arms_points(arm_client: TestClient) -> None:
     assert set(schemas["ArmTrajectory"]["properties"]) >= {*COORDINATES, "q1", "q2"}
 
 
+@pytest.mark.every_backend
 def test_a_finished_arm_participant_exports_verifies_and_shows(
     arm_client: TestClient, arm_app: FastAPI, db: sessionmaker[Session], engine: Engine
 ) -> None:

@@ -21,6 +21,9 @@ from app.models import AssignmentSlot, Participant
 from app.services.events import first_broken_event
 from app.services.protocol import block_groups, release_inactive_slots
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 GROUPS = ("target", "control")
 
 

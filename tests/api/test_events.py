@@ -6,6 +6,7 @@ import hashlib
 import itertools
 import json
 
+import pytest
 from fastapi.testclient import TestClient
 from sqlalchemy import select
 from sqlalchemy.orm import Session, sessionmaker
@@ -13,6 +14,9 @@ from study_client import ORDINARY, Enrolled, submit
 
 from app.models import Event
 from app.services.events import GENESIS_HASH, first_broken_event
+
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
 
 
 def _post(client: TestClient, enrolled: Enrolled, body: dict) -> int:

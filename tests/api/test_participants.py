@@ -21,6 +21,9 @@ from app.models import AssignmentSlot, Event, Participant
 from app.services.participants import ENROLMENT_REPEAT_WINDOW, create_participant
 from app.services.protocol import LAST_SEEN_RESOLUTION, last_seen_resolution
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 
 def _count(db: sessionmaker[Session], model: type) -> int:
     with db() as session:

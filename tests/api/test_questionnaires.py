@@ -17,6 +17,9 @@ from app.config import Settings
 from app.models import Event, QuestionnaireResponse
 from app.services.events import first_broken_event
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 ME = "/api/participants/me"
 
 

@@ -14,6 +14,9 @@ from app.db import begin_reading, utcnow
 from app.services.errors import Conflict
 from app.services.participants import authenticate, save_draft
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 
 def _put_draft(client: TestClient, enrolled: Enrolled, phase: int, points: list) -> int:
     return client.put(

@@ -24,6 +24,9 @@ from app.services.integrity import verify_database
 from app.services.trials import draw_noise
 from app.teaching import get_skill
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 ME = "/api/participants/me"
 
 

@@ -19,6 +19,9 @@ from app.services.participants import authenticate
 from app.services.trials import score_points
 from app.teaching import evaluate_demonstration, get_skill
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 PAPER_SKILLS = ["S1", "S2", "S1", "S2", "S1", "S2"]
 
 

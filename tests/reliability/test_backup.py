@@ -17,6 +17,9 @@ from app.models import Event
 from app.services.events import append_event
 from app.services.integrity import IntegrityError, backup_sqlite, verify_database
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 SUBMISSIONS = 2 * 6
 
 

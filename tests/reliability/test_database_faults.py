@@ -29,6 +29,9 @@ from app.models import Event, Submission
 from app.services.integrity import verify_database
 from app.teaching import evaluate_demonstration, get_skill
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 BUSY_TIMEOUT_SECONDS = 0.3
 # What "bounded" means here: the busy timeout and some, far from a hung request.
 ANSWER_WITHIN_SECONDS = 5.0

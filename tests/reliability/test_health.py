@@ -12,6 +12,9 @@ from sqlalchemy import Engine
 
 from app.db import create_db_engine, get_engine
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 
 def test_healthy_when_the_database_answers(client: TestClient) -> None:
     response = client.get("/healthz")

@@ -16,6 +16,9 @@ from app.models import Event, Submission
 from app.services.events import event_hash
 from app.services.integrity import Finding, verify_database
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 PHASES = 6
 
 

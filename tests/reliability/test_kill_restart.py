@@ -25,6 +25,9 @@ from app.db import create_db_engine
 from app.models import Event, Participant, Submission
 from app.services.integrity import verify_database
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 PARTICIPANTS = 12
 PHASES = 6
 KILL_AFTER_SUBMISSIONS = PARTICIPANTS * PHASES // 3

@@ -25,6 +25,9 @@ from app.db import MIGRATIONS_DIR
 from app.main import create_app
 from app.services.integrity import backup_sqlite
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 PARTICIPANTS = 3
 PHASES = 6
 BACKUP_AFTER_SUBMISSIONS = PARTICIPANTS * PHASES // 3

@@ -15,6 +15,9 @@ from study_client import BASE_URL
 
 from app.config import Settings
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 HOSTILE = ["0", "-1", str(2**31), str(2**63), "9" * 40]
 
 

@@ -24,6 +24,9 @@ import app
 from app.config import Settings
 from app.services import admin_auth, participants
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 MIN_BITS = 128
 URL_SAFE = re.compile(r"^[A-Za-z0-9_-]+$")
 APP_DIR = Path(app.__file__).resolve().parent
