@@ -39,6 +39,28 @@ def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
         metafunc.parametrize("database_url", BACKENDS if every else ["sqlite"], indirect=True)
 
 
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Put each test in its module's xdist group, so a module's live server, browser and
+    apps are started once (scripts/test runs ``--dist loadgroup``); a module that tests
+    every study file is split into a group per file (``study_file`` marker), so the
+    workers share its files. The groups with browser or slow tests go first: ending the
+    run on short groups keeps both workers busy to the end."""
+    group_of: dict[str, str] = {}
+    for item in items:
+        group = item.nodeid.split("::", 1)[0]
+        study_file = item.get_closest_marker("study_file")
+        if study_file is not None:
+            group += f"::{Path(study_file.args[0]).stem}"
+        item.add_marker(pytest.mark.xdist_group(group))
+        group_of[item.nodeid] = group
+    first = {
+        group_of[item.nodeid]
+        for item in items
+        if item.get_closest_marker("browser") or item.get_closest_marker("slow")
+    }
+    items.sort(key=lambda item: group_of[item.nodeid] not in first)  # stable: order kept
+
+
 @pytest.fixture
 def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
     """An empty database of the test's backend, removed after the test."""

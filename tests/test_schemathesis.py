@@ -45,6 +45,9 @@ from app.db import Base, create_db_engine, reading
 from app.design import StudyDesign, load_design
 from app.main import create_app
 
+# Tens of seconds a study file: the run starts these groups early (tests/conftest.py).
+pytestmark = pytest.mark.slow
+
 STUDIES = Path(__file__).resolve().parents[1] / "studies"
 STUDY_FILES = sorted(STUDIES.glob("*.toml"))
 ADMIN_TOKEN = "schemathesis-admin-token-0123456789abcdef"
@@ -171,7 +174,13 @@ def _keep_unless_beyond_the_reach(
 
 
 def _per_study(study_file: Path) -> Any:
-    return pytest.mark.parametrize("served", [study_file], indirect=True, ids=[study_file.stem])
+    """The study file's app as ``served``; its tests are a group of their own for xdist."""
+    return pytest.mark.parametrize(
+        "served",
+        [pytest.param(study_file, marks=pytest.mark.study_file(study_file))],
+        indirect=True,
+        ids=[study_file.stem],
+    )
 
 
 def _stateless_test(study_file: Path, schema: Any, examples: int) -> Any:
@@ -188,6 +197,7 @@ def _stateful_test(study_file: Path) -> Any:
     schema = _schema_of(study_file)
     enrolments = schema["/api/participants"]["POST"].as_strategy()
 
+    @pytest.mark.study_file(study_file)
     def test(tmp_path: Path) -> None:
         databases = count()
 

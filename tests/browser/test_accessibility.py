@@ -60,7 +60,11 @@ class StudySite:
     server: LiveServer
 
 
-@pytest.fixture(scope="module", params=STUDY_FILES, ids=lambda path: path.stem)
+@pytest.fixture(
+    scope="module",
+    params=[pytest.param(path, marks=pytest.mark.study_file(path)) for path in STUDY_FILES],
+    ids=lambda path: path.stem,
+)
 def site(
     request: pytest.FixtureRequest, tmp_path_factory: pytest.TempPathFactory
 ) -> Iterator[StudySite]:
