@@ -27,6 +27,9 @@ from app.services.integrity import verify_database
 from app.services.trials import draw_noise
 from app.teaching import get_skill
 
+# What the database does is tested here: on PostgreSQL too (tests/conftest.py).
+pytestmark = pytest.mark.every_backend
+
 TRIALS_STUDY = Path(__file__).resolve().parent.parent / "trials_study.toml"
 ME = "/api/participants/me"
 SUBMIT = "/api/participants/me/demonstrations"
