@@ -1,8 +1,11 @@
 """A fresh database per test, the app wired to it, and a client that acts as participants.
 
-The database tests run on a temporary SQLite file and, when ``TEACHLAB_TEST_POSTGRES_URL``
-names a PostgreSQL server (scripts/test starts a throw-away one), on a fresh PostgreSQL
-database too.
+Every test runs on a temporary SQLite file. A test marked ``every_backend`` (one whose
+subject is what the database does: locks, transactions, constraints, SQL aggregates,
+integer ranges, migrations, faults) runs again on a fresh PostgreSQL database when
+``TEACHLAB_TEST_POSTGRES_URL`` names a server (scripts/test starts a throw-away one). The
+rest (page wording, validation, the science, security headers...) gives the same answer on
+either, so it runs once.
 """
 
 from __future__ import annotations
@@ -28,9 +31,39 @@ POSTGRES_URL = os.environ.get("TEACHLAB_TEST_POSTGRES_URL")
 BACKENDS = ["sqlite", "postgresql"] if POSTGRES_URL else ["sqlite"]
 
 
-@pytest.fixture(params=BACKENDS)
+def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:
+    """Run the tests of a database on SQLite, and those marked ``every_backend`` on each
+    backend (the test ids keep naming it: ``[sqlite]``, ``[postgresql]``)."""
+    if "database_url" in metafunc.fixturenames:
+        every = metafunc.definition.get_closest_marker("every_backend") is not None
+        metafunc.parametrize("database_url", BACKENDS if every else ["sqlite"], indirect=True)
+
+
+def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item]) -> None:
+    """Put each test in its module's xdist group, so a module's live server, browser and
+    apps are started once (scripts/test runs ``--dist loadgroup``); a module that tests
+    every study file is split into a group per file (``study_file`` marker), so the
+    workers share its files. The groups with browser or slow tests go first: ending the
+    run on short groups keeps both workers busy to the end."""
+    group_of: dict[str, str] = {}
+    for item in items:
+        group = item.nodeid.split("::", 1)[0]
+        study_file = item.get_closest_marker("study_file")
+        if study_file is not None:
+            group += f"::{Path(study_file.args[0]).stem}"
+        item.add_marker(pytest.mark.xdist_group(group))
+        group_of[item.nodeid] = group
+    first = {
+        group_of[item.nodeid]
+        for item in items
+        if item.get_closest_marker("browser") or item.get_closest_marker("slow")
+    }
+    items.sort(key=lambda item: group_of[item.nodeid] not in first)  # stable: order kept
+
+
+@pytest.fixture
 def database_url(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[str]:
-    """An empty database of each backend, removed after the test."""
+    """An empty database of the test's backend, removed after the test."""
     if request.param == "sqlite":
         yield f"sqlite:///{tmp_path / 'study.db'}"
         return
