@@ -77,14 +77,11 @@ def test_the_pendulum_learns_theta_star_exactly_from_its_optimal_torques(
 
 
 @settings(max_examples=40, deadline=None)
-@given(
-    n_extra=st.integers(0, 4),
-    unit=arrays(np.float64, (9, 4), elements=st.floats(0.0, 1.0)),
-)
-def test_the_arm_learns_theta_star_exactly_from_its_optimal_forces(
-    n_extra: int, unit: np.ndarray
-) -> None:
-    states = ARM.from_unit_cube(unit[: 5 + n_extra], ARM.domain())
+@given(n_extra=st.integers(0, 4), seed=st.integers(0, 2**32 - 1))
+def test_the_arm_learns_theta_star_exactly_from_its_optimal_forces(n_extra: int, seed: int) -> None:
+    # States drawn from the reachable workspace by a seed: most of the unit cube lies beyond
+    # the reach, so arrays of it are filtered away too often (hypothesis's health check).
+    states = ARM.sample_domain(np.random.default_rng(seed), 5 + n_extra, ARM.domain())
     assume(np.linalg.svd(ARM.features(states), compute_uv=False)[-1] > 1e-2)
     theta = learn_from_actions(ARM, states, optimal_actions(A1, states), lam=0.0)
     np.testing.assert_allclose(theta, A1.theta_star_matrix, atol=1e-8)
