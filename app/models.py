@@ -141,6 +141,11 @@ class Submission(Base):
     submitted_at: Mapped[datetime]
     seconds_from_display: Mapped[float | None] = mapped_column(Float)
     seconds_from_first_move: Mapped[float | None] = mapped_column(Float)
+    # A trial with the replay feedback: when the participant went on from the replay of the
+    # learnt movement, and the seconds from the submission to then (the time spent on the
+    # feedback). Null until then, and in every trial without it.
+    feedback_continued_at: Mapped[datetime | None]
+    feedback_seconds: Mapped[float | None] = mapped_column(Float)
 
     participant: Mapped[Participant] = relationship(back_populates="submissions")
 

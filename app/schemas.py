@@ -153,7 +153,21 @@ class ClosedStep(BaseModel):
     closes_at: datetime
 
 
-Step = Annotated[TrialStep | QuestionnaireStep | WaitStep | ClosedStep, Field(discriminator="kind")]
+class ReplayStep(BaseModel):
+    """The replay of a submitted trial comes now: the learnt movement over the target
+    (``GET /api/participants/me/trials/{phase}/{trial}/learnt``), until the participant goes
+    on (``POST /api/participants/me/trials/{phase}/{trial}/continue``)."""
+
+    kind: Literal["replay"] = "replay"
+    phase: int
+    trial: int
+    skill: str
+
+
+Step = Annotated[
+    TrialStep | QuestionnaireStep | WaitStep | ClosedStep | ReplayStep,
+    Field(discriminator="kind"),
+]
 
 
 class ParticipantState(BaseModel):
@@ -180,7 +194,9 @@ class ParticipantState(BaseModel):
     )
     step: Step | None = Field(
         description="What comes now: a trial, a questionnaire, the wait for the next "
-        "session, or the end of a late return (closed); null once completed."
+        "session, the end of a late return (closed), or the replay of the trial just "
+        "submitted (before any of the others, also after the last trial); null once "
+        "completed."
     )
     robot: str = Field(description="The learner robot of the study: pendulum or arm.")
     session: int = Field(description="The session the participant is in or waits for.")
@@ -305,6 +321,37 @@ def trajectory_model(design: StudyDesign) -> type[BaseModel]:
     for index, joint in enumerate(robot.joint_angles, start=1):
         series[joint] = (list[float], Field(description=f"joint angle {index} [rad] at each time"))
     return create_model(f"{robot.name.capitalize()}Trajectory", __base__=TrajectoryFields, **series)
+
+
+def learnt_movement_model(design: StudyDesign) -> type[BaseModel]:
+    """The replay's body: the learnt and the target movement of one submitted trial, each
+    with the fields of the trajectory endpoint for the study's robot."""
+    movement = trajectory_model(design)
+    return create_model(
+        "LearntMovement",
+        phase=(int, ...),
+        trial=(int, ...),
+        skill=(str, ...),
+        fps=(int, ...),
+        diverged=(
+            bool,
+            Field(description="The learnt rollout left the divergence bound and was held."),
+        ),
+        learnt=(
+            movement,
+            Field(description="The rollout of the submission's Theta~ from the skill's start."),
+        ),
+        target=(movement, Field(description="The skill's target movement, as taught.")),
+    )
+
+
+class ReplayContinuedResponse(BaseModel):
+    phase: int
+    trial: int
+    continued_at: datetime
+    feedback_seconds: float = Field(
+        description="From the trial's submission to going on from its replay [s]."
+    )
 
 
 class ErrorMessage(BaseModel):

@@ -81,6 +81,17 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
         # TRANSLATORS: a line of the confirmation before submitting: "Via point 1: 90°, ...".
         "summary.item": N_("Via point %(index)s: %(point)s"),
     },
+    # The replay of the learnt movement: only the replay page carries these.
+    "replay": {
+        # The same clock as under the trial's movement.
+        "clock": N_("t = %(seconds)s s"),
+        "action.load_learnt": N_("Loading what the robot learned"),
+        "action.continue": N_("Continuing"),
+        "replay.diverged": N_(
+            "The learned movement became unstable: the robot could not learn a steady "
+            "movement from these via points."
+        ),
+    },
     "questionnaire": {
         "action.save_answers": N_("Saving your answers"),
         "action.submit_answers": N_("Submitting your answers"),

@@ -29,8 +29,9 @@ RATE_LIMIT_RETRIES = 5
 """How often a bot waits out a 429 (Retry-After) before it gives up."""
 
 
-#: Steps a bot passes on its way to the next trial: a questionnaire, the wait for a session.
-WAYPOINTS = ("questionnaire", "wait")
+#: Steps a bot passes on its way to the next trial: a questionnaire, the wait for a session,
+#: the replay of the learnt movement after a trial that gives it.
+WAYPOINTS = ("questionnaire", "wait", "replay")
 
 
 class PilotError(RuntimeError):
@@ -150,6 +151,8 @@ class HttpSession:
         while (step := state.get("step")) is not None and step["kind"] in WAYPOINTS:
             if step["kind"] == "questionnaire":
                 await self._answer(step)
+            elif step["kind"] == "replay":
+                await self._watch_replay(step)
             else:
                 await self._come_back(step)
             state = checked(await self._send("GET", "/api/participants/me"), 200).json()
@@ -208,6 +211,14 @@ class HttpSession:
         key = step["return_path"].removeprefix("/return/")
         response = await send(self._client, "POST", "/api/participants/return", json={"key": key})
         self._auth = {"Authorization": f"Bearer {checked(response, 200).json()['token']}"}
+
+    async def _watch_replay(self, step: dict[str, Any]) -> None:
+        """Fetch the learnt movement of the trial just submitted, as the replay page does,
+        and go on from it."""
+        trial_path = f"/api/participants/me/trials/{step['phase']}/{step['trial']}"
+        params = {"fps": PLAYBACK_FPS}
+        checked(await self._send("GET", f"{trial_path}/learnt", params=params), 200)
+        checked(await self._send("POST", f"{trial_path}/continue"), 200, 201)
 
     async def _answer(self, step: dict[str, Any]) -> None:
         """Random valid answers to the questionnaire ``step``, saved once as a draft (as the

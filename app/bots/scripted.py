@@ -2,7 +2,8 @@
 
 What a browser does, in order: consent, a page view, and for each phase the state, the
 target's playback, the trial display and first slider move, the saved sliders, the score
-checks of a guided trial and the submission; then the completion state. Every request is
+checks of a guided trial and the submission, and after a trial with the replay the learnt
+movement and going on from it; then the completion state. Every request is
 timed under the name of its endpoint (:class:`RequestLog`) and checked against the
 statuses the API promises; anything else is recorded as an error.
 
@@ -135,6 +136,10 @@ class ScriptedParticipant:
         while True:
             state = await self._call("me", "GET", "/api/participants/me", {200})
             body = state.json()
+            step = body.get("step")
+            if step is not None and step["kind"] == "replay":
+                await self._replay(step)
+                continue
             if body["completed"]:
                 self.record.completed = True
                 return self.record
@@ -207,6 +212,16 @@ class ScriptedParticipant:
         self.record.events["submission"] += 1
         if phase == state["phases_total"]:
             self.record.events["completed"] += 1
+
+    async def _replay(self, step: dict[str, Any]) -> None:
+        """The replay page after a trial that gives it: the learnt movement, then go on."""
+        trial_path = f"/api/participants/me/trials/{step['phase']}/{step['trial']}"
+        await self._call(
+            "learnt", "GET", f"{trial_path}/learnt", {200}, params={"fps": PLAYBACK_FPS}
+        )
+        await self._think()
+        await self._call("continue", "POST", f"{trial_path}/continue", {200, 201})
+        self.record.events["replay_continued"] += 1
 
     def _points(self, state: dict[str, Any]) -> list[tuple[float, float]]:
         (q_low, q_high), (qd_low, qd_high) = state["domain"]["q"], state["domain"]["qd"]

@@ -42,6 +42,8 @@ from app.schemas import (
     QuestionnaireAnswersRequest,
     QuestionnaireStep,
     QuestionnaireSubmitted,
+    ReplayContinuedResponse,
+    ReplayStep,
     ReturnRequest,
     RobotDescription,
     ScoreResponse,
@@ -49,6 +51,7 @@ from app.schemas import (
     TrialStep,
     ViaPointFields,
     WaitStep,
+    learnt_movement_model,
     request_bodies,
     trajectory_model,
 )
@@ -74,10 +77,16 @@ from app.services.questionnaires import (
     save_answers_draft,
     submit_questionnaire,
 )
+from app.services.replay import (
+    LearntMovement,
+    continue_after_replay,
+    learnt_movement,
+    pending_replay,
+)
 from app.services.sessions import SessionState, session_state, start_due_session
 from app.services.trials import score_points, submit_demonstration
 from app.services.visit_calendar import CALENDAR_MEDIA_TYPE, return_calendar
-from app.teaching import Skill, downsample_rollout, target_rollout
+from app.teaching import Rollout, Skill, downsample_rollout, target_rollout
 from app.teaching.pendulum import frame_indices
 
 PARTICIPANT_COOKIE = "teachlab_participant"
@@ -228,6 +237,13 @@ def participant_state(
     skill = phase.skill
     guided = is_guided_now(participant, design)
     actions = phase.demonstration == "actions"
+    # The replay of the trial just submitted comes before whatever follows it, the end too.
+    replay = pending_replay(session, participant, design)
+    step: TrialStep | QuestionnaireStep | WaitStep | ClosedStep | ReplayStep | None
+    if replay is not None:
+        step = ReplayStep(phase=replay.phase, trial=replay.trial, skill=replay.skill)
+    else:
+        step = None if completed else _step(session, participant, design, skill, guided, visits)
     return ParticipantState(
         phase=participant.current_phase,
         phases_total=design.phases_total,
@@ -239,7 +255,7 @@ def participant_state(
         draft=None if draft is None else [_named(point, design) for point in draft],
         completion_code=code,
         completion_url=None if code is None else design.outcome_link(outcome, code),
-        step=None if completed else _step(session, participant, design, skill, guided, visits),
+        step=step,
         robot=design.robot,
         session=visits.session,
         sessions_total=visits.sessions_total,
@@ -516,12 +532,93 @@ def participant_router(design: StudyDesign) -> APIRouter:
         """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
         return trajectory_response(name, design, fps)
 
+    _replay_routes(own, design)
     if design.questionnaires:
         _questionnaire_routes(own, design, bodies.questionnaires)
     if design.sessions:
         _return_visit_routes(router, own)
     router.include_router(own)
     return router
+
+
+PhaseNumber = Annotated[int, UrlPath(ge=1, description="a phase of the study, 1-based")]
+TrialNumber = Annotated[int, UrlPath(ge=1, description="a trial of that phase, 1-based")]
+
+
+def _replay_routes(own: APIRouter, design: StudyDesign) -> None:
+    """The replay feedback: the learnt movement of a submitted trial, and going on from it.
+
+    Every study has the routes (a study without the replay answers 409), so that a client
+    learns from the schema what a refusal says.
+    """
+    refusals: dict[int | str, dict[str, Any]] = {
+        404: _refusal("the study has no such phase or trial"),
+        409: _refusal(
+            "the study gives no replay in this trial to this participant, or the trial is "
+            "not submitted yet"
+        ),
+    }
+
+    @own.get(
+        "/participants/me/trials/{phase}/{trial}/learnt",
+        operation_id="learnt_movement",
+        response_model=learnt_movement_model(design),
+        responses=refusals,
+    )
+    def learnt(
+        phase: PhaseNumber,
+        trial: TrialNumber,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+        now: NowDep,
+        fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60,
+    ) -> Response:
+        """What the robot learnt from the participant's submission of this trial, and the
+        target, at ``fps`` frames per second; only after the submission, where the study
+        gives this participant the replay in this trial."""
+        begin_reading(session)
+        participant = authenticate(session, token)
+        movement = learnt_movement(session, participant, design, phase, trial)
+        session.commit()
+        mark_seen_after_reading(session, participant, design, now)
+        return Response(learnt_json(movement, fps), media_type="application/json", headers=NO_STORE)
+
+    @own.post(
+        "/participants/me/trials/{phase}/{trial}/continue",
+        operation_id="continue_after_replay",
+        status_code=status.HTTP_201_CREATED,
+        responses={
+            200: {"model": ReplayContinuedResponse, "description": "a repeat: the first record"},
+            **refusals,
+            409: _refusal(
+                "no replay in this trial for this participant, the trial is not submitted "
+                "yet, or a later trial was submitted before going on"
+            ),
+        },
+    )
+    def continue_replay(
+        phase: PhaseNumber,
+        trial: TrialNumber,
+        response: Response,
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+        now: NowDep,
+    ) -> ReplayContinuedResponse:
+        """Go on from the replay of this trial: records when, and the seconds spent on it."""
+        begin_durable(session)
+        outcome = continue_after_replay(
+            session, authenticate(session, token), design, phase, trial, now
+        )
+        if not outcome.created:
+            response.status_code = status.HTTP_200_OK
+        return ReplayContinuedResponse(
+            phase=outcome.phase,
+            trial=outcome.trial,
+            continued_at=outcome.continued_at,
+            feedback_seconds=outcome.feedback_seconds,
+        )
 
 
 def _questionnaire_routes(
@@ -691,6 +788,40 @@ def _trajectory_json(skill: Skill, fps: int) -> bytes:
     if rollout.robot_states is not None:
         for column, name in enumerate(robot.joint_angles):
             body[name] = rollout.robot_states[frames, column].tolist()
+    return json.dumps(body, separators=(",", ":")).encode()
+
+
+NO_STORE = {"Cache-Control": "no-store"}
+
+
+def _movement_body(skill: Skill, rollout: Rollout, fps: int) -> dict[str, Any]:
+    """A rollout of ``skill`` at ``fps`` with the trajectory endpoint's fields for its robot."""
+    frames = frame_indices(rollout, fps)
+    body: dict[str, Any] = {
+        "skill": skill.name,
+        "fps": fps,
+        "times": rollout.times[frames].tolist(),
+    }
+    for column, name in enumerate(skill.robot_model.coordinate_names):
+        body[name] = rollout.states[frames, column].tolist()
+    if rollout.robot_states is not None:
+        for column, name in enumerate(skill.robot_model.joint_angles):
+            body[name] = rollout.robot_states[frames, column].tolist()
+    return body
+
+
+def learnt_json(movement: LearntMovement, fps: int) -> bytes:
+    """The replay's JSON: the learnt and the target movement on the same frames."""
+    skill = movement.skill
+    body = {
+        "phase": movement.phase,
+        "trial": movement.trial,
+        "skill": skill.name,
+        "fps": fps,
+        "diverged": movement.diverged,
+        "learnt": _movement_body(skill, movement.learnt, fps),
+        "target": _movement_body(skill, target_rollout(skill), fps),
+    }
     return json.dumps(body, separators=(",", ":")).encode()
 
 

@@ -43,10 +43,18 @@ from app.routes.api import (
     MaybeTokenDep,
     NowDep,
     read_participant_state,
+    robot_description,
     set_participant_cookie,
 )
 from app.routes.arm_inputs import ArmInputPosition, ArmInputs
-from app.schemas import ClosedStep, ParticipantState, QuestionnaireStep, TrialStep, WaitStep
+from app.schemas import (
+    ClosedStep,
+    ParticipantState,
+    QuestionnaireStep,
+    ReplayStep,
+    TrialStep,
+    WaitStep,
+)
 from app.script_messages import script_messages
 from app.services.errors import NotAuthenticated, NotFound
 from app.services.participants import authenticate, return_with_key
@@ -189,6 +197,8 @@ def _redirect(request: Request, page: str) -> RedirectResponse:
 
 def _where_is(state: ParticipantState) -> str:
     """The page of where the participant is: a newcomer has not started phase 1 yet."""
+    if isinstance(state.step, ReplayStep):  # before the next trial, and before the end
+        return "replay_page"
     if state.completed or isinstance(state.step, ClosedStep):
         return "done_page"
     if isinstance(state.step, QuestionnaireStep):
@@ -323,6 +333,31 @@ def study_page(
         trial=state,
         v_max=design.v_max,
         **_robot_context(design, state.draft, state.points_per_trial),
+    )
+
+
+@router.get("/replay", name="replay_page")
+def replay_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
+    """After a trial with the replay feedback: what the robot learnt, over the target."""
+    if state is None:
+        return _redirect(request, "consent_page")
+    if not isinstance(state.step, ReplayStep):
+        return _redirect(request, _where_is(state))
+    phase = design.phase(state.step.phase)
+    return _render(
+        request,
+        design,
+        "replay.html",
+        ["replay", *_robot_scripts(design)],
+        preview,
+        step=state.step,
+        phases_total=design.phases_total,
+        trials_total=phase.trials,
+        v_max=design.v_max,
+        robot=design.robot,
+        robot_description=None if design.robot == PENDULUM else robot_description(design),
     )
 
 

@@ -46,6 +46,7 @@ from app.questionnaire_design import (
 )
 from app.services.dashboard import participant_status
 from app.services.previews import real_participants
+from app.services.replay import study_has_replay
 from app.teaching import PendulumFeatures
 
 #: The key of a snapshot's moment in its ``Session.info`` (see :func:`read_snapshot`).
@@ -186,6 +187,31 @@ def _trial_value(design: StudyDesign, trial: int) -> Row:
     return {"trial": trial} if design.has_multi_trial_phase else {}
 
 
+def _feedback_columns(design: StudyDesign) -> tuple[Column, ...]:
+    """A study with the replay feedback has the time spent on it (the paper's has none)."""
+    if not study_has_replay(design):
+        return ()
+    return (
+        Column(
+            "feedback_seconds",
+            "number",
+            "s",
+            "From the submission to going on from the replay of the learnt movement; empty in "
+            "a trial without the replay, or when the next trial was submitted without it.",
+        ),
+        Column("feedback_continued_at", _TIMESTAMP, _UTC, "When the participant left the replay."),
+    )
+
+
+def _feedback_values(design: StudyDesign, row: Any) -> Row:
+    if not study_has_replay(design):
+        return {}
+    return {
+        "feedback_seconds": row.feedback_seconds,
+        "feedback_continued_at": row.feedback_continued_at,
+    }
+
+
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     if design.robot != "pendulum":
         return _robot_submission_columns(design)
@@ -268,6 +294,7 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
             "s",
             "From the first slider move to the submission; empty if no slider moved.",
         ),
+        *_feedback_columns(design),
         Column("shown_at", _TIMESTAMP, _UTC, "When the trial was first shown."),
         Column("submitted_at", _TIMESTAMP, _UTC, "When the submission was stored."),
         Column("first_move_at", _TIMESTAMP, _UTC, "The first slider move of the phase."),
@@ -370,6 +397,7 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
             "s",
             "From the first move of a via point to the submission; empty if none moved.",
         ),
+        *_feedback_columns(design),
         Column("shown_at", _TIMESTAMP, _UTC, "When the trial was first shown."),
         Column("submitted_at", _TIMESTAMP, _UTC, "When the submission was stored."),
         Column("first_move_at", _TIMESTAMP, _UTC, "The first move of a via point."),
@@ -392,6 +420,12 @@ def _return_visit_events(design: StudyDesign) -> str:
     )
 
 
+def _replay_events(design: StudyDesign) -> str:
+    if not study_has_replay(design):
+        return ""
+    return ", replay_continued (payload: the trial and the seconds spent on its replay)"
+
+
 def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
     return (
         Column("event_id", "integer", "", "Position in the append-only log."),
@@ -406,7 +440,7 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "slider_move, score_check (payload: points and score), submission, questionnaire "
             "(payload: questionnaire, after_phases and the answers), completed, "
             "slot_released, slot_reclaimed, preview_started (a preview of payload.group "
-            "begins at this phase)" + _return_visit_events(design),
+            "begins at this phase)" + _return_visit_events(design) + _replay_events(design),
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),
@@ -444,9 +478,7 @@ def _summary_columns(design: StudyDesign) -> tuple[Column, ...]:
         per_phase += [
             Column(f"{prefix}_abs_det_phibar", "number", "[0, 1]", f"|det Phibar| in {what}."),
             Column(f"{prefix}_e_rmse", "number", "state units", f"E_RMSE in {what}."),
-            Column(
-                f"{prefix}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."
-            ),
+            Column(f"{prefix}_diverged", "boolean", "", f"Whether the rollout of {what} diverged."),
         ]
     answers = [
         Column(
@@ -667,6 +699,7 @@ def _submission_rows(
             "diverged": row.diverged,
             "seconds_from_display": row.seconds_from_display,
             "seconds_from_first_move": row.seconds_from_first_move,
+            **_feedback_values(design, row),
             "shown_at": row.shown_at,
             "submitted_at": row.submitted_at,
             "first_move_at": row.first_move_at,
@@ -707,6 +740,7 @@ def _robot_submission_rows(
             "diverged": row.diverged,
             "seconds_from_display": row.seconds_from_display,
             "seconds_from_first_move": row.seconds_from_first_move,
+            **_feedback_values(design, row),
             "shown_at": row.shown_at,
             "submitted_at": row.submitted_at,
             "first_move_at": row.first_move_at,
@@ -719,9 +753,7 @@ def _robot_submission_rows(
         }
 
 
-def _event_rows(
-    session: Session, design: StudyDesign, include_previews: bool
-) -> Iterator[Row]:
+def _event_rows(session: Session, design: StudyDesign, include_previews: bool) -> Iterator[Row]:
     rows = session.execute(
         select(
             Event.id,

@@ -197,3 +197,28 @@ export function playArmMovement(canvas, replayButton, { skill, body, onFrame = (
     armPlayer(canvas, trajectory, body, { onFrame }),
   );
 }
+
+// Plays two rollouts of one time grid over each other on `canvas`: `first` (a replay's
+// own movement) drawn in `colours.first` on top of `second` (the target) in
+// `colours.second`, each leaving the path of its end-effector.
+export function armPairPlayer(canvas, first, second, body, { colours, onFrame = () => {} }) {
+  return new Playback(
+    first,
+    (i) => {
+      const geometry = fitWorkspace(canvas);
+      drawWorkspace(geometry, body);
+      for (const [movement, colour] of [
+        [second, colours.second],
+        [first, colours.first],
+      ]) {
+        const { px, py, pxd, pyd, q1, q2 } = movement;
+        const path = px.slice(0, i + 1).map((x, k) => geometry.toCanvas(x, py[k]));
+        drawPath(geometry.context, path, colours.trail(colour));
+        const pose = q1 ? { q1: q1[i], q2: q2[i] } : inverseKinematics(body, px[i], py[i]);
+        drawArm(geometry, body, pose.q1, pose.q2, { colour });
+        drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i], colour);
+      }
+    },
+    { onFrame },
+  );
+}

@@ -133,3 +133,26 @@ export function playMovement(canvas, replayButton, { skill, vMax, onFrame = () =
     pendulumPlayer(canvas, trajectory, { vMax, onFrame }),
   );
 }
+
+// Plays two rollouts of one time grid over each other on `canvas`: `first` (a replay's
+// own movement) drawn in `colours.first` on top of `second` (the target) in
+// `colours.second`, each leaving its own path.
+export function pendulumPairPlayer(canvas, first, second, { vMax, colours, onFrame = () => {} }) {
+  return new Playback(
+    first,
+    (i) => {
+      const geometry = fitPendulum(canvas);
+      drawScene(geometry);
+      for (const [movement, colour] of [
+        [second, colours.second],
+        [first, colours.first],
+      ]) {
+        const path = movement.q.slice(0, i + 1).map((angle) => bobPosition(geometry, angle));
+        drawPath(geometry.context, path, colours.trail(colour));
+        drawPendulum(geometry, movement.q[i], colour);
+        drawVelocityArrow(geometry, movement.q[i], movement.qd[i], vMax, colour);
+      }
+    },
+    { onFrame },
+  );
+}

@@ -1,11 +1,11 @@
-// What the trial and the walk-through need of the study's robot, one object per robot: the
-// controls of its via points, the drawing of them, the playback of a movement and a point
-// in words. The page names its robot (data-robot, the pendulum when absent) and, for a robot
+// What the trial, the walk-through and the replay need of the study's robot, one object per
+// robot: the controls of its via points, the drawing of them, the playback of a movement (or
+// of two over each other) and a point in words. The page names its robot (data-robot, the pendulum when absent) and, for a robot
 // other than the pendulum, describes its body in a JSON block (data, not a script).
 
-import { armBody, playArmMovement } from "./arm.js";
+import { armBody, armPairPlayer, playArmMovement } from "./arm.js";
 import { ArmViaPointControls, ArmViaPointDrawing, describeArmPoint } from "./arm-viapoints.js";
-import { playMovement } from "./pendulum.js";
+import { pendulumPairPlayer, playMovement } from "./pendulum.js";
 import { ViaPointControls, describePoint, drawViaPoints } from "./viapoints.js";
 
 function pendulumView({ vMax }) {
@@ -17,6 +17,8 @@ function pendulumView({ vMax }) {
     }),
     playMovement: (canvas, replayButton, options) =>
       playMovement(canvas, replayButton, { ...options, vMax }),
+    pairPlayer: (canvas, first, second, options) =>
+      pendulumPairPlayer(canvas, first, second, { ...options, vMax }),
     describePoint,
   };
 }
@@ -28,6 +30,8 @@ function armView() {
     drawing: (canvas, controls) => new ArmViaPointDrawing(canvas, controls, body),
     playMovement: (canvas, replayButton, options) =>
       playArmMovement(canvas, replayButton, { ...options, body }),
+    pairPlayer: (canvas, first, second, options) =>
+      armPairPlayer(canvas, first, second, body, options),
     describePoint: describeArmPoint,
   };
 }

@@ -283,11 +283,15 @@ def test_the_trial_page_says_which_trial_and_moves_on(
     assert "Trial 1 of 3" in block and 'data-trial="1"' in block
     assert "in this trial. After that the next trial of this phase starts." in block
     _post(client, target, {"phase": 2, "trial": 1, "points": ORDINARY})
+    # Phase 2 gives the replay: it comes first, and going on from it leads to the next trial.
+    assert client.get("/", follow_redirects=False).headers["location"].endswith("/replay")
+    assert _post(client, target, {}, "/api/participants/me/trials/2/1/continue").status_code == 201
     # A reload after the submission shows the next trial, not the instructions again.
     assert client.get("/", follow_redirects=False).headers["location"].endswith("/study")
     second = client.get("/study").text
     assert "Trial 2 of 3" in second and 'data-trial="2"' in second
     _post(client, target, {"phase": 2, "trial": 2, "points": ORDINARY})
+    assert _post(client, target, {}, "/api/participants/me/trials/2/2/continue").status_code == 201
     last = client.get("/study").text
     assert "Trial 3 of 3" in last and "in this phase. After that the next phase starts." in last
 
