@@ -1,0 +1,106 @@
+"""The replay in the browser: after a trial with the replay feedback the participant watches
+what the robot learned over the movement to teach, a reload shows it again, the page passes
+axe's WCAG rules, and Continue (by keyboard) records the time spent and leads to the next
+trial. One page walk (tests/replay_study.toml, the target group); a screenshot is saved.
+"""
+
+from __future__ import annotations
+
+import secrets
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from live_site import LiveServer, serving_in_thread
+from page_watch import PageWatch
+from playwright.sync_api import Browser, expect
+from study_client import ORDINARY
+
+from app.config import Settings
+from app.db import migrate_to_head
+from app.main import create_app
+from app.routes.api import PARTICIPANT_COOKIE
+
+pytestmark = pytest.mark.browser
+
+REPLAY_STUDY = Path(__file__).resolve().parents[1] / "replay_study.toml"
+AXE_OPTIONS = {
+    "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
+    "resultTypes": ["violations"],
+}
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    folder = tmp_path_factory.mktemp("replay-site")
+    database_url = f"sqlite:///{folder / 'study.db'}"
+    migrate_to_head(database_url)
+    settings = Settings(
+        database_url=database_url, study_file=REPLAY_STUDY, admin_token=secrets.token_urlsafe(32)
+    )
+    app = create_app(settings)
+    try:
+        with serving_in_thread(folder, app) as live:
+            yield live
+    finally:
+        app.state.engine.dispose()
+
+
+def _target_who_submitted_trial_1(server: LiveServer) -> str:
+    """The token of a participant of the target group who has submitted trial 1 of phase 1."""
+    with httpx.Client(base_url=server.base_url, timeout=30.0) as api:
+        for _ in range(4):  # one block of 4 holds both groups
+            token = api.post("/api/participants", json={"consent": True}).json()["token"]
+            api.cookies.clear()
+            headers = {"Authorization": f"Bearer {token}"}
+            if api.get("/api/participants/me", headers=headers).json()["feedback"]:
+                body = {"phase": 1, "trial": 1, "points": ORDINARY}
+                submitted = api.post(
+                    "/api/participants/me/demonstrations", json=body, headers=headers
+                )
+                assert submitted.status_code == 201, submitted.text
+                return token
+    raise AssertionError("no participant of the target group within one block")
+
+
+def test_the_replay_plays_the_learnt_movement_and_continues_to_the_next_trial(
+    server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
+) -> None:
+    token = _target_who_submitted_trial_1(server)
+    watch = PageWatch(request.node)
+    context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 800}))
+    context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
+    page = context.new_page()
+    try:
+        page.goto(server.url("/study"))  # sent on to the replay that is their step
+        page.wait_for_url(server.url("/replay"))
+        expect(page.get_by_role("heading", level=1)).to_have_text("What the robot learned from you")
+        canvas = page.get_by_role("img", name="over the movement you taught")
+        expect(canvas).to_be_visible()
+        expect(page.locator("#replay-legend li")).to_have_count(2)
+        replay = page.get_by_role("button", name="Replay", exact=True)
+        expect(replay).to_be_enabled()  # the learnt movement has loaded and plays
+        expect(page.locator("#replay-clock")).to_have_text("t = 3.00 s", timeout=10_000)
+        replay.click()  # plays again from the start
+        expect(page.locator("#replay-clock")).not_to_have_text("t = 3.00 s")
+
+        page.evaluate(AXE_SCRIPT)
+        results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+        page.screenshot(path=artifacts_dir / "replay-pendulum.png", full_page=True)
+        assert not results.violations_count, results.generate_report()
+
+        page.reload()  # the replay is still the step
+        expect(page).to_have_url(server.url("/replay"))
+        expect(replay).to_be_enabled()
+        page.get_by_role("button", name="Continue").focus()
+        page.keyboard.press("Enter")
+        page.wait_for_url(server.url("/study"))
+        expect(page.locator("#trial-label")).to_have_text("Trial 2 of 2")
+        assert "learnt" not in page.content()
+        watch.check()
+    finally:
+        context.close()
+    rows = server.query("SELECT trial, feedback_seconds FROM submission")
+    assert [row["trial"] for row in rows] == [1] and rows[0]["feedback_seconds"] > 0
