@@ -1,4 +1,5 @@
-"""The participant's HTML pages: consent, instructions, the current trial and completion.
+"""The participant's HTML pages: consent, instructions, the current trial, the replay of a
+submitted trial and completion.
 
 The pages hold no protocol of their own: who the participant is, their phase and whether
 the trial is guided come from the same services as the JSON API, and the browser scripts
