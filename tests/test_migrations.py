@@ -335,3 +335,53 @@ def test_participants_and_submissions_before_trials_are_on_trial_one(database_ur
             )
     finally:
         engine.dispose()
+
+
+def test_submissions_before_the_replay_have_no_time_on_feedback(database_url: str) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0009")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, trial, session, skill, target, robot, guided, points, noise, "
+        "sigma, v_max, domain, lam, phi, phibar, abs_det_phibar, score, theta, theta_k, "
+        "theta_d, e_rmse, e_l2, diverged, submitted_at"
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, current_trial, created_at, "
+                    "consented_at, last_seen_at, is_preview) VALUES ('t', '{}', 'target', :now, "
+                    "7, 1, 2, :now, :now, :now, false)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}) VALUES (1, 1, 1, 1, 'S1', '{{}}', "
+                    "'pendulum', false, '[]', '[]', 0.1, 5.0, '{}', 1e-6, '[]', '[]', 0.5, "
+                    "50.0, '[]', 1.0, 0.1, 0.2, 0.3, false, :now)"
+                ),
+                {"now": "2026-12-01 10:05:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.begin() as connection:
+            rows = connection.execute(
+                text("SELECT trial, feedback_seconds, feedback_continued_at FROM submission")
+            ).all()
+            assert [tuple(row) for row in rows] == [(1, None, None)]
+        command.downgrade(config, "0009")
+        with engine.begin() as connection:
+            names = {column["name"] for column in inspect(connection).get_columns("submission")}
+            assert "feedback_seconds" not in names and "trial" in names
+            assert connection.execute(text("SELECT count(*) FROM submission")).scalar() == 1
+    finally:
+        engine.dispose()
