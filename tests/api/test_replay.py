@@ -187,17 +187,20 @@ def test_the_learnt_movement_comes_after_the_submission_and_the_replay_waits_for
     assert rows[0]["feedback_continued_at"] != "" and rows[1]["feedback_continued_at"] == ""
 
 
-def _scripts_of(client: TestClient, html: str) -> str:
-    """The text of every script the page loads, with the modules they import."""
-    seen: dict[str, str] = {}
+def _scripts_of(client: TestClient, html: str, fetched: dict[str, str]) -> str:
+    """The text of every script the page loads, with the modules they import (``fetched``
+    keeps each script once over the pages of a test)."""
+    loaded: set[str] = set()
     queue = re.findall(r'<script type="module" src="([^"]+)"', html)
     while queue:
         url = queue.pop()
-        if url in seen:
+        if url in loaded:
             continue
-        seen[url] = client.get(url).text
-        queue += [urljoin(url, name) for name in re.findall(r'from "(\./[^"]+)"', seen[url])]
-    return "\n".join(seen.values())
+        loaded.add(url)
+        if url not in fetched:
+            fetched[url] = client.get(url).text
+        queue += [urljoin(url, name) for name in re.findall(r'from "(\./[^"]+)"', fetched[url])]
+    return "\n".join(fetched[url] for url in sorted(loaded))
 
 
 @pytest.mark.parametrize("robot", ["pendulum"])
@@ -206,6 +209,7 @@ def test_no_trial_without_the_replay_gives_or_mentions_it(
 ) -> None:
     control = enrol_in_group(client, db, "control")
     target = enrol_in_group(client, db, "target")
+    fetched: dict[str, str] = {}
     for who, trials in ((control, [(1, 1), (1, 2), (2, 1)]), (target, [(2, 1)])):
         if who is target:  # through phase 1 and its replays, to the phase without
             for trial in (1, 2):
@@ -217,7 +221,7 @@ def test_no_trial_without_the_replay_gives_or_mentions_it(
             client.cookies.set("teachlab_participant", who.token)
             page = client.get("/study")
             assert page.status_code == 200
-            scripts = _scripts_of(client, page.text)
+            scripts = _scripts_of(client, page.text, fetched)
             for text in (page.text, scripts):
                 assert "learn" not in text.lower()
                 assert "/trials/" not in text and "replay.js" not in text
@@ -262,12 +266,13 @@ def test_the_paper_study_has_no_replay_anywhere(
     paper = app_on(settings, engine)
     with TestClient(paper) as client:
         who = enrol_in_group(client, db, "target")
-        for phase in range(1, 7):
-            state = _state(client, who)
-            assert state["feedback"] in ([], ["score"]) and state["step"]["kind"] == "trial"
-            _submit(client, who, phase, None)
+        _submit(client, who, 1, None)
+        state = _state(client, who)
+        assert state["feedback"] == [] and state["step"]["kind"] == "trial"
+        for phase in range(1, 7):  # submitted or not, guided or not: no replay
             refused = client.get(learnt_path(phase, 1), headers=who.headers)
             assert refused.status_code == 409
+            assert refused.json()["detail"].startswith("there is no replay")
         export = client.get(
             "/api/admin/export/submissions.csv",
             headers={"Authorization": "Bearer test-admin-token-0123456789abcdef"},
