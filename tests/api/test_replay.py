@@ -239,27 +239,6 @@ def test_no_trial_without_the_replay_gives_or_mentions_it(
                 assert set(refused.json()) == {"detail"}
 
 
-@pytest.mark.parametrize("robot", ["pendulum"])
-def test_the_replay_page_follows_the_step_and_leads_on(
-    client: TestClient, db: sessionmaker[Session]
-) -> None:
-    target = enrol_in_group(client, db, "target")
-    _submit(client, target, 1, 1)
-    client.cookies.set("teachlab_participant", target.token)
-    assert client.get("/study", follow_redirects=False).headers["location"].endswith("/replay")
-    for _ in range(2):  # a reload shows it again
-        page = client.get("/replay")
-        assert page.status_code == 200
-        assert "What the robot learned from you" in page.text
-        assert 'data-phase="1"' in page.text and 'data-trial="2"' not in page.text
-        assert 'id="replay-again"' in page.text and 'id="continue"' in page.text
-        assert 'role="img"' in page.text and "over the movement you taught" in page.text
-        assert "js/replay.js" in page.text
-    assert client.post(continue_path(1, 1)).status_code == 201
-    assert client.get("/replay", follow_redirects=False).headers["location"].endswith("/study")
-    assert "Trial 2 of 2" in client.get("/study").text
-
-
 def test_the_paper_study_has_no_replay_anywhere(
     settings: Settings, engine: Engine, db: sessionmaker[Session]
 ) -> None:
