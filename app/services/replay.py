@@ -204,11 +204,14 @@ def continue_after_replay(
 
 
 def _continued(submission: Submission, *, created: bool) -> ReplayContinued:
-    assert submission.feedback_continued_at is not None and submission.feedback_seconds is not None
+    """The record of going on, from a submission whose replay was continued."""
+    continued_at, seconds = submission.feedback_continued_at, submission.feedback_seconds
+    if continued_at is None or seconds is None:
+        raise ValueError(f"submission {submission.id} has no record of going on from its replay")
     return ReplayContinued(
         phase=submission.phase,
         trial=submission.trial,
-        continued_at=submission.feedback_continued_at,
-        feedback_seconds=submission.feedback_seconds,
+        continued_at=continued_at,
+        feedback_seconds=seconds,
         created=created,
     )
