@@ -4,6 +4,7 @@ Nothing here imports the web stack or the database; ``app.services.export`` load
 from a live database and :func:`read_submissions_csv` from an exported CSV.
 """
 
+from app.analysis.curves import CurvePoint, LearningCurve, learning_curves
 from app.analysis.plan import AnalysisPlan, Comparison, plan_from_design, plan_from_phases
 from app.analysis.records import (
     MEASURES,
@@ -20,14 +21,13 @@ from app.analysis.stats import (
     Outlier,
     PhaseSummary,
     StudyAnalysis,
-    Summary,
     TwoSampleTest,
     analyse,
     outlier_mask,
     significance_stars,
-    summarise,
     two_sample_test,
 )
+from app.analysis.summary import Summary, summarise
 
 __all__ = [
     "MEASURES",
@@ -36,7 +36,9 @@ __all__ = [
     "AnalysisPlan",
     "Comparison",
     "Contrast",
+    "CurvePoint",
     "GroupSample",
+    "LearningCurve",
     "Outlier",
     "PhaseSummary",
     "StudyAnalysis",
@@ -45,6 +47,7 @@ __all__ = [
     "Summary",
     "TwoSampleTest",
     "analyse",
+    "learning_curves",
     "outlier_mask",
     "parse_submissions_csv",
     "plan_from_design",

@@ -1,19 +1,25 @@
-"""The paper's figure "Difference in teaching quality and learning error".
+"""The paper's figure "Difference in teaching quality and learning error", and the learning
+curves of a study's training blocks.
 
-One row per comparison, one column per measure the comparisons name: bars of each group's
-mean change with error bars of +- 1 sd, and a bracket with ``*`` (p < 0.05) or ``**``
-(p < 0.01) over a significant difference, as in the paper. Drawn with matplotlib's Agg
-backend, so it needs no display.
+The paper's figure: one row per comparison, one column per measure the comparisons name:
+bars of each group's mean change with error bars of +- 1 sd, and a bracket with ``*``
+(p < 0.05) or ``**`` (p < 0.01) over a significant difference, as in the paper. The learning
+curves: one row per phase of several trials, one column per measure drawn for it, each
+group's mean by trial as a line with a band of +- 1 sd. Drawn with matplotlib's Agg backend,
+so it needs no display.
 """
 
 from __future__ import annotations
 
 import io
+import math
 
+import numpy as np
 from matplotlib.axes import Axes
 from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
+from app.analysis.curves import LearningCurve
 from app.analysis.report import compared_measures
 from app.analysis.stats import Contrast, StudyAnalysis
 
@@ -24,6 +30,20 @@ _LABELS = {
     "e_l2": "Change in $E_{l2}$",
     "action_error": "Change in action error",
 }
+_CURVE_LABELS = {
+    "abs_det_phibar": "|det $\\bar{\\Phi}$|",
+    "e_rmse": "$E_{RMSE}$",
+    "e_l2": "$E_{l2}$",
+    "action_error": "Action error",
+}
+#: Each group's line: a dark solid one, then lighter dashed and dotted ones, so that the
+#: groups differ in print and to readers who do not tell colours apart.
+_GROUP_STYLES: tuple[tuple[str, str, str], ...] = (
+    ("0.1", "-", "o"),
+    ("0.5", "--", "s"),
+    ("0.3", ":", "^"),
+    ("0.65", "-.", "D"),
+)
 
 
 def comparison_figure(analysis: StudyAnalysis) -> Figure:
@@ -83,3 +103,60 @@ def _draw_bars(ax: Axes, contrast: Contrast) -> None:
         ax.plot([0, 0, 1, 1], [height - tick, height, height, height - tick], color="black")
         ax.text(0.5, height, test.stars, ha="center", va="bottom")
         ax.set_ylim(top=height + 4 * tick)
+
+
+def learning_curve_figure(analysis: StudyAnalysis) -> Figure:
+    """The learning curves of ``analysis``: a row per phase of several trials, a column per
+    measure (its cell left empty where the phase has no curve of that measure).
+
+    Raises
+    ------
+    ValueError
+        When the analysis has no learning curves (no phase of several trials).
+    """
+    curves = analysis.learning_curves
+    if not curves:
+        raise ValueError("the study has no phase of several trials to draw")
+    phases = list(dict.fromkeys(curve.phase for curve in curves))
+    measures = list(dict.fromkeys(curve.measure for curve in curves))
+    figure = Figure(figsize=(4.0 * len(measures), 3.0 * len(phases)), layout="constrained")
+    FigureCanvasAgg(figure)
+    axes = figure.subplots(len(phases), len(measures), squeeze=False)
+    for row, phase in enumerate(phases):
+        for column, measure in enumerate(measures):
+            curve = next((c for c in curves if c.phase == phase and c.measure == measure), None)
+            if curve is None:
+                axes[row][column].set_axis_off()
+            else:
+                _draw_curve(axes[row][column], curve, analysis.groups)
+    return figure
+
+
+def learning_curve_figure_png(analysis: StudyAnalysis, dpi: int = 120) -> bytes:
+    """:func:`learning_curve_figure` as PNG bytes."""
+    buffer = io.BytesIO()
+    learning_curve_figure(analysis).savefig(buffer, format="png", dpi=dpi)
+    return buffer.getvalue()
+
+
+def _draw_curve(ax: Axes, curve: LearningCurve, groups: tuple[str, ...]) -> None:
+    for index, group in enumerate(groups):
+        colour, line, marker = _GROUP_STYLES[index % len(_GROUP_STYLES)]
+        points = curve.of_group(group)
+        # NaN where the group has no value in a trial (nobody there yet): a gap in the line.
+        means = np.array([_or_nan(p.summary.mean) for p in points])
+        sds = np.array([p.summary.sd or 0.0 for p in points])
+        trials = [p.trial for p in points]
+        ax.plot(
+            trials, means, color=colour, linestyle=line, marker=marker, label=group.capitalize()
+        )
+        ax.fill_between(trials, means - sds, means + sds, color=colour, alpha=0.15, linewidth=0)
+    ax.set_xticks(range(1, curve.trials + 1))
+    ax.set_xlabel("Trial")
+    ax.set_ylabel(_CURVE_LABELS[curve.measure])
+    ax.set_title(f"P{curve.phase} ({curve.skill}), mean ± sd", fontsize=9)
+    ax.legend(fontsize=8)
+
+
+def _or_nan(value: float | None) -> float:
+    return math.nan if value is None else value

@@ -16,12 +16,16 @@ with another phase order gets the analogous comparisons:
 Each comparison is tested on both measures of :data:`~app.analysis.records.MEASURES`. A study
 file's ``[[comparisons]]`` replace the derived ones (:func:`plan_from_design`): each names its
 measures and its two trials, and the baseline check then covers the measures they name.
+
+The plan also knows each phase's trials and kind of demonstration (SPEC section 7): a phase
+of several trials is drawn as a learning curve (:mod:`app.analysis.curves`) on the measures
+that apply to its demonstration.
 """
 
 from __future__ import annotations
 
 from collections.abc import Collection, Sequence
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import TYPE_CHECKING
 
 from app.analysis.records import MEASURE_LABELS, MEASURES
@@ -73,15 +77,40 @@ class AnalysisPlan:
         Phases whose levels are compared between the groups to check the randomisation.
     baseline_measures : tuple of str
         The measures of that check.
+    phase_trials : tuple of int
+        The trials of phase 1, 2, ...; empty: one trial each (the paper's).
+    phase_demonstrations : tuple of str
+        ``"states"`` or ``"actions"`` per phase; empty: states throughout (the paper's).
     """
 
     phase_skills: tuple[str, ...]
     comparisons: tuple[Comparison, ...]
     baseline_phases: tuple[int, ...]
     baseline_measures: tuple[str, ...] = tuple(MEASURES)
+    phase_trials: tuple[int, ...] = ()
+    phase_demonstrations: tuple[str, ...] = ()
+
+    def __post_init__(self) -> None:
+        # One form for the paper's shape (a trial per phase, states throughout), so that a
+        # plan read from a study file equals the plan of its phase table alone.
+        if all(trials == 1 for trials in self.phase_trials):
+            object.__setattr__(self, "phase_trials", ())
+        if all(demonstration == "states" for demonstration in self.phase_demonstrations):
+            object.__setattr__(self, "phase_demonstrations", ())
 
     def skill_of(self, phase: int) -> str:
         return self.phase_skills[phase - 1]
+
+    def trials_of(self, phase: int) -> int:
+        return self.phase_trials[phase - 1] if self.phase_trials else 1
+
+    def demonstration_of(self, phase: int) -> str:
+        return self.phase_demonstrations[phase - 1] if self.phase_demonstrations else "states"
+
+    @property
+    def multi_trial_phases(self) -> tuple[int, ...]:
+        """The phases of more than one trial, in order: each is drawn as a learning curve."""
+        return tuple(p for p in range(1, len(self.phase_skills) + 1) if self.trials_of(p) > 1)
 
 
 def plan_from_phases(phase_skills: Sequence[str], guided_phases: Collection[int]) -> AnalysisPlan:
@@ -128,10 +157,15 @@ def plan_from_phases(phase_skills: Sequence[str], guided_phases: Collection[int]
 
 def plan_from_design(design: StudyDesign) -> AnalysisPlan:
     """The analysis plan of a study design: its ``[[comparisons]]``, or the comparisons its
-    phases' skills and guided phases give (:func:`plan_from_phases`)."""
-    derived = plan_from_phases(
-        [phase.skill for phase in design.phases],
-        {number for number, phase in enumerate(design.phases, start=1) if phase.score_groups},
+    phases' skills and guided phases give (:func:`plan_from_phases`), with its phases'
+    trials and demonstrations."""
+    derived = replace(
+        plan_from_phases(
+            [phase.skill for phase in design.phases],
+            {number for number, phase in enumerate(design.phases, start=1) if phase.score_groups},
+        ),
+        phase_trials=tuple(phase.trials for phase in design.phases),
+        phase_demonstrations=tuple(phase.demonstration for phase in design.phases),
     )
     if not design.comparisons:
         return derived
@@ -148,11 +182,10 @@ def plan_from_design(design: StudyDesign) -> AnalysisPlan:
         for c in design.comparisons
     )
     named = {measure for c in comparisons for measure in c.measures}
-    return AnalysisPlan(
-        derived.phase_skills,
-        comparisons,
-        derived.baseline_phases,
-        tuple(m for m in MEASURE_LABELS if m in named),
+    return replace(
+        derived,
+        comparisons=comparisons,
+        baseline_measures=tuple(m for m in MEASURE_LABELS if m in named),
     )
 
 

@@ -14,10 +14,14 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from app.analysis.curves import LearningCurve
 from app.analysis.records import MEASURE_LABELS, MEASURES
-from app.analysis.stats import OUTLIER_SDS, Contrast, GroupSample, StudyAnalysis, Summary
+from app.analysis.stats import OUTLIER_SDS, Contrast, GroupSample, StudyAnalysis
+from app.analysis.summary import Summary
 
 FIGURE_NAME = "comparisons.png"
+#: The learning curves' figure, written beside the report of a study with a training block.
+CURVES_FIGURE_NAME = "learning_curves.png"
 _MISSING = "–"
 
 
@@ -37,12 +41,15 @@ _TRIAL_KEYS = ("earlier_trial", "later_trial")
 
 
 def analysis_json(analysis: StudyAnalysis) -> dict[str, Any]:
-    """The analysis as plain JSON types (no NaN: undefined values are ``None``)."""
+    """The analysis as plain JSON types (no NaN: undefined values are ``None``);
+    ``learning_curves`` only for a study with a phase of several trials."""
     data = asdict(analysis)
     for contrast in data["baselines"] + data["comparisons"]:
         for key in _TRIAL_KEYS:
             if contrast[key] in (None, 1):
                 del contrast[key]
+    if not data["learning_curves"]:
+        del data["learning_curves"]
     return data
 
 
@@ -109,13 +116,18 @@ def _test_cells(contrast: Contrast, value: ValueFormat) -> tuple[str, ...]:
 
 
 def report_tables(
-    analysis: StudyAnalysis, decade_measures: Collection[str] = ()
+    analysis: StudyAnalysis,
+    decade_measures: Collection[str] = (),
+    *,
+    with_learning_curves: bool = True,
 ) -> tuple[Table, ...]:
     """Every table of the report, in order.
 
     ``decade_measures`` are the measures whose values span decades on the study's robot
     (:attr:`app.teaching.Robot.decade_measures`): they are written to three significant
-    digits, every other value to three decimals.
+    digits, every other value to three decimals. The learning curves' tables
+    (:func:`learning_curve_tables`) follow the per-phase table unless
+    ``with_learning_curves`` is false (a page that shows them beside their charts).
     """
 
     def value_of(measure: str) -> ValueFormat:
@@ -135,9 +147,12 @@ def report_tables(
         cell = by_phase.setdefault((s.phase, s.group), {"skill": s.skill, "diverged": 0})
         cell[s.measure] = s.summary
         cell["diverged"] = s.n_diverged
+    phase_note = "Mean ± sd (ddof = 1) of every submission, before the outlier rule."
+    if analysis.learning_curves:
+        phase_note += " A phase of several trials is in its learning curve, trial by trial."
     phases = Table(
         "Per phase and group",
-        "Mean ± sd (ddof = 1) of every submission, before the outlier rule.",
+        phase_note,
         ("phase", "skill", "group", *MEASURES.values(), "diverged"),
         tuple(
             (
@@ -202,19 +217,80 @@ def report_tables(
             for o in s.removed
         ),
     )
-    return participants, phases, baselines, comparisons, outliers
+    curves = learning_curve_tables(analysis, decade_measures) if with_learning_curves else ()
+    return participants, phases, *(c.table for c in curves), baselines, comparisons, outliers
+
+
+@dataclass(frozen=True)
+class PhaseCurves:
+    """The learning curves of one phase as a table, and which measures it holds."""
+
+    phase: int
+    measures: tuple[str, ...]
+    table: Table
+
+
+def learning_curve_tables(
+    analysis: StudyAnalysis, decade_measures: Collection[str] = ()
+) -> tuple[PhaseCurves, ...]:
+    """A table per phase of several trials: each measure by trial, mean ± sd per group
+    (:mod:`app.analysis.curves`); none for a study of one trial per phase."""
+    by_phase: dict[int, list[LearningCurve]] = {}
+    for curve in analysis.learning_curves:
+        by_phase.setdefault(curve.phase, []).append(curve)
+    return tuple(
+        PhaseCurves(
+            phase,
+            tuple(curve.measure for curve in curves),
+            Table(
+                f"Learning curve: P{phase} ({curves[0].skill})",
+                f"Mean ± sd (ddof = 1) of every submission of each of the phase's "
+                f"{curves[0].trials} trials, before the outlier rule; diverged rollouts per "
+                "group.",
+                ("measure", "trial", *analysis.groups, "diverged"),
+                tuple(
+                    _curve_row(
+                        curve, trial, analysis.groups, _value_format(curve.measure, decade_measures)
+                    )
+                    for curve in curves
+                    for trial in range(1, curve.trials + 1)
+                ),
+            ),
+        )
+        for phase, curves in by_phase.items()
+    )
+
+
+def _curve_row(
+    curve: LearningCurve, trial: int, groups: Sequence[str], value: ValueFormat
+) -> tuple[str, ...]:
+    points = [p for p in curve.points if p.trial == trial]
+    by_group = {p.group: p for p in points}
+    return (
+        MEASURE_LABELS[curve.measure],
+        str(trial),
+        *(_mean_sd(by_group[g].summary, value) for g in groups),
+        ", ".join(f"{g} {by_group[g].n_diverged}" for g in groups),
+    )
+
+
+_FIGURE_ALT = "Change per comparison and group, mean ± sd"
+_CURVES_ALT = "Each measure by trial of every phase of several trials, mean ± sd per group"
 
 
 def render_markdown(
     analysis: StudyAnalysis,
     figure: str | None = FIGURE_NAME,
     decade_measures: Collection[str] = (),
+    curves_figure: str | None = None,
 ) -> str:
-    """The report as Markdown; ``figure`` is the PNG's path relative to the report, if any;
-    ``decade_measures`` as in :func:`report_tables`."""
+    """The report as Markdown; ``figure`` and ``curves_figure`` are the PNGs' paths relative
+    to the report, if any; ``decade_measures`` as in :func:`report_tables`."""
     lines = ["# Analysis of the human study", ""]
     if figure is not None:
-        lines += [f"![Change per comparison and group, mean ± sd]({figure})", ""]
+        lines += [f"![{_FIGURE_ALT}]({figure})", ""]
+    if curves_figure is not None:
+        lines += [f"![{_CURVES_ALT}]({curves_figure})", ""]
     for table in report_tables(analysis, decade_measures):
         lines += [f"## {table.title}", "", table.note, ""]
         if not table.rows:
@@ -241,9 +317,10 @@ def render_html(
     analysis: StudyAnalysis,
     figure: str | None = FIGURE_NAME,
     decade_measures: Collection[str] = (),
+    curves_figure: str | None = None,
 ) -> str:
-    """The report as a standalone HTML page; every cell is escaped; ``decade_measures`` as
-    in :func:`report_tables`."""
+    """The report as a standalone HTML page; every cell is escaped; the arguments as in
+    :func:`render_markdown`."""
     parts = [
         "<!doctype html>",
         '<html lang="en"><head><meta charset="utf-8">',
@@ -251,10 +328,9 @@ def render_html(
         f"<style>{_STYLE}</style></head><body>",
         "<h1>Analysis of the human study</h1>",
     ]
-    if figure is not None:
-        parts.append(
-            f'<img src="{html.escape(figure)}" alt="Change per comparison and group, mean ± sd">'
-        )
+    for source, alt in ((figure, _FIGURE_ALT), (curves_figure, _CURVES_ALT)):
+        if source is not None:
+            parts.append(f'<img src="{html.escape(source)}" alt="{alt}">')
     for table in report_tables(analysis, decade_measures):
         parts += [f"<h2>{html.escape(table.title)}</h2>", f"<p>{html.escape(table.note)}</p>"]
         if not table.rows:
@@ -273,26 +349,36 @@ def render_html(
 def write_report(
     analysis: StudyAnalysis, out_dir: Path, decade_measures: Collection[str] = ()
 ) -> list[Path]:
-    """Write ``report.md``, ``report.html``, ``analysis.json`` and the figure into ``out_dir``.
+    """Write ``report.md``, ``report.html``, ``analysis.json`` and the figures into ``out_dir``.
 
-    The figure is left out when the study has no comparisons; ``decade_measures`` as in
+    The comparisons' figure is left out when the study has no comparisons, the learning
+    curves' when it has no phase of several trials; ``decade_measures`` as in
     :func:`report_tables` (``analysis.json`` keeps every value exact). Returns the written
     paths.
     """
     out_dir.mkdir(parents=True, exist_ok=True)
     written: list[Path] = []
     figure: str | None = None
+    curves_figure: str | None = None
+    # Imported only to draw: matplotlib is slow to import and the web app renders reports
+    # without it.
     if analysis.comparisons:
-        # Imported here: matplotlib is slow to import and the web app renders reports without it.
         from app.analysis.figures import comparison_figure_png
 
         path = out_dir / FIGURE_NAME
         path.write_bytes(comparison_figure_png(analysis))
         written.append(path)
         figure = FIGURE_NAME
+    if analysis.learning_curves:
+        from app.analysis.figures import learning_curve_figure_png
+
+        path = out_dir / CURVES_FIGURE_NAME
+        path.write_bytes(learning_curve_figure_png(analysis))
+        written.append(path)
+        curves_figure = CURVES_FIGURE_NAME
     for name, text in (
-        ("report.md", render_markdown(analysis, figure, decade_measures)),
-        ("report.html", render_html(analysis, figure, decade_measures)),
+        ("report.md", render_markdown(analysis, figure, decade_measures, curves_figure)),
+        ("report.html", render_html(analysis, figure, decade_measures, curves_figure)),
         ("analysis.json", json.dumps(analysis_json(analysis), indent=2, allow_nan=False)),
     ):
         path = out_dir / name

@@ -16,44 +16,15 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
+from app.analysis.curves import LearningCurve, learning_curves
 from app.analysis.plan import AnalysisPlan, Comparison
 from app.analysis.records import MEASURES, SubmissionRecord, TrialKey, records_by_participant
+from app.analysis.summary import Summary, Values, finite_or_none, summarise
 
 #: The paper's outlier rule: values beyond this many sd from their group's mean are removed.
 OUTLIER_SDS = 3.0
 #: Significance levels of the figure's stars, strictest first.
 STAR_LEVELS: tuple[tuple[float, str], ...] = ((0.01, "**"), (0.05, "*"))
-
-#: Numbers as the callers have them: a list from the records or an array already filtered.
-Values = Sequence[float] | npt.NDArray[np.float64]
-
-
-def _finite_or_none(value: float | npt.NDArray[np.float64]) -> float | None:
-    # An array here is scipy's 0-d result for 1-d samples (some stubs type it as an array).
-    value = float(value)
-    return value if math.isfinite(value) else None
-
-
-@dataclass(frozen=True)
-class Summary:
-    """Sample size, mean and sample standard deviation (ddof = 1) of some values."""
-
-    n: int
-    mean: float | None
-    sd: float | None
-
-
-def summarise(values: Values) -> Summary:
-    """Summarise values: ``mean = sum(x) / n``, ``sd = sqrt(sum((x - mean)^2) / (n - 1))``.
-
-    The mean is ``None`` for no values, the sd for fewer than two.
-    """
-    x = np.asarray(values, dtype=np.float64)
-    n = int(x.size)
-    mean = _finite_or_none(x.mean()) if n else None
-    sd = _finite_or_none(x.std(ddof=1)) if n > 1 else None
-    return Summary(n, mean, sd)
-
 
 @dataclass(frozen=True)
 class Outlier:
@@ -151,16 +122,16 @@ def two_sample_test(first: Values, second: Values) -> TwoSampleTest | None:
     interval = student.confidence_interval(confidence_level=0.95)
     return TwoSampleTest(
         mean_difference=difference,
-        t=_finite_or_none(student.statistic),
+        t=finite_or_none(student.statistic),
         df=float(df),
-        p=_finite_or_none(student.pvalue),
-        welch_t=_finite_or_none(welch.statistic),
-        welch_df=_finite_or_none(welch.df),
-        welch_p=_finite_or_none(welch.pvalue),
-        cohens_d=_finite_or_none(difference / pooled_sd),
-        ci_low=_finite_or_none(interval.low),
-        ci_high=_finite_or_none(interval.high),
-        stars=significance_stars(_finite_or_none(student.pvalue)),
+        p=finite_or_none(student.pvalue),
+        welch_t=finite_or_none(welch.statistic),
+        welch_df=finite_or_none(welch.df),
+        welch_p=finite_or_none(welch.pvalue),
+        cohens_d=finite_or_none(difference / pooled_sd),
+        ci_low=finite_or_none(interval.low),
+        ci_high=finite_or_none(interval.high),
+        stars=significance_stars(finite_or_none(student.pvalue)),
     )
 
 
@@ -203,7 +174,8 @@ class Contrast:
 
 @dataclass(frozen=True)
 class PhaseSummary:
-    """A measure of one group in one phase, before any outlier rule."""
+    """A measure of one group in a phase of one trial, before any outlier rule (a phase of
+    several trials is a :class:`~app.analysis.curves.LearningCurve` instead)."""
 
     phase: int
     skill: str
@@ -215,7 +187,8 @@ class PhaseSummary:
 
 @dataclass(frozen=True)
 class StudyAnalysis:
-    """Everything the report, the figure and the dashboard show (JSON-able by ``asdict``)."""
+    """Everything the report, the figures and the dashboard show (JSON-able by ``asdict``);
+    ``learning_curves`` is empty for a study of one trial per phase (the paper's)."""
 
     groups: tuple[str, ...]
     n_participants: dict[str, int]
@@ -223,17 +196,22 @@ class StudyAnalysis:
     phases: tuple[PhaseSummary, ...]
     baselines: tuple[Contrast, ...]
     comparisons: tuple[Contrast, ...]
+    learning_curves: tuple[LearningCurve, ...] = ()
 
 
 def phase_summaries(
     records: Iterable[SubmissionRecord], plan: AnalysisPlan, groups: Sequence[str]
 ) -> tuple[PhaseSummary, ...]:
-    """Mean and sd of every measure per phase and group, with the diverged rollouts counted."""
+    """Mean and sd of every measure per phase of one trial and group, with the diverged
+    rollouts counted (a phase of several trials is summarised trial by trial in its learning
+    curves: pooling its trials would mix the start of a training block with its end)."""
     cells: dict[tuple[int, str], list[SubmissionRecord]] = {}
     for record in records:
         cells.setdefault((record.phase, record.group), []).append(record)
     out: list[PhaseSummary] = []
     for phase in range(1, len(plan.phase_skills) + 1):
+        if plan.trials_of(phase) > 1:
+            continue
         for group in groups:
             cell = cells.get((phase, group), [])
             diverged = sum(r.diverged for r in cell)
@@ -362,7 +340,7 @@ def analyse(
     Parameters
     ----------
     records : iterable of SubmissionRecord
-        At most one per participant and phase.
+        At most one per participant and trial.
     plan : AnalysisPlan
         The study's phases, comparisons and baseline phases (:func:`plan_from_phases`).
     groups : sequence of str
@@ -374,7 +352,7 @@ def analyse(
     ------
     ValueError
         When there are no records, a record's phase is not in the plan, a participant has
-        two records for a phase or appears in two groups.
+        two records for a trial or appears in two groups.
     """
     rows = list(records)
     if not rows:
@@ -411,4 +389,5 @@ def analyse(
         phases=phase_summaries(rows, plan, groups),
         baselines=baselines,
         comparisons=comparisons,
+        learning_curves=learning_curves(rows, plan, groups),
     )
