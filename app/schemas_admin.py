@@ -237,6 +237,23 @@ class PhaseSummary(BaseModel):
     n_diverged: int
 
 
+class CurvePoint(BaseModel):
+    trial: int
+    group: str
+    summary: Summary = Field(description="Of every submission of the trial, no outlier rule.")
+    n_diverged: int
+
+
+class LearningCurve(BaseModel):
+    """A measure by trial of a phase of several trials, per group."""
+
+    phase: int
+    skill: str
+    measure: str
+    trials: int
+    points: list[CurvePoint] = Field(description="Trial 1 first; within a trial, each group.")
+
+
 class Analysis(BaseModel):
     """The analysis of SPEC section 5 over the live data."""
 
@@ -246,3 +263,8 @@ class Analysis(BaseModel):
     phases: list[PhaseSummary]
     baselines: list[Contrast]
     comparisons: list[Contrast]
+    learning_curves: list[LearningCurve] | None = Field(
+        default=None,
+        description="One per phase of several trials and measure that applies to it; left "
+        "out for a study of one trial per phase. `phases` holds the phases of one trial.",
+    )

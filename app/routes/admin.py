@@ -25,7 +25,12 @@ from fastapi.security import APIKeyCookie, HTTPBearer
 from fastapi.templating import Jinja2Templates
 
 from app.analysis import StudyAnalysis
-from app.analysis.report import analysis_json, compared_measures, report_tables
+from app.analysis.report import (
+    analysis_json,
+    compared_measures,
+    learning_curve_tables,
+    report_tables,
+)
 from app.config import Settings
 from app.db import SessionDep, begin_reading, utcnow
 from app.rate_limit import ClientRateLimit
@@ -462,6 +467,27 @@ def analysis_figure(study: AnalysisDep) -> Response:
     )
 
 
+@api.get(
+    "/analysis/learning-curves.png",
+    response_class=Response,
+    responses={
+        200: {"description": "The learning curves.", "content": {"image/png": _BINARY}},
+        409: _refusal("No submission yet, or no phase of several trials with data to draw."),
+    },
+)
+def learning_curves_figure(study: AnalysisDep) -> Response:
+    """Each measure by trial of every phase of several trials (mean line, sd band) as PNG."""
+    if not study.learning_curves:
+        raise HTTPException(
+            status.HTTP_409_CONFLICT,
+            "no learning curve to draw: no phase of several trials has a submission",
+        )
+    # Imported here: matplotlib takes seconds to import and only this route draws.
+    from app.analysis.figures import learning_curve_figure_png
+
+    return Response(learning_curve_figure_png(study), media_type="image/png", headers=NO_STORE)
+
+
 IncludePreviews = Annotated[
     bool,
     Query(
@@ -557,20 +583,23 @@ def export_zip(
 
 @pages.get("/analysis", dependencies=[Depends(require_admin_page)])
 def analysis_page(request: Request, session: SessionDep, design: DesignDep) -> Response:
-    """The report of the live data: its tables, an interactive chart and the paper's figure."""
+    """The report of the live data: its tables, interactive charts of the comparisons and of
+    the learning curves (each with its table as the text alternative), and the figures."""
     study = dashboard.live_analysis(session, design)
+    decade_measures = design.robot_model.decade_measures
     return _page(
         request,
         "analysis.html",
         {
             "design": design,
             "tables": (
-                report_tables(study, design.robot_model.decade_measures)
+                report_tables(study, decade_measures, with_learning_curves=False)
                 if study is not None
                 else ()
             ),
             "has_figure": study is not None and bool(study.comparisons),
             "measures": compared_measures(study) if study is not None else (),
+            "curves": learning_curve_tables(study, decade_measures) if study is not None else (),
         },
     )
 

@@ -170,3 +170,100 @@ export function formatNumber(value, digits = 3) {
   if (magnitude !== 0 && (magnitude >= 1e5 || magnitude < 1e-3)) return value.toExponential(2);
   return value.toFixed(digits);
 }
+
+// Dash patterns of the series' lines, so that the groups differ without their colours too.
+const DASHES = ["", "7 4", "2 3", "9 3 2 3"];
+
+/**
+ * Draw a learning curve into `svg`, replacing its content: per series (group) a line through
+ * its value at each trial, a band from `low` to `high` around it, and a focusable point per
+ * trial with its details. A trial without a value (null) breaks the series' line and band.
+ *
+ * spec = {
+ *   trials: [1, 2, ...],
+ *   series: [{ key: "target", label: "target" }, ...],
+ *   values: { target: [{ center, low, high, detail } | null, ...], ... },   (one per trial)
+ *   yLabel: "...", xLabel: "trial", emptyText: "...",
+ *   width, height: as for drawIntervalChart
+ * }
+ */
+export function drawCurveChart(svg, spec) {
+  const width = spec.width || 640;
+  const height = spec.height || 300;
+  svg.replaceChildren();
+  svg.setAttribute("viewBox", `0 0 ${width} ${height}`);
+  svg.classList.add("chart");
+  const marks = [];
+  spec.series.forEach((series, s) => {
+    (spec.values[series.key] || []).forEach((value, c) => {
+      if (value && Number.isFinite(value.center)) marks.push({ ...value, s, c, series });
+    });
+  });
+  if (marks.length === 0) {
+    const text = el("text", { x: width / 2, y: height / 2, "text-anchor": "middle", class: "empty" }, svg);
+    text.textContent = spec.emptyText || "No submissions yet";
+    return;
+  }
+  const { y, ticks } = makeScale({ mode: "point", scale: "linear" }, marks, height);
+  const plotLeft = MARGIN.left;
+  const plotRight = width - MARGIN.right;
+  const band = (plotRight - plotLeft) / spec.trials.length;
+  const xOf = (c) => plotLeft + band * (c + 0.5);
+
+  for (const tick of ticks) {
+    el("line", { x1: plotLeft, x2: plotRight, y1: y(tick), y2: y(tick), class: tick === 0 ? "zero" : "gridline" }, svg);
+    const label = el("text", { x: plotLeft - 8, y: y(tick) + 4, "text-anchor": "end" }, svg);
+    label.textContent = formatTick(tick);
+  }
+  el("line", { x1: plotLeft, x2: plotLeft, y1: MARGIN.top, y2: height - MARGIN.bottom, class: "axis" }, svg);
+  const middle = (MARGIN.top + height - MARGIN.bottom) / 2;
+  const yLabel = el("text", { x: 14, y: middle, "text-anchor": "middle", transform: `rotate(-90 14 ${middle})` }, svg);
+  yLabel.textContent = spec.yLabel || "";
+  spec.trials.forEach((trial, c) => {
+    const label = el("text", { x: xOf(c), y: height - MARGIN.bottom + 18, "text-anchor": "middle" }, svg);
+    label.textContent = String(trial);
+  });
+  const xLabel = el("text", { x: (plotLeft + plotRight) / 2, y: height - 8, "text-anchor": "middle" }, svg);
+  xLabel.textContent = spec.xLabel || "trial";
+
+  // Bands first, then lines, then the points on top, so that every point can be reached.
+  spec.series.forEach((series, s) => {
+    for (const run of runsOf(marks.filter((m) => m.s === s))) {
+      const upper = run.map((m) => `${xOf(m.c)},${y(m.high)}`);
+      const lower = run.map((m) => `${xOf(m.c)},${y(m.low)}`).reverse();
+      el("polygon", { points: [...upper, ...lower].join(" "), class: `curve-band series-${series.key}` }, svg);
+    }
+  });
+  spec.series.forEach((series, s) => {
+    for (const run of runsOf(marks.filter((m) => m.s === s))) {
+      el("polyline", { points: run.map((m) => `${xOf(m.c)},${y(m.center)}`).join(" "),
+        class: `curve-line series-${series.key}`, "stroke-dasharray": DASHES[s % DASHES.length] }, svg);
+    }
+  });
+  const tip = tooltipFor(svg);
+  for (const mark of marks) {
+    const name = `trial ${spec.trials[mark.c]}, ${mark.series.label}`;
+    const group = el("g", { class: `mark series-${mark.series.key}`, tabindex: 0, role: "img",
+      "aria-label": `${name}: ${mark.detail || mark.center}` }, svg);
+    el("circle", { cx: xOf(mark.c), cy: y(mark.center), r: 5, class: "marker" }, group);
+    const text = `${name}\n${mark.detail || ""}`;
+    group.addEventListener("mousemove", (event) => showTip(tip, text, event.clientX, event.clientY));
+    group.addEventListener("mouseleave", () => { tip.hidden = true; });
+    group.addEventListener("focus", () => {
+      const box = group.getBoundingClientRect();
+      showTip(tip, text, box.right, box.top);
+    });
+    group.addEventListener("blur", () => { tip.hidden = true; });
+  }
+}
+
+// A series' marks split where a trial has no value: each run is drawn as one line.
+function runsOf(marks) {
+  const runs = [];
+  for (const mark of marks) {
+    const run = runs[runs.length - 1];
+    if (run && run[run.length - 1].c === mark.c - 1) run.push(mark);
+    else runs.push([mark]);
+  }
+  return runs;
+}

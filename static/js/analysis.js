@@ -1,6 +1,7 @@
-// The analysis page's interactive chart: mean change +- sd per comparison and group.
+// The analysis page's interactive charts: mean change +- sd per comparison and group, and
+// the learning curve (mean +- sd by trial per group) of every phase of several trials.
 
-import { drawIntervalChart, formatNumber } from "./admin-chart.js";
+import { drawCurveChart, drawIntervalChart, formatNumber } from "./admin-chart.js";
 
 const root = document.getElementById("analysis");
 const svg = document.getElementById("comparison-chart");
@@ -58,6 +59,45 @@ function draw(analysis, measure) {
   for (const button of buttons) button.setAttribute("aria-pressed", String(button.dataset.measure === measure));
 }
 
+const CURVE_LABELS = {
+  abs_det_phibar: "|det Φ̄|",
+  e_rmse: "E_RMSE",
+  e_l2: "E_l2",
+  action_error: "action error",
+};
+
+function drawCurve(analysis, panel, measure) {
+  const phase = Number(panel.dataset.curvePhase);
+  const curve = analysis.learning_curves.find((c) => c.phase === phase && c.measure === measure);
+  const trials = Array.from({ length: curve.trials }, (_, i) => i + 1);
+  const values = {};
+  for (const group of analysis.groups) {
+    values[group] = trials.map((trial) => {
+      const point = curve.points.find((p) => p.trial === trial && p.group === group);
+      const { n, mean, sd } = point.summary;
+      if (mean === null) return null;
+      return {
+        center: mean,
+        low: mean - (sd ?? 0),
+        high: mean + (sd ?? 0),
+        detail: `mean ${formatNumber(mean)} ± ${formatNumber(sd)}, n = ${n}` +
+          `\ndiverged rollouts: ${point.n_diverged}`,
+      };
+    });
+  }
+  drawCurveChart(panel.querySelector("svg"), {
+    trials,
+    series: analysis.groups.map((g) => ({ key: g, label: g })),
+    values,
+    yLabel: CURVE_LABELS[measure],
+    xLabel: "trial",
+    emptyText: "No submission in this phase yet",
+  });
+  for (const button of panel.querySelectorAll("[data-curve-measure]")) {
+    button.setAttribute("aria-pressed", String(button.dataset.curveMeasure === measure));
+  }
+}
+
 async function main() {
   const response = await fetch(root.dataset.analysisUrl, { credentials: "same-origin" });
   if (!response.ok) {
@@ -72,6 +112,13 @@ async function main() {
       measure = button.dataset.measure;
       draw(analysis, measure);
     });
+  }
+  for (const panel of root.querySelectorAll("[data-curve-phase]")) {
+    const choices = panel.querySelectorAll("[data-curve-measure]");
+    drawCurve(analysis, panel, choices[0].dataset.curveMeasure);
+    for (const button of choices) {
+      button.addEventListener("click", () => drawCurve(analysis, panel, button.dataset.curveMeasure));
+    }
   }
 }
 
