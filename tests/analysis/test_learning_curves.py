@@ -23,7 +23,7 @@ from app.analysis import (
     plan_from_phases,
 )
 from app.analysis.figures import learning_curve_figure
-from app.analysis.report import analysis_json, render_markdown, report_tables, write_report
+from app.analysis.report import analysis_json, render_markdown, report_tables
 from app.bots.power import contrast_powers
 from app.cli import main
 from app.design import parse_design
@@ -194,7 +194,7 @@ def test_an_actions_block_has_curves_of_the_measures_of_actions() -> None:
     assert [p.summary.n for p in _curve(analysis, 2, "action_error").of_group("control")] == [0, 0]
 
 
-def test_the_report_tables_the_curve_and_the_figure_draws_it(tmp_path: Path) -> None:
+def test_the_report_tables_the_curve_and_the_figure_draws_it() -> None:
     analysis = analyse(_block_records(), PLAN)
     titles = [t.title for t in report_tables(analysis)]
     assert titles == [
@@ -227,18 +227,6 @@ def test_the_report_tables_the_curve_and_the_figure_draws_it(tmp_path: Path) -> 
     np.testing.assert_allclose(control_line.get_ydata(), [4.0, 3.5, 3.0])
     assert [t.get_text() for t in e_rmse.get_legend().get_texts()] == ["Target", "Control"]
     assert len(e_rmse.collections) == 2  # an sd band per group
-
-    written = write_report(analysis, tmp_path)
-    assert sorted(p.name for p in written) == [
-        "analysis.json",
-        "comparisons.png",
-        "learning_curves.png",
-        "report.html",
-        "report.md",
-    ]
-    assert '<img src="learning_curves.png"' in (tmp_path / "report.html").read_text()
-    data = json.loads((tmp_path / "analysis.json").read_text())
-    assert [c["measure"] for c in data["learning_curves"]] == ["abs_det_phibar", "e_rmse", "e_l2"]
 
 
 def test_the_papers_report_and_figure_are_as_before() -> None:
@@ -293,7 +281,16 @@ def test_teachlab_analyse_and_power_take_a_multi_trial_study(tmp_path: Path, cap
     source.write_text("\n".join(lines) + "\n")
     out = tmp_path / "report"
     assert main(["analyse", "--csv", str(source), "--out", str(out), "--study", str(study)]) == 0
-    assert str(out / "learning_curves.png") in capsys.readouterr().out.splitlines()
+    written = capsys.readouterr().out.splitlines()
+    assert sorted(Path(line).name for line in written) == [
+        "analysis.json",
+        "comparisons.png",
+        "learning_curves.png",
+        "report.html",
+        "report.md",
+    ]
+    assert '<img src="learning_curves.png"' in (out / "report.html").read_text()
+    assert "## Learning curve: P2 (S1)" in (out / "report.md").read_text()
     data = json.loads((out / "analysis.json").read_text())
     e_rmse = next(c for c in data["learning_curves"] if c["measure"] == "e_rmse")
     assert [p["summary"]["n"] for p in e_rmse["points"]] == [5] * 6
