@@ -23,8 +23,11 @@ from app.analysis import (
     plan_from_phases,
 )
 from app.analysis.figures import learning_curve_figure
+from app.analysis.records import read_submissions_csv
 from app.analysis.report import analysis_json, render_markdown, report_tables
+from app.bots.pilot import PilotData
 from app.bots.power import contrast_powers
+from app.bots.report import PilotDescription, write_pilot_report
 from app.cli import main
 from app.design import parse_design
 
@@ -264,9 +267,9 @@ def test_the_papers_report_and_figure_are_as_before() -> None:
         learning_curve_figure(analysis)
 
 
-def test_teachlab_analyse_and_power_take_a_multi_trial_study(tmp_path: Path, capsys) -> None:
-    study = tmp_path / "study.toml"
-    study.write_text(TRIALS_FILE.read_text(encoding="utf-8"))
+def _block_csv(path: Path) -> Path:
+    """An exported submissions table of the trials study: five per group, the target
+    group's E_RMSE falling by 0.5 a trial over the block."""
     rng = np.random.default_rng(9)
     lines = ["participant_id,group,phase,trial,abs_det_phibar,e_rmse,e_l2,diverged"]
     for group, gain in (("target", 1.0), ("control", 0.0)):
@@ -277,8 +280,14 @@ def test_teachlab_analyse_and_power_take_a_multi_trial_study(tmp_path: Path, cap
                     f"{group}{i},{group},{phase},{trial},{rng.random():.4f},{e_rmse:.4f},"
                     f"{e_rmse / 2:.4f},false"
                 )
-    source = tmp_path / "submissions.csv"
-    source.write_text("\n".join(lines) + "\n")
+    path.write_text("\n".join(lines) + "\n")
+    return path
+
+
+def test_teachlab_analyse_and_power_take_a_multi_trial_study(tmp_path: Path, capsys) -> None:
+    study = tmp_path / "study.toml"
+    study.write_text(TRIALS_FILE.read_text(encoding="utf-8"))
+    source = _block_csv(tmp_path / "submissions.csv")
     out = tmp_path / "report"
     assert main(["analyse", "--csv", str(source), "--out", str(out), "--study", str(study)]) == 0
     written = capsys.readouterr().out.splitlines()
@@ -304,3 +313,19 @@ def test_teachlab_analyse_and_power_take_a_multi_trial_study(tmp_path: Path, cap
     assert main(["power", "--from", str(out)]) == 0
     table = capsys.readouterr().out
     assert "| training: P1 -> P2 trial 3 (S1) | e_rmse | 5 + 5 |" in table
+
+
+def test_a_pilots_sample_size_plan_names_the_trials_it_compares(tmp_path: Path) -> None:
+    design = parse_design(TRIALS_FILE.read_text(encoding="utf-8"))
+    records = read_submissions_csv(_block_csv(tmp_path / "submissions.csv"))
+    data = PilotData(records, [r.participant_id for r in records], score_checks=0, seconds=1.0)
+    description = PilotDescription("learner", participants=10, seed=1, server="in-process")
+    write_pilot_report(data, design, description, tmp_path / "pilot")
+    plan = json.loads((tmp_path / "pilot" / "power.json").read_text())
+    training = plan["comparisons"][1]
+    assert (training["label"], training["measure"]) == ("training: P1 -> P2 trial 3 (S1)", "e_rmse")
+    assert training["n_per_group"] == [5, 5] and training["needed"]["n_per_group"] >= 2
+    assert (
+        "| training: P1 -> P2 trial 3 (S1) | e_rmse | 5 + 5 |"
+        in (tmp_path / "pilot" / "pilot.md").read_text()
+    )
