@@ -81,6 +81,11 @@ class PhaseResults(BaseModel):
     phase: int
     skill: str
     measures: dict[str, list[MeasureCell]] = Field(description="By measure, one cell a group.")
+    trial: int | None = Field(
+        default=None,
+        description="The trial, in a phase of several trials (an entry per trial); left out "
+        "in a phase of one.",
+    )
 
 
 class Results(BaseModel):

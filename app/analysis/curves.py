@@ -80,9 +80,7 @@ def learning_curves(
     return tuple(curves)
 
 
-def _point(
-    records: Sequence[SubmissionRecord], measure: str, trial: int, group: str
-) -> CurvePoint:
+def _point(records: Sequence[SubmissionRecord], measure: str, trial: int, group: str) -> CurvePoint:
     cell = [r for r in records if r.trial == trial and r.group == group]
     values = [value for r in cell if (value := r.measure(measure)) is not None]
     return CurvePoint(trial, group, summarise(values), sum(r.diverged for r in cell))

@@ -26,6 +26,7 @@ OUTLIER_SDS = 3.0
 #: Significance levels of the figure's stars, strictest first.
 STAR_LEVELS: tuple[tuple[float, str], ...] = ((0.01, "**"), (0.05, "*"))
 
+
 @dataclass(frozen=True)
 class Outlier:
     """A value removed by the outlier rule, with whose it was."""

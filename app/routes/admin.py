@@ -392,11 +392,13 @@ def progress(request: Request, session: SessionDep, design: DesignDep) -> dashbo
     return dashboard.progress(session, design, request.app.state.clock())
 
 
-@api.get("/results", response_model=Results)
-def results(session: SessionDep, design: DesignDep) -> dashboard.Results:
-    """|det Phibar| and E_RMSE so far: n, mean, sd per group and phase."""
+# Unset: an entry's trial, written only in a phase of several trials (results_json).
+@api.get("/results", response_model=Results, response_model_exclude_unset=True)
+def results(session: SessionDep, design: DesignDep) -> dict[str, Any]:
+    """|det Phibar| and E_RMSE so far: n, mean, sd per group and phase (per trial in a phase
+    of several)."""
     begin_reading(session)
-    return dashboard.results(session, design)
+    return dashboard.results_json(dashboard.results(session, design))
 
 
 @api.get(

@@ -14,7 +14,7 @@ stops inside a session is dropped out. The experimenter's previews
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass, fields
+from dataclasses import asdict, dataclass, fields
 from datetime import datetime, timedelta
 from typing import Any, Literal, cast
 
@@ -225,9 +225,13 @@ class MeasureCell:
 
 @dataclass(frozen=True)
 class PhaseResults:
+    """A trial's cells; ``trial`` is None in a phase of one trial (the paper's), where the
+    API leaves it out (:func:`results_json`)."""
+
     phase: int
     skill: str
     measures: dict[str, tuple[MeasureCell, ...]]
+    trial: int | None = None
 
 
 @dataclass(frozen=True)
@@ -265,8 +269,9 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
     ]
 
 
-def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
-    """Per (phase, group): n, diverged count, and per measure the mean and sum of squares.
+def _cell_statistics(session: Session) -> dict[tuple[int, int, str], dict[str, Any]]:
+    """Per (phase, trial, group): n, diverged count, and per measure the mean and sum of
+    squares (a training block's trials apart: pooled, its start and its end would mix).
 
     Two passes in the database, as a careful sd is computed: first the cell means, then
     ``sum((x - mean)^2)`` against them, so no row is loaded into Python and a poll costs
@@ -276,6 +281,7 @@ def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
     cells = (
         select(
             Submission.phase,
+            Submission.trial,
             Participant.group,
             func.count().label("n"),
             func.sum(case((Submission.diverged, 1), else_=0)).label("n_diverged"),
@@ -283,7 +289,7 @@ def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
         )
         .join(Submission.participant)
         .where(real_participants())
-        .group_by(Submission.phase, Participant.group)
+        .group_by(Submission.phase, Submission.trial, Participant.group)
         .subquery()
     )
     spread = (
@@ -298,11 +304,16 @@ def _cell_statistics(session: Session) -> dict[tuple[int, str], dict[str, Any]]:
         )
         .select_from(Submission)
         .join(Participant, Submission.participant_id == Participant.id)
-        .join(cells, (cells.c.phase == Submission.phase) & (cells.c.group == Participant.group))
+        .join(
+            cells,
+            (cells.c.phase == Submission.phase)
+            & (cells.c.trial == Submission.trial)
+            & (cells.c.group == Participant.group),
+        )
         .where(real_participants())
         .group_by(*cells.c)
     )
-    return {(row.phase, row.group): row._asdict() for row in session.execute(spread)}
+    return {(row.phase, row.trial, row.group): row._asdict() for row in session.execute(spread)}
 
 
 def _measure_cell(group: str, stats: dict[str, Any] | None, measure: str) -> MeasureCell:
@@ -315,9 +326,10 @@ def _measure_cell(group: str, stats: dict[str, Any] | None, measure: str) -> Mea
 
 
 def results(session: Session, design: StudyDesign) -> Results:
-    """|det Phibar| and E_RMSE by group and phase so far: n, mean, sd (ddof = 1), diverged.
+    """|det Phibar| and E_RMSE by group and trial so far: n, mean, sd (ddof = 1), diverged.
 
-    The numbers are those of the analysis's per-phase summary (before any outlier rule),
+    One entry per phase of one trial, one per trial of a phase of several. The numbers are
+    those of the analysis's per-phase summary and learning curves (before any outlier rule),
     computed in the database because the dashboard asks for them every few seconds.
     """
     cells = _cell_statistics(session)
@@ -327,13 +339,15 @@ def results(session: Session, design: StudyDesign) -> Results:
             phase.skill,
             {
                 measure: tuple(
-                    _measure_cell(group, cells.get((number, group)), measure)
+                    _measure_cell(group, cells.get((number, trial, group)), measure)
                     for group in design.groups
                 )
                 for measure in MEASURES
             },
+            trial=trial if phase.trials > 1 else None,
         )
         for number, phase in enumerate(design.phases, start=1)
+        for trial in range(1, phase.trials + 1)
     )
     return Results(
         groups=tuple(design.groups),
@@ -342,6 +356,15 @@ def results(session: Session, design: StudyDesign) -> Results:
         n_diverged=sum(int(c["n_diverged"]) for c in cells.values()),
         phases=phases,
     )
+
+
+def results_json(results: Results) -> dict[str, Any]:
+    """``results`` as the API answers it: an entry's ``trial`` only in a phase of several."""
+    data = asdict(results)
+    for entry in data["phases"]:
+        if entry["trial"] is None:
+            del entry["trial"]
+    return data
 
 
 def live_analysis(session: Session, design: StudyDesign) -> StudyAnalysis | None:

@@ -112,7 +112,8 @@ function showProgress(progress) {
 }
 
 function showResults(results) {
-  const categories = results.phases.map((p) => `P${p.phase} ${p.skill}`);
+  // "P3.2 S1" for trial 2 of a phase of several trials (the API gives no trial otherwise).
+  const categories = results.phases.map((p) => `P${p.phase}${p.trial ? `.${p.trial}` : ""} ${p.skill}`);
   for (const [measure, label] of Object.entries(results.measures)) {
     const values = {};
     for (const group of results.groups) {

@@ -1,6 +1,6 @@
 """The experimenter's analysis of a study with a training block: the learning curve in the
-API, on the page (its chart and the table that is its text alternative) and as a figure;
-the paper's page and API as before."""
+API, on the page (its chart and the table that is its text alternative), as a figure and in
+the dashboard's results (trial by trial); the paper's page and API as before."""
 
 from __future__ import annotations
 
@@ -97,6 +97,23 @@ def test_the_block_is_a_learning_curve_in_the_api_the_page_and_the_figure(
     assert page.count('<h2 id="curve-2-head">Learning curve: P2 (S1)</h2>') == 1
     assert 'href="/api/admin/analysis/learning-curves.png"' in page
 
+    # The dashboard's results: an entry per trial of the block, each the curve's numbers.
+    results = client.get("/api/admin/results", headers=bearer).json()
+    assert [(e["phase"], e.get("trial")) for e in results["phases"]] == [
+        (1, None),
+        (2, 1),
+        (2, 2),
+        (2, 3),
+        (3, None),
+    ]
+    for entry, trial in zip(results["phases"][1:4], (1, 2, 3), strict=True):
+        for cell in entry["measures"]["e_rmse"]:
+            point = next(
+                p for p in e_rmse["points"] if (p["trial"], p["group"]) == (trial, cell["group"])
+            )
+            assert (cell["n"], cell["mean"]) == (2, pytest.approx(point["summary"]["mean"]))
+            assert cell["sd"] == pytest.approx(point["summary"]["sd"])
+
     figure = client.get("/api/admin/analysis/learning-curves.png", headers=bearer)
     assert figure.status_code == 200
     assert figure.headers["content-type"] == "image/png"
@@ -113,8 +130,10 @@ def test_the_papers_analysis_has_no_learning_curve(
         analysis = client.get("/api/admin/analysis", headers=bearer).json()
         page = client.get("/admin/analysis", headers=bearer).text
         figure = client.get("/api/admin/analysis/learning-curves.png", headers=bearer)
+        results = client.get("/api/admin/results", headers=bearer).json()
     paper.state.engine.dispose()
     assert "learning_curves" not in analysis
+    assert [sorted(entry) for entry in results["phases"]] == [["measures", "phase", "skill"]] * 6
     assert "data-curve-phase" not in page and "Learning curve" not in page
     assert "learning-curves.png" not in page
     assert figure.status_code == 409
