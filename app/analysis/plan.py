@@ -13,6 +13,10 @@ with another phase order gets the analogous comparisons:
   that is not already the generalisation phase;
 - baseline: every phase before the first guided phase.
 
+A phase is guided where some group may ask for the score, or where the groups' feedback
+differs (SPEC section 7: the optimal action shown to one group only); feedback that every
+group gets alike, such as a replay for all, guides no one.
+
 Each comparison is tested on both measures of :data:`~app.analysis.records.MEASURES`. A study
 file's ``[[comparisons]]`` replace the derived ones (:func:`plan_from_design`): each names its
 measures and its two trials, and the baseline check then covers the measures they name.
@@ -32,6 +36,7 @@ from app.analysis.records import MEASURE_LABELS, MEASURES
 
 if TYPE_CHECKING:
     from app.design import StudyDesign
+    from app.phase_design import PhaseDesign
 
 
 @dataclass(frozen=True)
@@ -162,7 +167,11 @@ def plan_from_design(design: StudyDesign) -> AnalysisPlan:
     derived = replace(
         plan_from_phases(
             [phase.skill for phase in design.phases],
-            {number for number, phase in enumerate(design.phases, start=1) if phase.score_groups},
+            {
+                number
+                for number, phase in enumerate(design.phases, start=1)
+                if phase.score_groups or _groups_differ(phase, design.groups)
+            },
         ),
         phase_trials=tuple(phase.trials for phase in design.phases),
         phase_demonstrations=tuple(phase.demonstration for phase in design.phases),
@@ -187,6 +196,12 @@ def plan_from_design(design: StudyDesign) -> AnalysisPlan:
         comparisons=comparisons,
         baseline_measures=tuple(m for m in MEASURE_LABELS if m in named),
     )
+
+
+def _groups_differ(phase: PhaseDesign, groups: Sequence[str]) -> bool:
+    """Whether some group gets feedback in the phase that another does not (the follow-up's
+    optimal action for the target group only, say): a phase of guidance like the score's."""
+    return len({frozenset(phase.feedback_of(group)) for group in groups}) > 1
 
 
 def _skills(plan: AnalysisPlan, earlier: int, later: int) -> str:

@@ -329,3 +329,22 @@ def test_a_pilots_sample_size_plan_names_the_trials_it_compares(tmp_path: Path) 
         "| training: P1 -> P2 trial 3 (S1) | e_rmse | 5 + 5 |"
         in (tmp_path / "pilot" / "pilot.md").read_text()
     )
+
+
+def test_a_block_where_one_group_sees_the_optimal_action_is_guidance_for_the_baseline() -> None:
+    """The follow-up's design: the baseline check covers the phases before the training
+    block, not the block and the tests after it (replay alone, given to all, guides no one)."""
+    design = parse_design(
+        'skills = ["S1", "S2"]\n'
+        '[[phases]]\nskill = "S1"\n[phases.feedback]\ntarget = ["replay"]\ncontrol = ["replay"]\n'
+        '[[phases]]\nskill = "S2"\n'
+        '[[phases]]\nskill = "S1"\ntrials = 4\ndemonstration = "actions"\nu_max = 20.0\n'
+        "given_states = [{q = 0.5, qd = -1.0}, {q = -1.0, qd = 2.0}]\n"
+        '[phases.feedback]\ntarget = ["optimal_action", "replay"]\ncontrol = ["replay"]\n'
+        '[[phases]]\nskill = "S1"\n'
+        '[[comparisons]]\nname = "training"\nmeasure = "e_l2"\n'
+        "earlier = {phase = 1}\nlater = {phase = 3, trial = 4}\n"
+    )
+    plan = plan_from_design(design)
+    assert plan.baseline_phases == (1, 2)
+    assert (plan.phase_trials, plan.phase_demonstrations[2]) == ((1, 1, 4, 1), "actions")
