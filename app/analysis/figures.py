@@ -20,6 +20,7 @@ from matplotlib.backends.backend_agg import FigureCanvasAgg
 from matplotlib.figure import Figure
 
 from app.analysis.curves import LearningCurve
+from app.analysis.records import MEASURE_LABELS
 from app.analysis.report import compared_measures
 from app.analysis.stats import Contrast, StudyAnalysis
 
@@ -118,7 +119,8 @@ def learning_curve_figure(analysis: StudyAnalysis) -> Figure:
     if not curves:
         raise ValueError("the study has no phase of several trials to draw")
     phases = list(dict.fromkeys(curve.phase for curve in curves))
-    measures = list(dict.fromkeys(curve.measure for curve in curves))
+    drawn = {curve.measure for curve in curves}
+    measures = [measure for measure in MEASURE_LABELS if measure in drawn]
     figure = Figure(figsize=(4.0 * len(measures), 3.0 * len(phases)), layout="constrained")
     FigureCanvasAgg(figure)
     axes = figure.subplots(len(phases), len(measures), squeeze=False)
