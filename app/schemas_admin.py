@@ -81,6 +81,11 @@ class PhaseResults(BaseModel):
     phase: int
     skill: str
     measures: dict[str, list[MeasureCell]] = Field(description="By measure, one cell a group.")
+    trial: int | None = Field(
+        default=None,
+        description="The trial, in a phase of several trials (an entry per trial); left out "
+        "in a phase of one.",
+    )
 
 
 class Results(BaseModel):
@@ -237,6 +242,23 @@ class PhaseSummary(BaseModel):
     n_diverged: int
 
 
+class CurvePoint(BaseModel):
+    trial: int
+    group: str
+    summary: Summary = Field(description="Of every submission of the trial, no outlier rule.")
+    n_diverged: int
+
+
+class LearningCurve(BaseModel):
+    """A measure by trial of a phase of several trials, per group."""
+
+    phase: int
+    skill: str
+    measure: str
+    trials: int
+    points: list[CurvePoint] = Field(description="Trial 1 first; within a trial, each group.")
+
+
 class Analysis(BaseModel):
     """The analysis of SPEC section 5 over the live data."""
 
@@ -246,3 +268,8 @@ class Analysis(BaseModel):
     phases: list[PhaseSummary]
     baselines: list[Contrast]
     comparisons: list[Contrast]
+    learning_curves: list[LearningCurve] | None = Field(
+        default=None,
+        description="One per phase of several trials and measure that applies to it; left "
+        "out for a study of one trial per phase. `phases` holds the phases of one trial.",
+    )
