@@ -159,6 +159,13 @@ class PhaseDesign(BaseModel):
         """The bound of the participant's actions (u_max or F_max); None in a states phase."""
         return self.u_max if self.u_max is not None else self.F_max
 
+    @property
+    def beyond_the_paper(self) -> bool:
+        """Whether the phase uses anything the paper's phases do not: several trials, actions,
+        or feedback other than the score."""
+        kinds = {kind for group_kinds in self.feedback.values() for kind in group_kinds}
+        return self.trials > 1 or self.demonstration != "states" or bool(kinds - {"score"})
+
     def feedback_of(self, group: str) -> tuple[FeedbackKind, ...]:
         """The kinds of feedback ``group`` gets in every trial of this phase, in file order."""
         return self.feedback.get(group, ())

@@ -140,3 +140,30 @@ def test_the_papers_analysis_has_no_learning_curve(
     assert figure.json() == {
         "detail": "no learning curve to draw: no phase of several trials has a submission"
     }
+
+
+def _protocol_rows(page: str) -> list[list[str]]:
+    table = page.split('id="design-head"', 1)[1].split("</table>", 1)[0]
+    cells = re.compile(r"<t[hd]>(.*?)</t[hd]>", re.S)
+    return [
+        [re.sub(r"\s+", " ", cell).strip() for cell in cells.findall(row)]
+        for row in re.findall(r"<tr>(.*?)</tr>", table, re.S)
+    ]
+
+
+def test_the_dashboard_protocol_gives_each_phases_trials_and_feedback(
+    client: TestClient, settings: Settings, engine: Engine, bearer: dict[str, str]
+) -> None:
+    rows = _protocol_rows(client.get("/admin", headers=bearer).text)
+    assert rows == [
+        ["Phase", "Skill", "Trials", "Demonstration", "Feedback"],
+        ["P1", "S1", "1", "states", "target: none; control: none"],
+        ["P2", "S1", "3", "states", "target: score, replay; control: replay"],
+        ["P3", "S2", "1", "states", "target: none; control: none"],
+    ]
+    paper = app_on(settings, engine)  # the paper's table as it has always been
+    with TestClient(paper) as paper_client:
+        paper_rows = _protocol_rows(paper_client.get("/admin", headers=bearer).text)
+    paper.state.engine.dispose()
+    assert paper_rows[0] == ["Phase", "Skill", "Guided groups"]
+    assert [row[2] for row in paper_rows[1:]] == ["none", "none", "target", "none", "none", "none"]
