@@ -7,8 +7,10 @@ server against the specification rather than against itself.
 from __future__ import annotations
 
 import math
+import re
 from collections.abc import Iterator
 from dataclasses import dataclass
+from urllib.parse import urljoin
 
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
@@ -135,3 +137,19 @@ def enrol_directly(database_url: str, count: int, assignment_seed: int) -> list[
     finally:
         engine.dispose()
     return ids
+
+
+def page_scripts(client: TestClient, html: str, fetched: dict[str, str]) -> str:
+    """The text of every module script a page loads, with the modules they import
+    (``fetched`` keeps each script once over the pages of a test)."""
+    loaded: set[str] = set()
+    queue = re.findall(r'<script type="module" src="([^"]+)"', html)
+    while queue:
+        url = queue.pop()
+        if url in loaded:
+            continue
+        loaded.add(url)
+        if url not in fetched:
+            fetched[url] = client.get(url).text
+        queue += [urljoin(url, name) for name in re.findall(r'from "(\./[^"]+)"', fetched[url])]
+    return "\n".join(fetched[url] for url in sorted(loaded))

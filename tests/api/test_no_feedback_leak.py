@@ -15,7 +15,6 @@ from collections.abc import Iterator
 from datetime import datetime
 from pathlib import Path
 from typing import Any
-from urllib.parse import urljoin
 
 import numpy as np
 import pytest
@@ -24,7 +23,7 @@ from fastapi.testclient import TestClient
 from return_study import SetClock
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
-from study_client import Enrolled, app_on, enrol_in_group, ordinary_points
+from study_client import Enrolled, app_on, enrol_in_group, ordinary_points, page_scripts
 
 from app.bots.answers import random_answers
 from app.config import Settings
@@ -70,21 +69,6 @@ def _keys(value: Any) -> Iterator[str]:
     elif isinstance(value, list):
         for inner in value:
             yield from _keys(inner)
-
-
-def _scripts_of(client: TestClient, html: str, fetched: dict[str, str]) -> str:
-    """The text of every module script the page loads, with the modules they import."""
-    loaded: set[str] = set()
-    queue = re.findall(r'<script type="module" src="([^"]+)"', html)
-    while queue:
-        url = queue.pop()
-        if url in loaded:
-            continue
-        loaded.add(url)
-        if url not in fetched:
-            fetched[url] = client.get(url).text
-        queue += [urljoin(url, name) for name in re.findall(r'from "(\./[^"]+)"', fetched[url])]
-    return "\n".join(fetched[url] for url in sorted(loaded))
 
 
 def _action(robot: str) -> Any:
@@ -137,7 +121,7 @@ class Walk:
         page = self.client.get("/study")
         self.client.cookies.clear()
         assert page.status_code == 200, page.text
-        texts = (page.text, _scripts_of(self.client, page.text, self.fetched))
+        texts = (page.text, page_scripts(self.client, page.text, self.fetched))
         for kind, carries in CARRIES.items():
             if kind in expected:
                 continue

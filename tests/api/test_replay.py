@@ -10,10 +10,8 @@ from __future__ import annotations
 
 import csv
 import io
-import re
 from collections.abc import Iterator
 from pathlib import Path
-from urllib.parse import urljoin
 
 import numpy as np
 import pytest
@@ -22,7 +20,7 @@ from fastapi.testclient import TestClient
 from return_study import SetClock
 from sqlalchemy import Engine, select
 from sqlalchemy.orm import Session, sessionmaker
-from study_client import Enrolled, app_on, enrol_in_group, ordinary_points
+from study_client import Enrolled, app_on, enrol_in_group, ordinary_points, page_scripts
 
 from app.config import Settings
 from app.models import Event, Submission
@@ -187,22 +185,6 @@ def test_the_learnt_movement_comes_after_the_submission_and_the_replay_waits_for
     assert rows[0]["feedback_continued_at"] != "" and rows[1]["feedback_continued_at"] == ""
 
 
-def _scripts_of(client: TestClient, html: str, fetched: dict[str, str]) -> str:
-    """The text of every script the page loads, with the modules they import (``fetched``
-    keeps each script once over the pages of a test)."""
-    loaded: set[str] = set()
-    queue = re.findall(r'<script type="module" src="([^"]+)"', html)
-    while queue:
-        url = queue.pop()
-        if url in loaded:
-            continue
-        loaded.add(url)
-        if url not in fetched:
-            fetched[url] = client.get(url).text
-        queue += [urljoin(url, name) for name in re.findall(r'from "(\./[^"]+)"', fetched[url])]
-    return "\n".join(fetched[url] for url in sorted(loaded))
-
-
 @pytest.mark.parametrize("robot", ["pendulum"])
 def test_no_trial_without_the_replay_gives_or_mentions_it(
     client: TestClient, db: sessionmaker[Session]
@@ -221,7 +203,7 @@ def test_no_trial_without_the_replay_gives_or_mentions_it(
             client.cookies.set("teachlab_participant", who.token)
             page = client.get("/study")
             assert page.status_code == 200
-            scripts = _scripts_of(client, page.text, fetched)
+            scripts = page_scripts(client, page.text, fetched)
             for text in (page.text, scripts):
                 assert "learn" not in text.lower()
                 assert "/trials/" not in text and "replay.js" not in text
