@@ -762,29 +762,3 @@ def load_design(path: Path | str) -> StudyDesign:
 def design_from_settings(study_file: Path | None) -> StudyDesign:
     """The study named by ``TEACHLAB_STUDY_FILE``, or the paper's when it is unset."""
     return default_design() if study_file is None else load_design(study_file)
-
-
-def require_served(design: StudyDesign, study_file: Path | None = None) -> None:
-    """Refuse, before the server takes participants, a study it cannot yet run.
-
-    Action demonstrations (``demonstration = "actions"``) are read and checked like every
-    key, but the participant API and pages do not take actions yet: a participant reaching
-    such a phase would find no way on. The error names the key and, with the study file,
-    its line.
-    """
-    for index, phase in enumerate(design.phases):
-        if phase.demonstration == "actions":
-            source, text = "<study file>", ""
-            if study_file is not None:
-                source = str(study_file)
-                try:
-                    text = Path(study_file).read_text(encoding="utf-8")
-                except OSError:
-                    text = ""
-            raise _located(
-                text,
-                source,
-                ("phases", index, "demonstration"),
-                'demonstration = "actions" is not yet supported by the server (the study file '
-                "is valid; the participant pages and API take chosen states only)",
-            )

@@ -22,7 +22,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.config import Settings, get_settings
 from app.db import create_db_engine, utcnow
-from app.design import StudyDesign, design_from_settings, require_served
+from app.design import StudyDesign, design_from_settings
 from app.routes import admin, api, docs, health, media, pages
 from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
@@ -271,7 +271,6 @@ def create_app(settings: Settings | None = None, design: StudyDesign | None = No
     app.state.settings = settings
     app.state.clock = utcnow  # what "now" is for the participant API; a test may set it
     app.state.design = design or design_from_settings(settings.study_file)
-    require_served(app.state.design, None if design else settings.study_file)
     app.state.engine = create_db_engine(
         settings.database_url,
         busy_timeout_seconds=settings.sqlite_busy_timeout_seconds,

@@ -110,13 +110,28 @@ class Submission(Base):
     # The learner robot taught: "pendulum" (every row before the arm) or "arm".
     robot: Mapped[str] = mapped_column(String(32), default="pendulum", server_default="pendulum")
     guided: Mapped[bool] = mapped_column(Boolean)
-    # As submitted, each point its coordinates in the robot's order: [[q, qd], ...] in rad
-    # and rad/s for the pendulum, [[px, py, pxd, pyd], ...] in m and m/s for the arm.
+    # What the trial asked for: "states" (via points the participant chose; every row
+    # before actions) or "actions" (set at the study's given states).
+    demonstration: Mapped[str] = mapped_column(
+        String(16), default="states", server_default="states"
+    )
+    # The states the learner was taught at, each its coordinates in the robot's order:
+    # [[q, qd], ...] in rad and rad/s for the pendulum, [[px, py, pxd, pyd], ...] in m and
+    # m/s for the arm. As submitted in a states trial; the study's given states in an
+    # actions trial.
     points: Mapped[list[list[float]]] = mapped_column(JSON)
     # The noise eps_i added to the teacher's actions: one number per point for the
     # pendulum, one row of outputs per point for the arm ([[eps_x, eps_y], ...]). Typed as
     # a list of either: SQLAlchemy 2.0.30, our floor, cannot map a union of generics.
-    noise: Mapped[list[Any]] = mapped_column(JSON)
+    # Null in an actions trial: the participant's actions are taught as set.
+    noise: Mapped[list[Any] | None] = mapped_column(JSON)
+    # An actions trial's actions as set, one row per given state ([[u], ...] for the
+    # pendulum, [[fx, fy], ...] for the arm), their bound (u_max or F_max), the skill's own
+    # Theta* phi(x_i) there, and the action error (SPEC section 7); null in a states trial.
+    actions: Mapped[list[list[float]] | None] = mapped_column(JSON)
+    action_bound: Mapped[float | None] = mapped_column(Float)
+    optimal_actions: Mapped[list[list[float]] | None] = mapped_column(JSON)
+    action_error: Mapped[float | None] = mapped_column(Float)
     sigma: Mapped[float] = mapped_column(Float)
     v_max: Mapped[float] = mapped_column(Float)
     # Where the points were taken: every coordinate's [min, max] (Phibar and the index
@@ -127,7 +142,9 @@ class Submission(Base):
     phi: Mapped[list[list[float]]] = mapped_column(JSON)
     phibar: Mapped[list[list[float]]] = mapped_column(JSON)
     abs_det_phibar: Mapped[float] = mapped_column(Float)
-    score: Mapped[float] = mapped_column(Float)
+    # 100 |det Phibar| (the index for another robot); null in an actions trial, where the
+    # study chose the states and no score rates them.
+    score: Mapped[float | None] = mapped_column(Float)
     # Theta~ row by row, shape (outputs, s): [[k, d]] for the pendulum, 2 x 5 for the arm.
     theta: Mapped[list[list[float]]] = mapped_column(JSON)
     # The pendulum's theta~ = (k, d) as columns of their own; null for another robot.
@@ -167,7 +184,34 @@ class Draft(Base):
     phase: Mapped[int] = mapped_column(Integer)
     trial: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
     points: Mapped[list[list[float]]] = mapped_column(JSON)
+    # In an actions trial the actions set so far, one entry per given state (a row of the
+    # robot's outputs, or null where none is set yet); points is then []. Null otherwise.
+    actions: Mapped[list[list[float] | None] | None] = mapped_column(JSON)
     updated_at: Mapped[datetime]
+
+
+class OptimalActionReveal(Base):
+    """The optimal action shown to a participant at one given state of an actions trial,
+    with the action they confirmed there before it appeared (which then cannot change)."""
+
+    __tablename__ = "optimal_action_reveal"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    phase: Mapped[int] = mapped_column(Integer)
+    # The visit it was made in (1 in a study of one sitting).
+    session: Mapped[int] = mapped_column(Integer, default=1, server_default="1")
+    trial: Mapped[int] = mapped_column(Integer)
+    # 0-based index of the given state in the phase's given_states.
+    index: Mapped[int] = mapped_column(Integer)
+    # One row of the robot's outputs each: [u] for the pendulum, [fx, fy] for the arm.
+    action: Mapped[list[float]] = mapped_column(JSON)
+    optimal: Mapped[list[float]] = mapped_column(JSON)
+    revealed_at: Mapped[datetime]
+
+    __table_args__ = (UniqueConstraint("participant_id", "phase", "trial", "index"),)
 
 
 class Event(Base):

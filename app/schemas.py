@@ -219,6 +219,11 @@ class ParticipantState(BaseModel):
         description="The feedback the participant gets in the current trial; [] for none "
         "(and once completed)."
     )
+    draft_actions: list[Any] | None = Field(
+        default=None,
+        description="In an actions trial, the actions as last saved, one entry per given "
+        "state so far (an action, or null where none was set); null otherwise.",
+    )
 
 
 class ReturnRequest(_Body):
@@ -437,11 +442,38 @@ class PointsBody(_Body):
     trial: int | None = None
 
 
-class PhasePointsBody(PointsBody):
-    """What a route reads of a body with a phase, a trial and via points (a draft, a
-    submission)."""
+class ArmAction(_Body):
+    """The arm's action, the force F = (fx, fy) [N]."""
+
+    fx: FiniteFloat
+    fy: FiniteFloat
+
+
+class PhasePointsBody(_Body):
+    """What a route reads of a body with a phase, a trial and via points or actions (a
+    draft, a submission). In a study without actions phases ``points`` is required and
+    ``actions`` absent; :func:`request_bodies` makes the study's model."""
 
     phase: int
+    trial: int | None = None
+    points: list[ViaPointFields] | None = None
+
+    def taught_actions(self) -> list[Any] | None:
+        """The body's actions: each a number (the pendulum's torque u) or an ArmAction, None
+        in a draft where unset; None for a body without them. Read this way because only
+        the model of a study with actions phases has the field (the paper's schema stays as
+        it was)."""
+        actions: list[Any] | None = getattr(self, "actions", None)
+        return actions
+
+
+class OptimalActionFields(_Body):
+    """What a route reads of a request for the optimal action at one given state."""
+
+    phase: int
+    trial: int | None = None
+    index: int
+    action: Any
 
 
 class ClientEventFields(_ClientEventBase):
@@ -460,6 +492,10 @@ class RequestBodies:
     demonstration: type[PhasePointsBody]
     draft: type[PhasePointsBody]
     client_event: type[ClientEventFields]
+    #: The request for the optimal action at a given state; None without actions phases.
+    optimal_action: type[OptimalActionFields] | None
+    #: The answer to it, its action and the optimal one in the robot's form.
+    optimal_action_answer: type[BaseModel] | None
     #: The submission body of each questionnaire, by name.
     questionnaires: dict[str, type[QuestionnaireAnswersRequest]]
 
@@ -553,6 +589,21 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         ),
         BeforeValidator(_whole_float_as_int),
     ]
+    taught: dict[str, Any] = {"points": (points, ...)}
+    drafted: dict[str, Any] = {"points": (points, ...)}
+    actions = ActionsSchema.of(design)
+    if actions is not None:
+        # A study with actions phases: a trial takes one or the other (the service says
+        # which, with a 422 for the other).
+        either = "; a states trial takes points, an actions trial actions"
+        taught = {
+            "points": (points | None, Field(default=None, description=f"via points{either}")),
+            "actions": (actions.submitted, None),
+        }
+        drafted = {"points": (points | None, None), "actions": (actions.drafted, None)}
+    optimal_action, optimal_answer = (
+        (None, None) if actions is None else actions.reveal(phase, trial)
+    )
     return RequestBodies(
         enrolment=_enrolment_body(design),
         point=point,
@@ -564,20 +615,123 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
             __base__=PhasePointsBody,
             phase=(phase, ...),
             trial=(trial, None),
-            points=(points, ...),
+            **taught,
         ),
         draft=create_model(
             "DraftRequest",
             __base__=PhasePointsBody,
             phase=(phase, ...),
             trial=(trial, None),
-            points=(points, ...),
+            **drafted,
         ),
+        optimal_action=optimal_action,
+        optimal_action_answer=optimal_answer,
         client_event=create_model(
             "ClientEvent", __base__=ClientEventFields, phase=(phase | None, None)
         ),
         questionnaires={q.name: _questionnaire_body(q) for q in design.questionnaires},
     )
+
+
+@dataclass(frozen=True)
+class ActionsSchema:
+    """The types of a study's actions in the API: a number (the pendulum's torque u) or
+    ``{"fx", "fy"}`` (the arm's force), as many as the given states, each within the bound.
+
+    The bound is stated in the schema but checked by the service (``validate_actions``),
+    whose 422 says by how much an action exceeds it; the arm's |F| <= F_max, which JSON
+    Schema cannot state, is in ``x-max-norm`` and in words.
+    """
+
+    submitted: Any
+    drafted: Any
+    answer: Any
+    index: Any
+
+    @classmethod
+    def of(cls, design: StudyDesign) -> ActionsSchema | None:
+        phases = [p for p in design.phases if p.demonstration == "actions"]
+        if not phases:
+            return None
+        bound = max(p.action_bound or 0.0 for p in phases)
+        counts = sorted({len(p.given_states or ()) for p in phases})
+        robot = design.robot_model
+        action_schema: JsonDict
+        if robot.n_outputs == 1:
+            action_schema = {
+                "type": "number",
+                "minimum": -bound,
+                "maximum": bound,
+                "description": f"the torque {robot.action_names[0]} [{robot.action_unit}], "
+                f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
+            }
+            action: Any = Annotated[FiniteFloat, WithJsonSchema(action_schema)]
+            answer: Any = float
+        else:
+            action_schema = {
+                "type": "object",
+                "properties": {
+                    name: {"type": "number", "minimum": -bound, "maximum": bound}
+                    for name in robot.action_names
+                },
+                "required": list(robot.action_names),
+                "additionalProperties": False,
+                "x-max-norm": bound,
+                "description": f"the force ({', '.join(robot.action_names)}) "
+                f"[{robot.action_unit}], |{robot.action_symbol}| <= "
+                f"{robot.action_bound_key} = {bound:g}",
+            }
+            action = Annotated[ArmAction, WithJsonSchema(action_schema)]
+            answer = ArmAction
+        count_text = " or ".join(str(c) for c in counts)
+        submitted = Annotated[
+            list[action] | None,
+            Field(
+                min_length=counts[0],
+                max_length=counts[-1],
+                description=f"one action per given state of the trial ({count_text})",
+            ),
+        ]
+        drafted = Annotated[
+            list[action | None] | None,
+            Field(
+                max_length=counts[-1],
+                description="the actions set so far, one per given state (null where unset)",
+            ),
+        ]
+        index = Annotated[
+            int,
+            Field(
+                strict=True,
+                ge=0,
+                le=counts[-1] - 1,
+                description="the given state, 0-based in the trial's given_states",
+            ),
+            BeforeValidator(_whole_float_as_int),
+        ]
+        return cls(submitted=submitted, drafted=drafted, answer=(action, answer), index=index)
+
+    def reveal(self, phase: Any, trial: Any) -> tuple[type[OptimalActionFields], type[BaseModel]]:
+        """The optimal-action request and its answer for the study."""
+        action, answer = self.answer
+        request = create_model(
+            "OptimalActionRequest",
+            __base__=OptimalActionFields,
+            phase=(phase, ...),
+            trial=(trial, None),
+            index=(self.index, ...),
+            action=(action, Field(description="the action confirmed at the given state")),
+        )
+        response = create_model(
+            "OptimalActionAnswer",
+            index=(int, ...),
+            action=(answer, Field(description="the action as confirmed (the first one)")),
+            optimal=(
+                answer,
+                Field(description="the skill's own action Theta* phi(x) at the given state"),
+            ),
+        )
+        return request, response
 
 
 def _answer_schema(item: QuestionnaireItem) -> JsonDict:

@@ -28,6 +28,7 @@ TABLES = {
     "questionnaire_response",
     "questionnaire_draft",
     "return_visit",
+    "optimal_action_reveal",
     "alembic_version",
 }
 
@@ -383,5 +384,64 @@ def test_submissions_before_the_replay_have_no_time_on_feedback(database_url: st
             names = {column["name"] for column in inspect(connection).get_columns("submission")}
             assert "feedback_seconds" not in names and "trial" in names
             assert connection.execute(text("SELECT count(*) FROM submission")).scalar() == 1
+    finally:
+        engine.dispose()
+
+
+def test_submissions_before_actions_are_of_states_and_reveals_are_one_per_state(
+    database_url: str,
+) -> None:
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0010")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, trial, session, skill, target, robot, guided, points, noise, "
+        "sigma, v_max, domain, lam, phi, phibar, abs_det_phibar, score, theta, theta_k, "
+        "theta_d, e_rmse, e_l2, diverged, submitted_at"
+    )
+    reveal = (
+        'INSERT INTO optimal_action_reveal (participant_id, phase, trial, "index", action, '
+        "optimal, revealed_at) VALUES (1, 2, 1, 0, '[1.5]', '[4.7]', :now)"
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at, is_preview) VALUES ('t', '{}', 'target', :now, 7, 2, :now, "
+                    ":now, :now, false)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}) VALUES (1, 1, 1, 1, 'S1', '{{}}', "
+                    "'pendulum', false, '[]', '[0.1]', 0.1, 5.0, '{}', 1e-6, '[]', '[]', 0.5, "
+                    "50.0, '[]', 1.0, 0.1, 0.2, 0.3, false, :now)"
+                ),
+                {"now": "2026-12-01 10:05:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.begin() as connection:
+            rows = connection.execute(
+                text("SELECT demonstration, noise, score, actions, action_error FROM submission")
+            ).all()
+            assert [tuple(row) for row in rows] == [("states", "[0.1]", 50.0, None, None)]
+            connection.execute(text(reveal), {"now": "2026-12-01 10:06:00"})
+        with engine.connect() as connection, pytest.raises(sa.exc.IntegrityError):
+            connection.execute(text(reveal), {"now": "2026-12-01 10:07:00"})
+        command.downgrade(config, "0010")
+        with engine.connect() as connection:
+            assert "optimal_action_reveal" not in inspect(connection).get_table_names()
+            names = {c["name"] for c in inspect(connection).get_columns("submission")}
+            assert "actions" not in names and "demonstration" not in names
     finally:
         engine.dispose()

@@ -7,7 +7,7 @@ from pathlib import Path
 import pytest
 
 from app.config import Settings
-from app.design import DesignError, default_design, load_design, parse_design
+from app.design import DesignError, default_design, parse_design
 from app.main import create_app
 
 TRIALS_FILE = Path(__file__).resolve().parent / "trials_study.toml"
@@ -232,14 +232,10 @@ def test_guided_groups_in_an_actions_phase_is_refused() -> None:
         parse_design(bad, source="lab.toml")
 
 
-def test_the_server_refuses_an_actions_phase_at_start(tmp_path: Path) -> None:
+def test_the_server_serves_a_study_with_an_actions_phase(tmp_path: Path) -> None:
     study = tmp_path / "actions.toml"
     study.write_text(PENDULUM_ACTIONS, encoding="utf-8")
-    assert load_design(study).phase(2).demonstration == "actions"
     settings = Settings(database_url=f"sqlite:///{tmp_path / 'a.db'}", study_file=study)
-    line = _line_of(PENDULUM_ACTIONS, 'demonstration = "actions"')
-    with pytest.raises(
-        DesignError,
-        match=rf"line {line}: phases\[1\].demonstration: .*not yet supported by the server",
-    ):
-        create_app(settings)
+    app = create_app(settings)
+    assert app.state.design.phase(2).demonstration == "actions"
+    assert "/api/participants/me/optimal-action" in app.openapi()["paths"]

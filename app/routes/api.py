@@ -23,6 +23,7 @@ from typing import Annotated, Any, cast
 from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
 from fastapi import Path as UrlPath
 from fastapi.security import APIKeyCookie, HTTPBearer
+from pydantic import BaseModel
 from pydantic_core import to_json
 from sqlalchemy.orm import Session
 
@@ -31,10 +32,12 @@ from app.design import Outcome, StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
 from app.schemas import (
+    ArmAction,
     ClientEventFields,
     ClosedStep,
     DemonstrationOutcome,
     ErrorMessage,
+    OptimalActionFields,
     ParticipantCreate,
     ParticipantCreated,
     ParticipantState,
@@ -56,11 +59,13 @@ from app.schemas import (
     request_bodies,
     trajectory_model,
 )
+from app.services.actions import reveal_optimal_action
 from app.services.errors import Conflict, NotFound
 from app.services.participants import (
     authenticate,
     create_participant,
     current_draft,
+    current_draft_actions,
     record_client_event,
     require_token,
     return_with_key,
@@ -225,6 +230,34 @@ def _as_tuples(points: list[ViaPointFields], design: StudyDesign) -> list[tuple[
     return [point.coordinates(names) for point in points]
 
 
+def _points_or_none(
+    points: list[ViaPointFields] | None, design: StudyDesign
+) -> list[tuple[float, ...]] | None:
+    return None if points is None else _as_tuples(points, design)
+
+
+def _action_row(action: float | ArmAction) -> list[float]:
+    """An action of the API (a number, or the arm's ``{"fx", "fy"}``) as the services'
+    row of the robot's outputs."""
+    if isinstance(action, ArmAction):
+        return [action.fx, action.fy]
+    return [float(action)]
+
+
+def _action_rows(actions: list[Any] | None) -> list[list[float] | None] | None:
+    if actions is None:
+        return None
+    return [None if action is None else _action_row(action) for action in actions]
+
+
+def _api_action(row: list[float], design: StudyDesign) -> float | dict[str, float]:
+    """A row of the robot's outputs as the API gives an action."""
+    names = design.robot_model.action_names
+    if len(names) == 1:
+        return row[0]
+    return dict(zip(names, row, strict=True))
+
+
 def participant_state(
     session: Session, participant: Participant, design: StudyDesign
 ) -> ParticipantState:
@@ -232,6 +265,7 @@ def participant_state(
     completed = participant.completed_at is not None
     visits = session_state(session, participant, design)
     draft = None if completed else current_draft(session, participant)
+    draft_actions = None if completed else current_draft_actions(session, participant)
     code = participant.completion_code if completed or visits.closed else None
     outcome: Outcome = "closed" if visits.closed else "completed"
     phase = current_phase_design(participant, design)
@@ -266,6 +300,9 @@ def participant_state(
         given_states=[dict(state) for state in phase.given_states or ()] if actions else None,
         action_bound=phase.action_bound if actions else None,
         feedback=list(feedback_now(participant, design)),
+        draft_actions=None
+        if draft_actions is None
+        else [None if row is None else _api_action(row, design) for row in draft_actions],
     )
 
 
@@ -419,7 +456,8 @@ def participant_router(design: StudyDesign) -> APIRouter:
             design,
             phase=draft.phase,
             trial=draft.trial,
-            points=_as_tuples(draft.points, design),
+            points=_points_or_none(draft.points, design),
+            actions=_action_rows(draft.taught_actions()),
             now=now,
         )
 
@@ -491,8 +529,10 @@ def participant_router(design: StudyDesign) -> APIRouter:
         design: DesignDep,
         now: NowDep,
     ) -> DemonstrationOutcome:
-        """Submit the trial's via points (once); the answer says what comes next."""
+        """Submit the trial's via points, or its actions at the given states (once); the
+        answer says what comes next."""
         demonstration = cast(PhasePointsBody, body)
+        rows = _action_rows(demonstration.taught_actions())
         begin_reading(session)
         outcome = submit_demonstration(
             session,
@@ -500,7 +540,9 @@ def participant_router(design: StudyDesign) -> APIRouter:
             design,
             phase=demonstration.phase,
             trial=demonstration.trial,
-            points=_as_tuples(demonstration.points, design),
+            points=_points_or_none(demonstration.points, design),
+            # A submitted action is never null (the body's model refuses one).
+            actions=None if rows is None else [row for row in rows if row is not None],
             now=now,
         )
         if not outcome.created:
@@ -534,6 +576,8 @@ def participant_router(design: StudyDesign) -> APIRouter:
         return trajectory_response(name, design, fps)
 
     _replay_routes(own, design)
+    if bodies.optimal_action is not None and bodies.optimal_action_answer is not None:
+        _optimal_action_route(own, bodies.optimal_action, bodies.optimal_action_answer)
     if design.questionnaires:
         _questionnaire_routes(own, design, bodies.questionnaires)
     if design.sessions:
@@ -619,6 +663,53 @@ def _replay_routes(own: APIRouter, design: StudyDesign) -> None:
             trial=outcome.trial,
             continued_at=outcome.continued_at,
             feedback_seconds=outcome.feedback_seconds,
+        )
+
+
+def _optimal_action_route(
+    own: APIRouter, request_type: type[OptimalActionFields], answer_type: type[BaseModel]
+) -> None:
+    """``POST /participants/me/optimal-action``, in a study with actions phases."""
+    OptimalActionBody = request_type
+
+    @own.post(
+        "/participants/me/optimal-action",
+        operation_id="reveal_optimal_action",
+        response_model=answer_type,
+        responses={
+            409: _refusal(
+                "the trial does not show the optimal action, is not the current one, or "
+                "another action was confirmed at this state"
+            )
+        },
+    )
+    def reveal(
+        body: OptimalActionBody,  # type: ignore[valid-type]
+        token: TokenDep,
+        session: SessionDep,
+        design: DesignDep,
+        now: NowDep,
+    ) -> Any:
+        """Confirm the action at one given state and see the optimal action there (only
+        where the trial gives that feedback); a repeat answers the same."""
+        request = cast(OptimalActionFields, body)
+        begin_durable(session)  # the confirmed action cannot change once shown
+        reveal = reveal_optimal_action(
+            session,
+            authenticate(session, token),
+            design,
+            phase=request.phase,
+            trial=request.trial,
+            index=request.index,
+            action=_action_row(request.action),
+            now=now,
+        )
+        return answer_type.model_validate(
+            {
+                "index": reveal.index,
+                "action": _api_action(reveal.action, design),
+                "optimal": _api_action(reveal.optimal, design),
+            }
         )
 
 

@@ -40,7 +40,15 @@ from app.models import Event, Participant, Submission
 from app.services.events import GENESIS_HASH, recomputed_hash
 from app.services.export import read_snapshot
 from app.services.trials import draw_noise
-from app.teaching import Domain, Skill, evaluate_demonstration, get_robot
+from app.teaching import (
+    ActionDemonstrationResult,
+    DemonstrationResult,
+    Domain,
+    Skill,
+    evaluate_actions,
+    evaluate_demonstration,
+    get_robot,
+)
 
 # Stored results come from the same deterministic computation; the tolerance only allows
 # for the last bit a different CPU or numba build may round differently.
@@ -142,28 +150,34 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
         return
     points = [[float(value) for value in point] for point in submission.points]
     pendulum = skill.robot == "pendulum"
+    result: DemonstrationResult | ActionDemonstrationResult
     try:
-        expected_noise = draw_noise(
-            noise_seed,
-            submission.phase,
-            skill,
-            points,
-            submission.sigma,
-            submission.session,
-            submission.trial,
-        )
-        result = evaluate_demonstration(
-            skill,
-            points,
-            submission.noise,
-            v_max=submission.v_max,
-            lam=submission.lam,
-            domain=None if pendulum else domain,
-        )
+        if submission.demonstration == "actions":
+            result = _recomputed_actions(submission, skill, points, domain)
+        else:
+            expected_noise = draw_noise(
+                noise_seed,
+                submission.phase,
+                skill,
+                points,
+                submission.sigma,
+                submission.session,
+                submission.trial,
+            )
+            result = evaluate_demonstration(
+                skill,
+                points,
+                np.asarray(submission.noise, dtype=float),
+                v_max=submission.v_max,
+                lam=submission.lam,
+                domain=None if pendulum else domain,
+            )
     except ValueError as exc:
         yield f"cannot be recomputed: {exc}"
         return
-    if not _all_close(submission.noise, expected_noise):
+    if isinstance(result, DemonstrationResult) and not _all_close(
+        submission.noise, expected_noise
+    ):
         yield (
             f"noise {submission.noise} is not the participant's draw for phase "
             f"{submission.phase}{_trial_text(submission.trial)} ({expected_noise})"
@@ -173,11 +187,17 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
         "phi": result.phi,
         "phibar": result.phibar,
         "abs_det_phibar": result.abs_det_phibar,
-        "score": result.score,
         "theta": theta_rows,
         "e_rmse": result.e_rmse,
         "e_l2": result.e_l2,
     }
+    if isinstance(result, DemonstrationResult):
+        recomputed["score"] = result.score
+    else:
+        recomputed |= {
+            "optimal_actions": result.optimal_actions,
+            "action_error": result.action_error,
+        }
     if pendulum:
         recomputed |= {"theta_k": result.theta[0], "theta_d": result.theta[1]}
     for name, value in recomputed.items():
@@ -186,6 +206,23 @@ def _submission_problems(submission: Submission, noise_seed: int) -> Iterator[st
             yield f"{name} is {stored} but recomputes to {value}"
     if submission.diverged != result.diverged:
         yield f"diverged is {submission.diverged} but recomputes to {result.diverged}"
+
+
+def _recomputed_actions(
+    submission: Submission, skill: Skill, given_states: list[list[float]], domain: Domain
+) -> ActionDemonstrationResult:
+    """An actions submission taught again: its stored given states and actions, bound and
+    domain through :func:`evaluate_actions` (no random draw: nothing else is needed)."""
+    if submission.actions is None or submission.action_bound is None:
+        raise ValueError("an actions submission without its actions or their bound")
+    return evaluate_actions(
+        skill,
+        given_states,
+        submission.actions,
+        bound=submission.action_bound,
+        domain=domain,
+        lam=submission.lam,
+    )
 
 
 def _trial_text(trial: int | None) -> str:
@@ -203,6 +240,7 @@ class _LoggedSubmission:
     phase: int | None
     trial: int  # 1 where the payload names none (a phase of one trial)
     points: Any
+    actions: Any  # an actions trial's (its points are the study's given states)
 
 
 def _chain_problems(
@@ -236,6 +274,7 @@ def _chain_problems(
                 event.phase,
                 payload.get("trial", 1),
                 payload.get("points"),
+                payload.get("actions"),
             )
     return count, previous_hash, findings
 
@@ -249,7 +288,10 @@ def _log_agreement(submission: Submission, entry: _LoggedSubmission | None) -> s
             f"event {entry.event_id} logs it for participant {entry.participant_id}, "
             f"phase {entry.phase}{_trial_text(entry.trial)}"
         )
-    if not _all_close(submission.points, entry.points):
+    if submission.demonstration == "actions":
+        if not _all_close(submission.actions, entry.actions):
+            return f"actions {submission.actions} differ from the logged {entry.actions}"
+    elif not _all_close(submission.points, entry.points):
         return f"points {submission.points} differ from the logged {entry.points}"
     return None
 

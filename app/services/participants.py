@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import hashlib
 import secrets
+from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import Any
@@ -19,6 +20,7 @@ from sqlalchemy.orm import Session
 
 from app.design import StudyDesign
 from app.models import Draft, Participant
+from app.services.actions import Action, checked_draft_actions, require_actions_trial
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
 from app.services.protocol import (
@@ -213,17 +215,35 @@ def save_draft(
     *,
     phase: int,
     trial: int | None = None,
-    points: Points,
+    points: Points | None = None,
+    actions: Sequence[Action | None] | None = None,
     now: datetime,
 ) -> None:
-    """Keep the sliders' values of the current trial so that a reload restores them.
+    """Keep the sliders' values of the current trial so that a reload restores them: the
+    via points of a states trial, the actions set so far in an actions trial (at most one
+    per given state, None where none is set yet).
 
     ``trial`` may be None where the phase has one trial; a draft of another trial is a 409.
     ``participant`` was read in a reading transaction (``begin_reading``, then
     ``authenticate``), in which the sliders are checked; this ends it, and the writing
     transaction holds the write lock only to check the trial again and store them.
     """
-    validate_points(points, design)
+    phase_design = design.phase(phase) if 1 <= phase <= design.phases_total else None
+    draft_actions: list[list[float] | None] | None = None
+    if phase_design is not None and phase_design.demonstration == "actions":
+        if points is not None:
+            raise InvalidInput(
+                "points", f"phase {phase} asks for actions at its given states, not via points"
+            )
+        draft_actions = checked_draft_actions(actions or [], phase_design, design)
+        values: list[list[float]] = []
+    else:
+        if actions is not None and phase_design is not None:
+            require_actions_trial(phase, phase_design)
+        if points is None:
+            raise InvalidInput("points", f"phase {phase} asks for via points")
+        validate_points(points, design)
+        values = [[float(value) for value in point] for point in points]
     trial = resolve_trial(design, phase, trial)
     require_current_trial(participant, phase, trial)
     require_session_open(session, participant, design)
@@ -232,7 +252,6 @@ def save_draft(
     require_current_trial(participant, phase, trial)  # a submission may have moved them on
     require_session_open(session, participant, design)
     draft = session.get(Draft, participant.id)
-    values = [[float(value) for value in point] for point in points]
     if draft is None:
         session.add(
             Draft(
@@ -240,25 +259,43 @@ def save_draft(
                 phase=phase,
                 trial=trial,
                 points=values,
+                actions=draft_actions,
                 updated_at=now,
             )
         )
     else:
         draft.phase, draft.trial, draft.points, draft.updated_at = phase, trial, values, now
+        draft.actions = draft_actions
     mark_seen(session, participant, design, now)
     session.commit()
 
 
-def current_draft(session: Session, participant: Participant) -> list[tuple[float, ...]] | None:
-    """The saved via points of the participant's current trial, if any, as coordinates in
-    the robot's order."""
+def _current_draft_row(session: Session, participant: Participant) -> Draft | None:
     draft = session.get(Draft, participant.id)
     if draft is None or (draft.phase, draft.trial) != (
         participant.current_phase,
         participant.current_trial,
     ):
         return None
+    return draft
+
+
+def current_draft(session: Session, participant: Participant) -> list[tuple[float, ...]] | None:
+    """The saved via points of the participant's current trial, if any, as coordinates in
+    the robot's order (None in an actions trial: see :func:`current_draft_actions`)."""
+    draft = _current_draft_row(session, participant)
+    if draft is None or draft.actions is not None:
+        return None
     return [tuple(float(value) for value in point) for point in draft.points]
+
+
+def current_draft_actions(
+    session: Session, participant: Participant
+) -> list[list[float] | None] | None:
+    """The actions saved so far in the participant's current actions trial, if any, as
+    rows of the robot's outputs (None where an action is not set yet)."""
+    draft = _current_draft_row(session, participant)
+    return None if draft is None else draft.actions
 
 
 def record_client_event(

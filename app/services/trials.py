@@ -15,6 +15,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -24,6 +25,13 @@ from sqlalchemy.orm import Session
 from app.db import begin_durable
 from app.design import StudyDesign
 from app.models import Event, Participant, Submission
+from app.services.actions import (
+    Action,
+    checked_actions,
+    given_states,
+    require_actions_trial,
+    require_confirmed_actions,
+)
 from app.services.errors import InvalidInput
 from app.services.events import append_event
 from app.services.protocol import (
@@ -42,8 +50,11 @@ from app.services.questionnaires import require_no_questionnaire_due
 from app.services.sessions import open_next_session, require_session_open
 from app.session_design import SessionPlan
 from app.teaching import (
+    ActionDemonstrationResult,
+    DemonstrationResult,
     PendulumFeatures,
     Skill,
+    evaluate_actions,
     evaluate_demonstration,
     teacher_actions,
     teaching_index,
@@ -266,6 +277,95 @@ def _seconds_since(start: datetime | None, end: datetime) -> float | None:
     return None if start is None else (end - start).total_seconds()
 
 
+def _checked_demonstration(
+    design: StudyDesign,
+    phase: int,
+    points: Points | None,
+    actions: Sequence[Action] | None,
+) -> tuple[Points, list[list[float]] | None]:
+    """What trial ``phase`` asks for, checked: the via points of a states trial, or the given
+    states and the participant's actions of an actions trial. A 422 says why for the other
+    (points in an actions trial, actions in a states one)."""
+    # A phase outside the study is checked as a states one: its check refuses it (409).
+    phase_design = design.phase(phase) if 1 <= phase <= design.phases_total else None
+    if phase_design is None or phase_design.demonstration == "states":
+        if actions is not None and phase_design is not None:
+            require_actions_trial(phase, phase_design)
+        if points is None:
+            raise InvalidInput(
+                "points", f"phase {phase} asks for {design.points_per_trial} via points"
+            )
+        validate_points(points, design)
+        return points, None
+    if points is not None:
+        raise InvalidInput(
+            "points",
+            f"phase {phase} asks for actions at its given states (demonstration = actions), "
+            "not via points: send actions, one per given state",
+        )
+    if actions is None:
+        count = len(phase_design.given_states or ())
+        raise InvalidInput(
+            "actions", f"phase {phase} asks for {count} actions, one per given state"
+        )
+    return given_states(phase_design, design), checked_actions(actions, phase_design, design)
+
+
+def _evaluated(
+    design: StudyDesign,
+    participant: Participant,
+    phase: int,
+    trial: int,
+    skill: Skill,
+    states: Points,
+    actions: list[list[float]] | None,
+) -> dict[str, Any]:
+    """The simulation of a submission (SPEC sections 4 and 7): the Submission's fields it
+    computes. Runs outside any transaction."""
+    domain = None if skill.robot == "pendulum" else design.via_domain
+    visit = SessionPlan.of(design).session_of(phase)
+    result: DemonstrationResult | ActionDemonstrationResult
+    if actions is None:
+        noise = draw_noise(participant.noise_seed, phase, skill, states, design.sigma, visit, trial)
+        result = evaluate_demonstration(
+            skill,
+            np.asarray(states, dtype=float),
+            np.asarray(noise),
+            v_max=design.v_max,
+            lam=RIDGE_LAMBDA,
+            domain=domain,
+        )
+        fields: dict[str, Any] = {"demonstration": "states", "noise": noise, "score": result.score}
+    else:
+        bound = design.phase(phase).action_bound
+        assert bound is not None  # an actions phase has one
+        result = evaluate_actions(
+            skill, states, actions, bound=bound, domain=design.via_domain, lam=RIDGE_LAMBDA
+        )
+        fields = {
+            "demonstration": "actions",
+            "noise": None,
+            "score": None,
+            "actions": result.actions,
+            "action_bound": bound,
+            "optimal_actions": result.optimal_actions,
+            "action_error": result.action_error,
+        }
+    pendulum = skill.robot == "pendulum"
+    return {
+        **fields,
+        "phi": result.phi,
+        "phibar": result.phibar,
+        "abs_det_phibar": result.abs_det_phibar,
+        "theta": np.reshape(result.theta, (-1, len(result.phi))).tolist(),
+        "theta_k": result.theta[0] if pendulum else None,
+        "theta_d": result.theta[1] if pendulum else None,
+        "e_rmse": result.e_rmse,
+        "e_l2": result.e_l2,
+        "diverged": result.diverged,
+    }
+
+
 def submit_demonstration(
     session: Session,
     participant: Participant,
@@ -273,17 +373,21 @@ def submit_demonstration(
     *,
     phase: int,
     trial: int | None = None,
-    points: Points,
+    points: Points | None = None,
+    actions: Sequence[Action] | None = None,
     now: datetime,
 ) -> SubmissionOutcome:
     """Store the one submission of trial ``trial`` of ``phase`` and advance; a repeat returns
     the first outcome. ``trial`` may be None where the phase has one trial.
 
+    A states trial takes ``points``; an actions trial takes ``actions``, one row per given
+    state (which, where the trial shows the optimal action, must be the confirmed ones).
+
     ``participant`` was read in a reading transaction (``begin_reading``, then
     ``authenticate``), which this ends before the simulation; the checks are repeated in
     the writing transaction that stores the result, so no lock is held while it runs.
     """
-    validate_points(points, design)
+    states, taught = _checked_demonstration(design, phase, points, actions)
     trial = resolve_trial(design, phase, trial)
     existing = _existing(session, participant, phase, trial)
     if existing is not None:
@@ -293,23 +397,15 @@ def submit_demonstration(
     require_current_trial(participant, phase, trial)
     require_no_questionnaire_due(session, participant, design)
     require_session_open(session, participant, design)
+    if taught is not None:
+        require_confirmed_actions(session, participant, design, phase, trial, taught)
     skill_name = current_phase_design(participant, design).skill
     guided = is_guided_now(participant, design)
     visit = SessionPlan.of(design).session_of(phase)
     session.commit()
 
     skill = design.skill(skill_name)
-    noise = draw_noise(participant.noise_seed, phase, skill, points, design.sigma, visit, trial)
-    result = evaluate_demonstration(
-        skill,
-        np.asarray(points, dtype=float),
-        np.asarray(noise),
-        v_max=design.v_max,
-        lam=RIDGE_LAMBDA,
-        domain=None if skill.robot == "pendulum" else design.via_domain,
-    )
-    theta_rows = np.reshape(result.theta, (-1, len(result.phi))).tolist()
-    pendulum = skill.robot == "pendulum"
+    computed = _evaluated(design, participant, phase, trial, skill, states, taught)
 
     # Fresh, and row-locked on PostgreSQL (SQLite's BEGIN IMMEDIATE already serialises
     # writers): another tab may have submitted this phase while the simulation ran. The
@@ -338,39 +434,31 @@ def submit_demonstration(
         },
         robot=skill.robot,
         guided=guided,
-        points=[[float(value) for value in point] for point in points],
-        noise=noise,
+        points=[[float(value) for value in point] for point in states],
         sigma=design.sigma,
         v_max=design.v_max,
         domain={name: list(bounds) for name, bounds in design.via_domain.bounds().items()},
         lam=RIDGE_LAMBDA,
-        phi=result.phi,
-        phibar=result.phibar,
-        abs_det_phibar=result.abs_det_phibar,
-        score=result.score,
-        theta=theta_rows,
-        theta_k=result.theta[0] if pendulum else None,
-        theta_d=result.theta[1] if pendulum else None,
-        e_rmse=result.e_rmse,
-        e_l2=result.e_l2,
-        diverged=result.diverged,
         shown_at=shown_at,
         first_move_at=first_move_at,
         submitted_at=now,
         seconds_from_display=_seconds_since(shown_at, now),
         seconds_from_first_move=_seconds_since(first_move_at, now),
+        **computed,
     )
     session.add(submission)
     session.flush()
+    # No score here: outside a guided trial it must appear in no log; nor the optimal
+    # actions, which only a reveal shows.
+    taught_payload = {"points": submission.points} if taught is None else {"actions": taught}
     append_event(
         session,
         participant_id=participant.id,
         kind="submission",
         phase=phase,
-        # No score here: outside a guided trial it must appear in no log.
         payload={
             "submission_id": submission.id,
-            "points": submission.points,
+            **taught_payload,
             **trial_payload(design, phase, trial),
         },
         created_at=now,

@@ -98,6 +98,7 @@ def test_state_follows_the_paper_design_and_hides_the_group(
         "given_states": None,
         "action_bound": None,
         "feedback": [],
+        "draft_actions": None,
     }
     assert "group" not in str(body) and "control" not in str(body)
 
