@@ -496,6 +496,11 @@ class StudyDesign(BaseModel):
         """Whether some phase has more than one trial (the paper's have one each)."""
         return any(phase.trials > 1 for phase in self.phases)
 
+    @property
+    def has_actions_phase(self) -> bool:
+        """Whether some phase takes actions at given states (the paper's take states)."""
+        return any(phase.demonstration == "actions" for phase in self.phases)
+
     def trials_before(self, number: int) -> int:
         """How many trials the phases before phase ``number`` hold together."""
         return sum(phase.trials for phase in self.phases[: number - 1])

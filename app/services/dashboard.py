@@ -256,6 +256,7 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
             Submission.diverged,
             Submission.e_l2,
             Submission.trial,
+            Submission.action_error,
         )
         .join(Submission.participant)
         .where(real_participants())
@@ -263,9 +264,17 @@ def submission_records(session: Session) -> list[SubmissionRecord]:
     )
     return [
         SubmissionRecord(
-            str(pid), group, phase, abs_det, e_rmse, bool(diverged), trial=trial, e_l2=e_l2
+            str(pid),
+            group,
+            phase,
+            abs_det,
+            e_rmse,
+            bool(diverged),
+            trial=trial,
+            e_l2=e_l2,
+            action_error=action_error,
         )
-        for pid, group, phase, abs_det, e_rmse, diverged, e_l2, trial in rows
+        for pid, group, phase, abs_det, e_rmse, diverged, e_l2, trial, action_error in rows
     ]
 
 

@@ -212,10 +212,74 @@ def _feedback_values(design: StudyDesign, row: Any) -> Row:
     }
 
 
+def _exported_points(design: StudyDesign) -> int:
+    """How many via points a row has room for: N, or the most given states of an actions
+    phase where that is more (the paper's study: N)."""
+    counts = [len(phase.given_states or ()) for phase in design.phases]
+    return max(design.points_per_trial, *counts)
+
+
+def _action_columns(design: StudyDesign) -> tuple[Column, ...]:
+    """A study with an actions phase says what each row demonstrated, and for an actions
+    trial the actions set, the optimal ones and the action error (SPEC section 7); a study
+    of chosen states only, the paper's, keeps its columns as they were."""
+    if not design.has_actions_phase:
+        return ()
+    robot, n = design.robot_model, _exported_points(design)
+    unit = robot.action_unit
+    return (
+        Column(
+            "demonstration",
+            "text",
+            "",
+            "states (via points chosen by the participant) or actions (set at the study's "
+            "given states, which are then the via point columns; noise and score are empty).",
+        ),
+        *(
+            Column(
+                f"{prefix}{name}_{i}",
+                "number",
+                unit,
+                f"{label} {name} at given state {i} (actions trials).",
+            )
+            for prefix, label in (("", "The participant's action"), ("optimal_", "The optimal"))
+            for i in range(1, n + 1)
+            for name in robot.action_names
+        ),
+        Column(
+            "action_bound",
+            "number",
+            unit,
+            f"The bound of an action, {robot.action_bound_key} (|{robot.action_symbol}| <= it).",
+        ),
+        Column(
+            "action_error",
+            "number",
+            "dimensionless",
+            "(1/N) sum_i |a_i - a*_i| / max_i |a*_i| (SPEC section 7; actions trials).",
+        ),
+    )
+
+
+def _action_values(design: StudyDesign, row: Any, what: str) -> Row:
+    if not design.has_actions_phase:
+        return {}
+    n, names = _exported_points(design), design.robot_model.action_names
+    cells: Row = {"demonstration": row.demonstration}
+    for prefix, rows in (("", row.actions), ("optimal_", row.optimal_actions)):
+        rows = rows or []
+        if len(rows) > n:
+            raise ValueError(f"{what} has {len(rows)} actions, but the study exports {n}")
+        for i in range(1, n + 1):
+            action = rows[i - 1] if i <= len(rows) else [None] * len(names)
+            cells |= {f"{prefix}{name}_{i}": v for name, v in zip(names, action, strict=True)}
+    return cells | {"action_bound": row.action_bound, "action_error": row.action_error}
+
+
 def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     if design.robot != "pendulum":
         return _robot_submission_columns(design)
-    n = design.points_per_trial
+    n = _exported_points(design)
     s = PendulumFeatures().n_features
     points = [
         column
@@ -276,6 +340,7 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
             "target and the learnt state (eq. rmse).",
         ),
         Column("e_l2", "number", "as theta", "E_l2 = ||theta~ - theta*|| (eq. l2norm)."),
+        *_action_columns(design),
         Column(
             "diverged",
             "boolean",
@@ -310,7 +375,7 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
     the robot's columns in place of the pendulum's q_i, qd_i, noise_i, theta_k, theta_d,
     phi and phibar, and its robot, domain and Theta~'s shape, so that each row can be
     recomputed from the export alone."""
-    robot, n = design.robot_model, design.points_per_trial
+    robot, n = design.robot_model, _exported_points(design)
     outputs, s = robot.theta_shape
     of = f"({robot.name})"
     points = [
@@ -379,6 +444,7 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
             "target and the learnt via-point state.",
         ),
         Column("e_l2", "number", "as Theta", "E_l2 = ||Theta~ - Theta*||, Frobenius norm."),
+        *_action_columns(design),
         Column(
             "diverged",
             "boolean",
@@ -652,8 +718,9 @@ def _robot_values(row: Any, n: int, design: StudyDesign, what: str) -> Row:
     for i in range(1, n + 1):
         point = row.points[i - 1] if i <= len(row.points) else [None] * len(names)
         cells |= {f"{name}_{i}": value for name, value in zip(names, point, strict=True)}
+    noise = row.noise or []  # none in an actions trial
     for i in range(1, n + 1):
-        eps = row.noise[i - 1] if i <= len(row.noise) else [None] * outputs
+        eps = noise[i - 1] if i <= len(noise) else [None] * outputs
         cells |= {f"noise_{r}_{i}": eps[r - 1] for r in range(1, outputs + 1)}
     cells["theta_shape"] = f"{len(row.theta)}x{len(row.theta[0])}"
     cells |= _matrix("theta", row.theta, outputs, s, what)
@@ -669,7 +736,7 @@ def _submission_rows(
     if design.robot != "pendulum":
         yield from _robot_submission_rows(session, design, include_previews)
         return
-    n = design.points_per_trial
+    n = _exported_points(design)
     s = PendulumFeatures().n_features
     rows = session.execute(
         select(*Submission.__table__.columns, Participant.group)
@@ -691,11 +758,12 @@ def _submission_rows(
             **_points(row.points, n, what),
             "abs_det_phibar": row.abs_det_phibar,
             "score": row.score,
-            **_indexed("noise", row.noise, n, what),
+            **_indexed("noise", row.noise or [], n, what),
             "theta_k": row.theta_k,
             "theta_d": row.theta_d,
             "e_rmse": row.e_rmse,
             "e_l2": row.e_l2,
+            **_action_values(design, row, what),
             "diverged": row.diverged,
             "seconds_from_display": row.seconds_from_display,
             "seconds_from_first_move": row.seconds_from_first_move,
@@ -714,7 +782,7 @@ def _submission_rows(
 def _robot_submission_rows(
     session: Session, design: StudyDesign, include_previews: bool
 ) -> Iterator[Row]:
-    n = design.points_per_trial
+    n = _exported_points(design)
     s = design.robot_model.n_features
     rows = session.execute(
         select(*Submission.__table__.columns, Participant.group)
@@ -737,6 +805,7 @@ def _robot_submission_rows(
             "score": row.score,
             "e_rmse": row.e_rmse,
             "e_l2": row.e_l2,
+            **_action_values(design, row, what),
             "diverged": row.diverged,
             "seconds_from_display": row.seconds_from_display,
             "seconds_from_first_move": row.seconds_from_first_move,

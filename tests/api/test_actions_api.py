@@ -5,6 +5,8 @@ and 409s, no leak of the optimal action where it is not given, the schema, and w
 
 from __future__ import annotations
 
+import csv
+import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
@@ -17,9 +19,11 @@ from sqlalchemy import Engine, select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import ORDINARY, Enrolled, app_on, enrol_in_group
 
+from app.analysis import parse_submissions_csv
 from app.config import Settings
 from app.design import load_design
 from app.models import Event, OptimalActionReveal, Submission
+from app.services.export import codebook_markdown
 from app.services.integrity import verify_database
 from app.teaching import get_skill, optimal_actions
 
@@ -155,6 +159,21 @@ def test_the_optimal_action_leaks_nowhere_it_is_not_given(
     for value in (a for row in _optimal("S1", GIVEN) for a in row):
         assert all(f"{value!r}"[:8] not in text for text in answers), value
     assert all("optimal" not in text for text in answers)
+
+    # The export has the actions and the action error; the analysis reads them back.
+    admin = {"Authorization": "Bearer test-admin-token-0123456789abcdef"}
+    exported = client.get("/api/admin/export/submissions.csv", headers=admin)
+    assert exported.status_code == 200, exported.text
+    rows = list(csv.DictReader(io.StringIO(exported.text)))
+    block = [row for row in rows if row["phase"] == "2"]
+    assert [row["demonstration"] for row in rows] == ["states", "actions", "actions", "actions"]
+    assert [float(block[0][f"u_{i}"]) for i in (1, 2, 3)] == TORQUES
+    assert float(block[0]["optimal_u_1"]) == pytest.approx(_optimal("S1", GIVEN)[0][0])
+    assert (block[0]["q_3"], block[0]["noise_1"], block[0]["score"]) == ("2.0", "", "")
+    records = parse_submissions_csv(io.StringIO(exported.text), "submissions.csv")
+    assert [r.action_error is None for r in records] == [True, False, False, False]
+    codebook = codebook_markdown(client.app.state.design)  # type: ignore[attr-defined]
+    assert "| action_error | number |" in codebook and "| optimal_u_3 | number |" in codebook
 
 
 @pytest.mark.parametrize("web_app", [ARM_STUDY], indirect=True)
