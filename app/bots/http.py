@@ -4,7 +4,9 @@ The bot consents (``POST /api/participants``), answers the questionnaires that c
 a trial with random valid answers, reads its trial (``GET /api/participants/me`` and the
 skill's playback), reports the trial display and its first slider move as the page
 does (so the submission's timings are recorded), asks for the score in a guided trial and
-submits its points, waiting out a 429 as a person would. A 409 from the server is a
+submits its points (or, in an actions trial, sets an action at each given state, confirming
+each through the optimal-action endpoint where the trial shows it, and submits them), with
+the trial /me gives, waiting out a 429 as a person would. A 409 from the server is a
 :class:`~app.bots.session.ProtocolError`; any other failure is a :class:`PilotError` naming
 the request and the server's message.
 """
@@ -12,15 +14,18 @@ the request and the server's message.
 from __future__ import annotations
 
 import asyncio
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import Any
 
 import httpx
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from app.bots.answers import random_answers
 from app.bots.session import ProtocolError
-from app.bots.teachers import Box, Points, SliderBox, Trial, WorkspaceBox
+from app.bots.teachers import Action, ActionTrial, Box, Points, SliderBox, Trial, WorkspaceBox
+from app.teaching import Skill, get_skill
 
 PLAYBACK_FPS = 60
 """Frames per second of the playback the bot asks for, as the participant page does."""
@@ -117,12 +122,15 @@ class HttpSession:
         token: str,
         playbacks: Playbacks,
         answer_rng: np.random.Generator | None = None,
+        skills: Callable[[str], Skill] = get_skill,
     ) -> None:
         self._client = client
         self._auth = {"Authorization": f"Bearer {token}"}
         self._playbacks = playbacks
         self._answer_rng = answer_rng if answer_rng is not None else np.random.default_rng()
+        self._skills = skills
         self._box: Box = SliderBox()
+        self._trial = 1  # of the current phase, as /me gave it
 
     @classmethod
     async def join(
@@ -131,8 +139,11 @@ class HttpSession:
         external_id: str,
         playbacks: Playbacks,
         answer_rng: np.random.Generator | None = None,
+        skills: Callable[[str], Skill] = get_skill,
     ) -> HttpSession:
-        """Consent as participant ``external_id`` and start the session."""
+        """Consent as participant ``external_id`` and start the session. ``skills`` finds a
+        skill by name (its Theta* is what a simulated person's actions aim at): the
+        built-in skills by default, the study's own when the pilot has its design."""
         response = checked(
             await send(
                 client,
@@ -142,9 +153,9 @@ class HttpSession:
             ),
             201,
         )
-        return cls(client, response.json()["token"], playbacks, answer_rng)
+        return cls(client, response.json()["token"], playbacks, answer_rng, skills)
 
-    async def next_trial(self) -> Trial | None:
+    async def next_trial(self) -> Trial | ActionTrial | None:
         """The current trial, after answering every questionnaire that comes before it and
         waiting out the break before a return visit; None once the study is over."""
         state = checked(await self._send("GET", "/api/participants/me"), 200).json()
@@ -158,6 +169,9 @@ class HttpSession:
             state = checked(await self._send("GET", "/api/participants/me"), 200).json()
         if state["completed"] or (step is not None and step["kind"] == "closed"):
             return None
+        self._trial = state["trial"]
+        if state["demonstration"] == "actions":
+            return await self._action_trial(state)
         times, states = await self._playbacks.get(state["skill"])
         domain = state["domain"]
         if state.get("robot", "pendulum") == "pendulum":
@@ -180,13 +194,33 @@ class HttpSession:
             box=box,
             times=times,
             states=states,
+            trial=state["trial"],
+        )
+        await self._event("trial_shown", trial.phase)
+        return trial
+
+    async def _action_trial(self, state: dict[str, Any]) -> ActionTrial:
+        """The actions trial /me describes: its given states in the robot's coordinates."""
+        skill = self._skills(state["skill"])
+        names = skill.robot_model.coordinate_names
+        trial = ActionTrial(
+            phase=state["phase"],
+            trial=state["trial"],
+            skill=skill,
+            given_states=np.array(
+                [[float(given[name]) for name in names] for given in state["given_states"]]
+            ),
+            bound=float(state["action_bound"]),
+            shows_optimal_action="optimal_action" in state["feedback"],
         )
         await self._event("trial_shown", trial.phase)
         return trial
 
     async def score(self, points: Points) -> float:
         response = await self._send(
-            "POST", "/api/participants/me/score", json={"points": self._as_json(points)}
+            "POST",
+            "/api/participants/me/score",
+            json={"points": self._as_json(points), "trial": self._trial},
         )
         return float(checked(response, 200).json()["score"])
 
@@ -195,9 +229,37 @@ class HttpSession:
         response = await self._send(
             "POST",
             "/api/participants/me/demonstrations",
-            json={"phase": trial.phase, "points": self._as_json(points)},
+            json={"phase": trial.phase, "trial": trial.trial, "points": self._as_json(points)},
         )
         checked(response, 201)
+
+    async def reveal(self, trial: ActionTrial, index: int, action: Action) -> ArrayLike:
+        body = {
+            "phase": trial.phase,
+            "trial": trial.trial,
+            "index": index,
+            "action": self._action_json(trial, action),
+        }
+        response = await self._send("POST", "/api/participants/me/optimal-action", json=body)
+        optimal = checked(response, 200).json()["optimal"]
+        names = trial.skill.robot_model.action_names
+        return np.array([optimal[name] for name in names] if len(names) > 1 else [optimal])
+
+    async def submit_actions(self, trial: ActionTrial, actions: NDArray[np.float64]) -> None:
+        await self._event("slider_move", trial.phase)
+        body = {
+            "phase": trial.phase,
+            "trial": trial.trial,
+            "actions": [self._action_json(trial, action) for action in actions],
+        }
+        checked(await self._send("POST", "/api/participants/me/demonstrations", json=body), 201)
+
+    @staticmethod
+    def _action_json(trial: ActionTrial, action: ArrayLike) -> float | dict[str, float]:
+        """An action as the API takes it: the torque u, or the arm's ``{"fx", "fy"}``."""
+        values = [float(value) for value in np.ravel(action)]
+        names = trial.skill.robot_model.action_names
+        return values[0] if len(names) == 1 else dict(zip(names, values, strict=True))
 
     async def _come_back(self, step: dict[str, Any]) -> None:
         """Come back a quarter into the next session's window (a shortened window leaves the

@@ -21,10 +21,20 @@ from dataclasses import dataclass
 from functools import lru_cache
 
 import numpy as np
+from numpy.typing import ArrayLike, NDArray
 
 from app.analysis.records import SubmissionRecord
 from app.bots.session import ProtocolError, bot_seeds, take_part
-from app.bots.teachers import Box, Points, SliderBox, TeacherFactory, Trial, WorkspaceBox
+from app.bots.teachers import (
+    Action,
+    ActionTrial,
+    Box,
+    Points,
+    SliderBox,
+    TeacherFactory,
+    Trial,
+    WorkspaceBox,
+)
 from app.design import StudyDesign
 from app.services.protocol import block_groups
 from app.services.trials import points_score
@@ -35,6 +45,7 @@ from app.teaching import (
     abs_det_phibar,
     batch_rmse,
     downsample_rollout,
+    evaluate_actions,
     get_skill,
     phibar_volume,
     target_rollout,
@@ -74,7 +85,8 @@ def slider_box(design: StudyDesign) -> Box:
 
 @dataclass(frozen=True)
 class LocalSubmission:
-    """A submission as the server receives it: who, which phase, the points and the noise."""
+    """A submission as the server receives it: who, which phase and trial, the points and
+    the noise (in an actions trial: the given states and the actions, and no noise)."""
 
     participant_id: str
     group: str
@@ -82,6 +94,8 @@ class LocalSubmission:
     skill: str
     points: Points
     eps: np.ndarray
+    trial: int = 1
+    actions: np.ndarray | None = None
 
 
 def evaluate_submissions(
@@ -96,6 +110,10 @@ def evaluate_submissions(
     the diverged flag of theta~'s rollout against the skill's target rollout. A ``design``
     of another robot than the pendulum is taught with its robot, skills and domain.
     """
+    if any(s.actions is not None for s in submissions):
+        if design is None:
+            raise ValueError("submissions of actions are evaluated with their study design")
+        return _evaluate_mixed(submissions, design, lam)
     if design is not None and design.robot != "pendulum":
         return _evaluate_robot_submissions(submissions, design, lam)
     features = PendulumFeatures()
@@ -121,9 +139,48 @@ def evaluate_submissions(
             e_rmse=float(e_rmse[i]),
             diverged=bool(diverged[i]),
             e_l2=float(e_l2[i]),
+            trial=s.trial,
         )
         for i, s in enumerate(submissions)
     ]
+
+
+def _evaluate_mixed(
+    submissions: Sequence[LocalSubmission], design: StudyDesign, lam: float
+) -> list[SubmissionRecord]:
+    """Submissions of a study with actions phases: the states ones batched as above, each
+    actions one taught by ``evaluate_actions``, as the server does; in their order."""
+    states = [s for s in submissions if s.actions is None]
+    by_states = iter(evaluate_submissions(states, design.v_max, lam, design) if states else [])
+    records = []
+    for s in submissions:
+        if s.actions is None:
+            records.append(next(by_states))
+            continue
+        bound = design.phase(s.phase).action_bound
+        assert bound is not None  # an actions phase has one
+        result = evaluate_actions(
+            design.skill(s.skill),
+            s.points,
+            s.actions,
+            bound=bound,
+            domain=design.via_domain,
+            lam=lam,
+        )
+        records.append(
+            SubmissionRecord(
+                participant_id=s.participant_id,
+                group=s.group,
+                phase=s.phase,
+                abs_det_phibar=result.abs_det_phibar,
+                e_rmse=result.e_rmse,
+                diverged=result.diverged,
+                trial=s.trial,
+                e_l2=result.e_l2,
+                action_error=result.action_error,
+            )
+        )
+    return records
 
 
 def _evaluate_robot_submissions(
@@ -152,6 +209,7 @@ def _evaluate_robot_submissions(
             abs_det_phibar=phibar_volume(robot, s.points, domain),
             e_rmse=float(e_rmse[i]),
             diverged=bool(diverged[i]),
+            trial=s.trial,
         )
         for i, s in enumerate(submissions)
     ]
@@ -175,30 +233,43 @@ class LocalSession:
         self._received = received
         self._box = slider_box(design)
         self._phase = 1
+        self._trial = 1
 
-    async def next_trial(self) -> Trial | None:
+    async def next_trial(self) -> Trial | ActionTrial | None:
         if self._phase > self._design.phases_total:
             return None
-        skill = self._design.phase(self._phase).skill
-        times, states = playback(self._design.skill(skill))
+        phase = self._design.phase(self._phase)
+        skill = self._design.skill(phase.skill)
+        if phase.demonstration == "actions":
+            assert phase.action_bound is not None  # an actions phase has one
+            names = self._design.coordinate_names
+            return ActionTrial(
+                phase=self._phase,
+                trial=self._trial,
+                skill=skill,
+                given_states=np.array([[s[n] for n in names] for s in phase.given_states or ()]),
+                bound=phase.action_bound,
+                shows_optimal_action="optimal_action" in self._feedback,
+            )
+        times, states = playback(skill)
         return Trial(
             phase=self._phase,
-            skill=skill,
-            guided=self._guided,
+            skill=phase.skill,
+            guided="score" in self._feedback,
             n_points=self._design.points_per_trial,
             box=self._box,
             times=times,
             states=states,
+            trial=self._trial,
         )
 
     async def score(self, points: Points) -> float:
-        if not self._guided:
+        if "score" not in self._feedback:
             raise ProtocolError(f"phase {self._phase} is not guided: no score")
         return points_score(points, self._design)
 
     async def submit(self, trial: Trial, points: Points) -> None:
-        if trial.phase != self._phase:
-            raise ProtocolError(f"submission for phase {trial.phase}, current is {self._phase}")
+        self._require_current(trial.phase, trial.trial)
         self._received.append(
             LocalSubmission(
                 participant_id=self._participant_id,
@@ -207,9 +278,48 @@ class LocalSession:
                 skill=trial.skill,
                 points=points,
                 eps=self._noise_rng.normal(0.0, self._design.sigma, self._noise_shape(points)),
+                trial=self._trial,
             )
         )
-        self._phase += 1
+        self._advance()
+
+    async def reveal(self, trial: ActionTrial, index: int, action: Action) -> ArrayLike:
+        self._require_current(trial.phase, trial.trial)
+        if "optimal_action" not in self._feedback:
+            raise ProtocolError(
+                f"trial {self._trial} of phase {self._phase} shows no optimal action"
+            )
+        return trial.optimal_action(index)
+
+    async def submit_actions(self, trial: ActionTrial, actions: NDArray[np.float64]) -> None:
+        self._require_current(trial.phase, trial.trial)
+        self._received.append(
+            LocalSubmission(
+                participant_id=self._participant_id,
+                group=self._group,
+                phase=self._phase,
+                skill=trial.skill.name,
+                points=trial.given_states,
+                eps=np.empty(0),
+                trial=self._trial,
+                actions=actions,
+            )
+        )
+        self._advance()
+
+    def _require_current(self, phase: int, trial: int) -> None:
+        if (phase, trial) != (self._phase, self._trial):
+            raise ProtocolError(
+                f"submission for phase {phase} trial {trial}, current is phase {self._phase} "
+                f"trial {self._trial}"
+            )
+
+    def _advance(self) -> None:
+        """To the phase's next trial, else to trial 1 of the next phase (the server's walk)."""
+        if self._trial < self._design.trials_of(self._phase):
+            self._trial += 1
+        else:
+            self._phase, self._trial = self._phase + 1, 1
 
     def _noise_shape(self, points: Points) -> tuple[int, ...]:
         """One draw per point for the pendulum; one per point and output for another robot."""
@@ -218,8 +328,8 @@ class LocalSession:
         return (len(points), self._design.robot_model.n_outputs)
 
     @property
-    def _guided(self) -> bool:
-        return self._design.is_guided(self._phase, self._group)
+    def _feedback(self) -> tuple[str, ...]:
+        return self._design.feedback(self._phase, self._group)
 
 
 def run_local_pilot(

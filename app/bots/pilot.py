@@ -27,6 +27,7 @@ from app.analysis import SubmissionRecord, parse_submissions_csv
 from app.bots.http import HttpSession, Playbacks, checked, send
 from app.bots.session import bot_seeds, take_part
 from app.bots.teachers import TeacherFactory
+from app.teaching import Skill, get_skill
 
 IN_PROCESS_BASE_URL = "http://pilot.invalid"
 REQUEST_TIMEOUT_SECONDS = 120.0
@@ -63,11 +64,13 @@ async def drive_bots(
     run_id: str,
     concurrency: int = 8,
     progress: Callable[[int], None] | None = None,
+    skills: Callable[[str], Skill] = get_skill,
 ) -> tuple[list[str], int]:
     """Take ``n_participants`` bots through the study behind ``client``.
 
     Returns the bots' external ids (``{run_id}-{k}``) and the number of score checks made.
-    At most ``concurrency`` bots are between consent and completion at once.
+    At most ``concurrency`` bots are between consent and completion at once. ``skills``
+    finds the study's skills by name (for the actions the bots aim at).
     """
     playbacks = Playbacks(client)
     seeds = bot_seeds(seed, n_participants)
@@ -75,7 +78,7 @@ async def drive_bots(
     # The server draws the teachers' noise over HTTP, so each bot's own noise stream is free
     # to answer the study's questionnaires.
     sessions = [
-        await HttpSession.join(client, eid, playbacks, np.random.default_rng(noise_seed))
+        await HttpSession.join(client, eid, playbacks, np.random.default_rng(noise_seed), skills)
         for eid, (_, noise_seed) in zip(external_ids, seeds, strict=True)
     ]
     limit = asyncio.Semaphore(concurrency)
@@ -123,12 +126,13 @@ async def pilot_over_http(
     seed: int,
     concurrency: int = 8,
     progress: Callable[[int], None] | None = None,
+    skills: Callable[[str], Skill] = get_skill,
 ) -> PilotData:
     """Run the bots against ``client``'s server and read back what it stored."""
     run_id = f"pilot-{seed}-{secrets.token_hex(4)}"
     started = time.perf_counter()
     external_ids, checks = await drive_bots(
-        client, teacher, n_participants, seed, run_id, concurrency, progress
+        client, teacher, n_participants, seed, run_id, concurrency, progress, skills
     )
     seconds = time.perf_counter() - started
     records = await exported_records(client, admin_token, external_ids)
@@ -229,7 +233,14 @@ async def _in_process(
             transport=transport, base_url=IN_PROCESS_BASE_URL, timeout=REQUEST_TIMEOUT_SECONDS
         ) as client:
             return await pilot_over_http(
-                client, admin_token, teacher, n_participants, seed, concurrency, progress
+                client,
+                admin_token,
+                teacher,
+                n_participants,
+                seed,
+                concurrency,
+                progress,
+                skills=design.skill,
             )
     finally:
         app.state.engine.dispose()

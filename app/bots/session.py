@@ -9,6 +9,7 @@ loop, so the fast path cannot drift from what the pilot does over HTTP.
 from __future__ import annotations
 
 from collections.abc import Awaitable, Callable
+from functools import partial
 from typing import Protocol
 
 import numpy as np
@@ -28,8 +29,9 @@ class ProtocolError(RuntimeError):
 class StudySession(Protocol):
     """A participant's session in a study, after consent."""
 
-    async def next_trial(self) -> Trial | None:
-        """The current phase's trial, or None when the study is completed."""
+    async def next_trial(self) -> Trial | ActionTrial | None:
+        """The current trial (of chosen states, or of actions at given states), or None when
+        the study is completed."""
         ...
 
     async def score(self, points: Points) -> float:
@@ -37,18 +39,33 @@ class StudySession(Protocol):
         ...
 
     async def submit(self, trial: Trial, points: Points) -> None:
-        """Submit the one set of points of ``trial``'s phase."""
+        """Submit the one set of points of ``trial``."""
+        ...
+
+    async def reveal(self, trial: ActionTrial, index: int, action: Action) -> ArrayLike:
+        """Confirm ``action`` at given state ``index`` of ``trial`` and get the optimal action
+        there; ProtocolError where the trial does not show it."""
+        ...
+
+    async def submit_actions(self, trial: ActionTrial, actions: NDArray[np.float64]) -> None:
+        """Submit the actions of ``trial``, one row per given state."""
         ...
 
 
 async def take_part(teacher: Teacher, session: StudySession) -> int:
-    """Take ``teacher`` through every phase of ``session``; returns the score checks made.
+    """Take ``teacher`` through every trial of ``session``; returns the score checks made.
 
     The score is asked for only in a guided trial, and only as often as the teacher's
-    search asks.
+    search asks. In an actions trial the teacher sets an action at each given state
+    (:func:`give_actions`), confirming each where the trial shows the optimal action.
     """
     checks = 0
     while (trial := await session.next_trial()) is not None:
+        if isinstance(trial, ActionTrial):
+            reveal = partial(session.reveal, trial) if trial.shows_optimal_action else None
+            actions = await give_actions(teacher, trial, reveal)
+            await session.submit_actions(trial, actions)
+            continue
         points = teacher.choose_points(trial)
         if trial.guided:
             search = teacher.refine(trial, points)

@@ -233,6 +233,8 @@ class Trial:
         Frame times of the target behaviour's playback [s].
     states : ndarray, shape (M, n)
         The target state in each frame, in the box's coordinates ((q, qd) for the pendulum).
+    trial : int
+        The 1-based trial of the phase (1 in a phase of one trial).
     """
 
     phase: int
@@ -242,6 +244,7 @@ class Trial:
     box: Box
     times: NDArray[np.float64] = field(compare=False, repr=False)
     states: NDArray[np.float64] = field(compare=False, repr=False)
+    trial: int = 1
 
 
 @dataclass(frozen=True)

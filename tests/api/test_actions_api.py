@@ -5,24 +5,28 @@ and 409s, no leak of the optimal action where it is not given, the schema, and w
 
 from __future__ import annotations
 
+import asyncio
 import csv
 import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
 
+import httpx
 import numpy as np
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from sqlalchemy import Engine, select
+from sqlalchemy import Engine, func, select
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import ORDINARY, Enrolled, app_on, enrol_in_group
 
 from app.analysis import parse_submissions_csv
+from app.bots.pilot import drive_bots
+from app.bots.teachers import teacher_factory
 from app.config import Settings
-from app.design import load_design
-from app.models import Event, OptimalActionReveal, Submission
+from app.design import StudyDesign, load_design
+from app.models import Event, OptimalActionReveal, Participant, Submission
 from app.services.export import codebook_markdown
 from app.services.integrity import verify_database
 from app.teaching import get_skill, optimal_actions
@@ -208,6 +212,14 @@ def test_the_arm_takes_forces_and_refuses_one_beyond_f_max(
     with db() as session:
         row = session.scalars(select(Submission).where(Submission.phase == 2)).one()
     assert row.actions == [[f["fx"], f["fy"]] for f in forces] and row.robot == "arm"
+
+    # Bots over HTTP give the arm's forces too, the target group's confirming each.
+    bots = asyncio.run(_drive_bots(client.app, design))  # type: ignore[arg-type]
+    with db() as session:
+        stored = session.scalars(select(Submission).where(Submission.phase == 2)).all()
+        reveals = session.scalar(select(func.count()).select_from(OptimalActionReveal))
+    assert len(bots) == 4 and len(stored) == 5 and all(s.action_error for s in stored)
+    assert reveals == 5 * (1 + _bots_in(db, "target"))  # the first target's and the bots'
     assert verify_database(engine).findings == ()
     # The schema states the arm's actions exactly.
     schemas = client.get("/openapi.json").json()["components"]["schemas"]
@@ -218,6 +230,23 @@ def test_the_arm_takes_forces_and_refuses_one_beyond_f_max(
     assert force["properties"]["fx"] == {"type": "number", "minimum": -15.0, "maximum": 15.0}
     reveal = schemas["OptimalActionRequest"]["properties"]
     assert (reveal["index"]["minimum"], reveal["index"]["maximum"]) == (0, 4)
+
+
+async def _drive_bots(app: FastAPI, design: StudyDesign) -> list[str]:
+    transport = httpx.ASGITransport(app=app)
+    async with httpx.AsyncClient(transport=transport, base_url="http://testserver") as http:
+        ids, _ = await drive_bots(
+            http, teacher_factory("novice"), 4, 7, "arm", concurrency=2, skills=design.skill
+        )
+    return ids
+
+
+def _bots_in(db: sessionmaker[Session], group: str) -> int:
+    with db() as session:
+        bots = select(func.count()).where(
+            Participant.external_id.startswith("arm-"), Participant.group == group
+        )
+        return session.scalar(bots) or 0
 
 
 def test_the_pendulum_schema_bounds_each_torque(client: TestClient) -> None:
