@@ -492,6 +492,16 @@ def _replay_events(design: StudyDesign) -> str:
     return ", replay_continued (payload: the trial and the seconds spent on its replay)"
 
 
+def _action_events(design: StudyDesign) -> str:
+    if not design.has_actions_phase:
+        return ""
+    return (
+        ", optimal_action_shown (payload: trial, index of the given state, the action "
+        "confirmed there and the optimal action shown); a submission of actions has actions "
+        "in its payload in place of points"
+    )
+
+
 def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
     return (
         Column("event_id", "integer", "", "Position in the append-only log."),
@@ -506,7 +516,10 @@ def _event_columns(design: StudyDesign) -> tuple[Column, ...]:
             "slider_move, score_check (payload: points and score), submission, questionnaire "
             "(payload: questionnaire, after_phases and the answers), completed, "
             "slot_released, slot_reclaimed, preview_started (a preview of payload.group "
-            "begins at this phase)" + _return_visit_events(design) + _replay_events(design),
+            "begins at this phase)"
+            + _return_visit_events(design)
+            + _replay_events(design)
+            + _action_events(design),
         ),
         Column("phase", "integer", "", "The phase the event belongs to, if any."),
         Column("payload", "JSON object", "", "The event's details."),
