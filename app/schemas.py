@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Literal, Self, cast
 
 from pydantic import (
     BaseModel,
@@ -602,8 +602,14 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         }
         drafted = {"points": (points | None, None), "actions": (actions.drafted, None)}
     optimal_action, optimal_answer = (
-        (None, None) if actions is None else actions.reveal(phase, trial)
+        (None, None) if actions is None else actions.reveal(design, phase, trial)
     )
+    # In a study with actions phases what a body holds depends on its phase.
+    taught_base: type[Any] = PhasePointsBody
+    drafted_base: type[Any] = PhasePointsBody
+    if actions is not None:
+        taught_base = _with_phase_rules(PhasePointsBody, design, "demonstration")
+        drafted_base = _with_phase_rules(PhasePointsBody, design, "draft")
     return RequestBodies(
         enrolment=_enrolment_body(design),
         point=point,
@@ -612,14 +618,14 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         ),
         demonstration=create_model(
             "DemonstrationRequest",
-            __base__=PhasePointsBody,
+            __base__=taught_base,
             phase=(phase, ...),
             trial=(trial, None),
             **taught,
         ),
         draft=create_model(
             "DraftRequest",
-            __base__=PhasePointsBody,
+            __base__=drafted_base,
             phase=(phase, ...),
             trial=(trial, None),
             **drafted,
@@ -631,6 +637,112 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         ),
         questionnaires={q.name: _questionnaire_body(q) for q in design.questionnaires},
     )
+
+
+def action_item_schema(design: StudyDesign, bound: float) -> JsonDict:
+    """The JSON Schema of one action of ``design``'s robot within ``bound``: the torque u,
+    or the force {fx, fy} (its norm bound, which JSON Schema cannot state, in
+    ``x-max-norm`` and in words)."""
+    robot = design.robot_model
+    if robot.n_outputs == 1:
+        return {
+            "type": "number",
+            "minimum": -bound,
+            "maximum": bound,
+            "description": f"the torque {robot.action_names[0]} [{robot.action_unit}], "
+            f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
+        }
+    return {
+        "type": "object",
+        "properties": {
+            name: {"type": "number", "minimum": -bound, "maximum": bound}
+            for name in robot.action_names
+        },
+        "required": list(robot.action_names),
+        "additionalProperties": False,
+        "x-max-norm": bound,
+        "description": f"the force ({', '.join(robot.action_names)}) [{robot.action_unit}], "
+        f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
+    }
+
+
+BodyKind = Literal["demonstration", "draft", "optimal_action"]
+
+
+def phase_rules(design: StudyDesign, body: BodyKind) -> list[JsonDict]:
+    """What a body of a study with actions phases must hold in each phase, as JSON Schema
+    ``if phase is k then ...``: the trial within the phase's trials (required where it has
+    several); in a states phase the points and no actions; in an actions phase its own
+    count of actions within its own bound (a draft: at most that many, null for one unset),
+    no points, and an ``index`` of one of its given states."""
+    rules: list[JsonDict] = []
+    for number, phase in enumerate(design.phases, start=1):
+        # "maximum" leaves null alone: a phase of one trial may leave it out or null.
+        trial: JsonDict = {"maximum": phase.trials}
+        if phase.trials > 1:
+            trial = {"type": "integer", "maximum": phase.trials}
+        then: dict[str, Any] = {"properties": {"trial": trial}}
+        if phase.trials > 1:
+            then["required"] = ["trial"]
+        properties = then["properties"]
+        required: list[str] = then.setdefault("required", [])
+        if phase.demonstration == "states":
+            if body == "optimal_action":
+                rules.append(_if_phase(number, then))
+                continue
+            required.append("points")
+            properties["points"] = {"type": "array"}
+            properties["actions"] = {"type": "null"}
+        else:
+            count = len(phase.given_states or ())
+            item = action_item_schema(design, phase.action_bound or 0.0)
+            if body == "optimal_action":
+                properties["index"] = {"maximum": count - 1}
+                properties["action"] = item
+            else:
+                properties["points"] = {"type": "null"}
+                if body == "demonstration":
+                    required.append("actions")
+                    properties["actions"] = {
+                        "type": "array",
+                        "minItems": count,
+                        "maxItems": count,
+                        "items": item,
+                    }
+                else:
+                    properties["actions"] = {
+                        "anyOf": [
+                            {
+                                "type": "array",
+                                "maxItems": count,
+                                "items": {"anyOf": [item, {"type": "null"}]},
+                            },
+                            {"type": "null"},
+                        ]
+                    }
+        if not required:
+            del then["required"]
+        rules.append(_if_phase(number, then))
+    return rules
+
+
+def _if_phase(number: int, then: JsonDict) -> JsonDict:
+    return {
+        "if": {"properties": {"phase": {"const": number}}, "required": ["phase"]},
+        "then": then,
+    }
+
+
+def _with_phase_rules(base: type[_Body], design: StudyDesign, body: BodyKind) -> type[Any]:
+    """``base`` whose schema also states :func:`phase_rules` (the service checks them, so
+    that a 422 says what the phase takes)."""
+    rules = phase_rules(design, body)
+
+    def state_rules(schema: dict[str, Any]) -> None:
+        schema["allOf"] = rules
+
+    config = ConfigDict(extra="forbid", json_schema_extra=state_rules)
+    return type(base.__name__, (base,), {"model_config": config})
 
 
 @dataclass(frozen=True)
@@ -656,31 +768,11 @@ class ActionsSchema:
         bound = max(p.action_bound or 0.0 for p in phases)
         counts = sorted({len(p.given_states or ()) for p in phases})
         robot = design.robot_model
-        action_schema: JsonDict
+        action_schema = action_item_schema(design, bound)
         if robot.n_outputs == 1:
-            action_schema = {
-                "type": "number",
-                "minimum": -bound,
-                "maximum": bound,
-                "description": f"the torque {robot.action_names[0]} [{robot.action_unit}], "
-                f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
-            }
             action: Any = Annotated[FiniteFloat, WithJsonSchema(action_schema)]
             answer: Any = float
         else:
-            action_schema = {
-                "type": "object",
-                "properties": {
-                    name: {"type": "number", "minimum": -bound, "maximum": bound}
-                    for name in robot.action_names
-                },
-                "required": list(robot.action_names),
-                "additionalProperties": False,
-                "x-max-norm": bound,
-                "description": f"the force ({', '.join(robot.action_names)}) "
-                f"[{robot.action_unit}], |{robot.action_symbol}| <= "
-                f"{robot.action_bound_key} = {bound:g}",
-            }
             action = Annotated[ArmAction, WithJsonSchema(action_schema)]
             answer = ArmAction
         count_text = " or ".join(str(c) for c in counts)
@@ -711,12 +803,14 @@ class ActionsSchema:
         ]
         return cls(submitted=submitted, drafted=drafted, answer=(action, answer), index=index)
 
-    def reveal(self, phase: Any, trial: Any) -> tuple[type[OptimalActionFields], type[BaseModel]]:
+    def reveal(
+        self, design: StudyDesign, phase: Any, trial: Any
+    ) -> tuple[type[OptimalActionFields], type[BaseModel]]:
         """The optimal-action request and its answer for the study."""
         action, answer = self.answer
         request = create_model(
             "OptimalActionRequest",
-            __base__=OptimalActionFields,
+            __base__=_with_phase_rules(OptimalActionFields, design, "optimal_action"),
             phase=(phase, ...),
             trial=(trial, None),
             index=(self.index, ...),
@@ -731,7 +825,7 @@ class ActionsSchema:
                 Field(description="the skill's own action Theta* phi(x) at the given state"),
             ),
         )
-        return request, response
+        return cast(type[OptimalActionFields], request), response
 
 
 def _answer_schema(item: QuestionnaireItem) -> JsonDict:

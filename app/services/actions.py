@@ -149,7 +149,8 @@ def reveal_optimal_action(
     """
     trial = resolve_trial(design, phase, trial)
     phase_design = design.phase(phase)
-    require_actions_trial(phase, phase_design)
+    if phase_design.demonstration != "actions":
+        raise Conflict(f"phase {phase} takes via points: it shows no optimal action")
     count = len(phase_design.given_states or ())
     if not 0 <= index < count:
         raise InvalidInput(
