@@ -454,9 +454,10 @@ class PhasePointsBody(_Body):
     draft, a submission). In a study without actions phases ``points`` is required and
     ``actions`` absent; :func:`request_bodies` makes the study's model."""
 
-    phase: int
-    trial: int | None = None
+    # In this order (the paper's schema lists its required fields so).
     points: list[ViaPointFields] | None = None
+    trial: int | None = None
+    phase: int
 
     def taught_actions(self) -> list[Any] | None:
         """The body's actions: each a number (the pendulum's torque u) or an ArmAction, None
