@@ -12,7 +12,7 @@ from __future__ import annotations
 import json
 from dataclasses import dataclass
 from datetime import datetime
-from typing import Annotated, Any, Literal, Self
+from typing import Annotated, Any, Literal, Self, cast
 
 from pydantic import (
     BaseModel,
@@ -218,6 +218,11 @@ class ParticipantState(BaseModel):
     feedback: list[Literal["score", "optimal_action", "replay"]] = Field(
         description="The feedback the participant gets in the current trial; [] for none "
         "(and once completed)."
+    )
+    draft_actions: list[Any] | None = Field(
+        default=None,
+        description="In an actions trial, the actions as last saved, one entry per given "
+        "state so far (an action, or null where none was set); null otherwise.",
     )
 
 
@@ -437,11 +442,39 @@ class PointsBody(_Body):
     trial: int | None = None
 
 
-class PhasePointsBody(PointsBody):
-    """What a route reads of a body with a phase, a trial and via points (a draft, a
-    submission)."""
+class ArmAction(_Body):
+    """The arm's action, the force F = (fx, fy) [N]."""
+
+    fx: FiniteFloat
+    fy: FiniteFloat
+
+
+class PhasePointsBody(_Body):
+    """What a route reads of a body with a phase, a trial and via points or actions (a
+    draft, a submission). In a study without actions phases ``points`` is required and
+    ``actions`` absent; :func:`request_bodies` makes the study's model."""
+
+    # In this order (the paper's schema lists its required fields so).
+    points: list[ViaPointFields] | None = None
+    trial: int | None = None
+    phase: int
+
+    def taught_actions(self) -> list[Any] | None:
+        """The body's actions: each a number (the pendulum's torque u) or an ArmAction, None
+        in a draft where unset; None for a body without them. Read this way because only
+        the model of a study with actions phases has the field (the paper's schema stays as
+        it was)."""
+        actions: list[Any] | None = getattr(self, "actions", None)
+        return actions
+
+
+class OptimalActionFields(_Body):
+    """What a route reads of a request for the optimal action at one given state."""
 
     phase: int
+    trial: int | None = None
+    index: int
+    action: Any
 
 
 class ClientEventFields(_ClientEventBase):
@@ -460,6 +493,10 @@ class RequestBodies:
     demonstration: type[PhasePointsBody]
     draft: type[PhasePointsBody]
     client_event: type[ClientEventFields]
+    #: The request for the optimal action at a given state; None without actions phases.
+    optimal_action: type[OptimalActionFields] | None
+    #: The answer to it, its action and the optimal one in the robot's form.
+    optimal_action_answer: type[BaseModel] | None
     #: The submission body of each questionnaire, by name.
     questionnaires: dict[str, type[QuestionnaireAnswersRequest]]
 
@@ -553,6 +590,27 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         ),
         BeforeValidator(_whole_float_as_int),
     ]
+    taught: dict[str, Any] = {"points": (points, ...)}
+    drafted: dict[str, Any] = {"points": (points, ...)}
+    actions = ActionsSchema.of(design)
+    if actions is not None:
+        # A study with actions phases: a trial takes one or the other (the service says
+        # which, with a 422 for the other).
+        either = "; a states trial takes points, an actions trial actions"
+        taught = {
+            "points": (points | None, Field(default=None, description=f"via points{either}")),
+            "actions": (actions.submitted, None),
+        }
+        drafted = {"points": (points | None, None), "actions": (actions.drafted, None)}
+    optimal_action, optimal_answer = (
+        (None, None) if actions is None else actions.reveal(design, phase, trial)
+    )
+    # In a study with actions phases what a body holds depends on its phase.
+    taught_base: type[Any] = PhasePointsBody
+    drafted_base: type[Any] = PhasePointsBody
+    if actions is not None:
+        taught_base = _with_phase_rules(PhasePointsBody, design, "demonstration")
+        drafted_base = _with_phase_rules(PhasePointsBody, design, "draft")
     return RequestBodies(
         enrolment=_enrolment_body(design),
         point=point,
@@ -561,23 +619,214 @@ def request_bodies(design: StudyDesign) -> RequestBodies:
         ),
         demonstration=create_model(
             "DemonstrationRequest",
-            __base__=PhasePointsBody,
+            __base__=taught_base,
             phase=(phase, ...),
             trial=(trial, None),
-            points=(points, ...),
+            **taught,
         ),
         draft=create_model(
             "DraftRequest",
-            __base__=PhasePointsBody,
+            __base__=drafted_base,
             phase=(phase, ...),
             trial=(trial, None),
-            points=(points, ...),
+            **drafted,
         ),
+        optimal_action=optimal_action,
+        optimal_action_answer=optimal_answer,
         client_event=create_model(
             "ClientEvent", __base__=ClientEventFields, phase=(phase | None, None)
         ),
         questionnaires={q.name: _questionnaire_body(q) for q in design.questionnaires},
     )
+
+
+def action_item_schema(design: StudyDesign, bound: float) -> JsonDict:
+    """The JSON Schema of one action of ``design``'s robot within ``bound``: the torque u,
+    or the force {fx, fy} (its norm bound, which JSON Schema cannot state, in
+    ``x-max-norm`` and in words)."""
+    robot = design.robot_model
+    if robot.n_outputs == 1:
+        return {
+            "type": "number",
+            "minimum": -bound,
+            "maximum": bound,
+            "description": f"the torque {robot.action_names[0]} [{robot.action_unit}], "
+            f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
+        }
+    return {
+        "type": "object",
+        "properties": {
+            name: {"type": "number", "minimum": -bound, "maximum": bound}
+            for name in robot.action_names
+        },
+        "required": list(robot.action_names),
+        "additionalProperties": False,
+        "x-max-norm": bound,
+        "description": f"the force ({', '.join(robot.action_names)}) [{robot.action_unit}], "
+        f"|{robot.action_symbol}| <= {robot.action_bound_key} = {bound:g}",
+    }
+
+
+BodyKind = Literal["demonstration", "draft", "optimal_action"]
+
+
+def phase_rules(design: StudyDesign, body: BodyKind) -> list[JsonDict]:
+    """What a body of a study with actions phases must hold in each phase, as JSON Schema
+    ``if phase is k then ...``: the trial within the phase's trials (required where it has
+    several); in a states phase the points and no actions; in an actions phase its own
+    count of actions within its own bound (a draft: at most that many, null for one unset),
+    no points, and an ``index`` of one of its given states."""
+    rules: list[JsonDict] = []
+    for number, phase in enumerate(design.phases, start=1):
+        # "maximum" leaves null alone: a phase of one trial may leave it out or null.
+        trial: JsonDict = {"maximum": phase.trials}
+        if phase.trials > 1:
+            trial = {"type": "integer", "maximum": phase.trials}
+        then: dict[str, Any] = {"properties": {"trial": trial}}
+        if phase.trials > 1:
+            then["required"] = ["trial"]
+        properties = then["properties"]
+        required: list[str] = then.setdefault("required", [])
+        if phase.demonstration == "states":
+            if body == "optimal_action":
+                rules.append(_if_phase(number, then))
+                continue
+            required.append("points")
+            properties["points"] = {"type": "array"}
+            properties["actions"] = {"type": "null"}
+        else:
+            count = len(phase.given_states or ())
+            item = action_item_schema(design, phase.action_bound or 0.0)
+            if body == "optimal_action":
+                properties["index"] = {"maximum": count - 1}
+                properties["action"] = item
+            else:
+                properties["points"] = {"type": "null"}
+                if body == "demonstration":
+                    required.append("actions")
+                    properties["actions"] = {
+                        "type": "array",
+                        "minItems": count,
+                        "maxItems": count,
+                        "items": item,
+                    }
+                else:
+                    properties["actions"] = {
+                        "anyOf": [
+                            {
+                                "type": "array",
+                                "maxItems": count,
+                                "items": {"anyOf": [item, {"type": "null"}]},
+                            },
+                            {"type": "null"},
+                        ]
+                    }
+        if not required:
+            del then["required"]
+        rules.append(_if_phase(number, then))
+    return rules
+
+
+def _if_phase(number: int, then: JsonDict) -> JsonDict:
+    return {
+        "if": {"properties": {"phase": {"const": number}}, "required": ["phase"]},
+        "then": then,
+    }
+
+
+def _with_phase_rules(base: type[_Body], design: StudyDesign, body: BodyKind) -> type[Any]:
+    """``base`` whose schema also states :func:`phase_rules` (the service checks them, so
+    that a 422 says what the phase takes)."""
+    rules = phase_rules(design, body)
+
+    def state_rules(schema: dict[str, Any]) -> None:
+        schema["allOf"] = rules
+
+    config = ConfigDict(extra="forbid", json_schema_extra=state_rules)
+    return type(base.__name__, (base,), {"model_config": config})
+
+
+@dataclass(frozen=True)
+class ActionsSchema:
+    """The types of a study's actions in the API: a number (the pendulum's torque u) or
+    ``{"fx", "fy"}`` (the arm's force), as many as the given states, each within the bound.
+
+    The bound is stated in the schema but checked by the service (``validate_actions``),
+    whose 422 says by how much an action exceeds it; the arm's |F| <= F_max, which JSON
+    Schema cannot state, is in ``x-max-norm`` and in words.
+    """
+
+    submitted: Any
+    drafted: Any
+    answer: Any
+    index: Any
+
+    @classmethod
+    def of(cls, design: StudyDesign) -> ActionsSchema | None:
+        phases = [p for p in design.phases if p.demonstration == "actions"]
+        if not phases:
+            return None
+        bound = max(p.action_bound or 0.0 for p in phases)
+        counts = sorted({len(p.given_states or ()) for p in phases})
+        robot = design.robot_model
+        action_schema = action_item_schema(design, bound)
+        if robot.n_outputs == 1:
+            action: Any = Annotated[FiniteFloat, WithJsonSchema(action_schema)]
+            answer: Any = float
+        else:
+            action = Annotated[ArmAction, WithJsonSchema(action_schema)]
+            answer = ArmAction
+        count_text = " or ".join(str(c) for c in counts)
+        submitted = Annotated[
+            list[action] | None,
+            Field(
+                min_length=counts[0],
+                max_length=counts[-1],
+                description=f"one action per given state of the trial ({count_text})",
+            ),
+        ]
+        drafted = Annotated[
+            list[action | None] | None,
+            Field(
+                max_length=counts[-1],
+                description="the actions set so far, one per given state (null where unset)",
+            ),
+        ]
+        index = Annotated[
+            int,
+            Field(
+                strict=True,
+                ge=0,
+                le=counts[-1] - 1,
+                description="the given state, 0-based in the trial's given_states",
+            ),
+            BeforeValidator(_whole_float_as_int),
+        ]
+        return cls(submitted=submitted, drafted=drafted, answer=(action, answer), index=index)
+
+    def reveal(
+        self, design: StudyDesign, phase: Any, trial: Any
+    ) -> tuple[type[OptimalActionFields], type[BaseModel]]:
+        """The optimal-action request and its answer for the study."""
+        action, answer = self.answer
+        request = create_model(
+            "OptimalActionRequest",
+            __base__=_with_phase_rules(OptimalActionFields, design, "optimal_action"),
+            phase=(phase, ...),
+            trial=(trial, None),
+            index=(self.index, ...),
+            action=(action, Field(description="the action confirmed at the given state")),
+        )
+        response = create_model(
+            "OptimalActionAnswer",
+            index=(int, ...),
+            action=(answer, Field(description="the action as confirmed (the first one)")),
+            optimal=(
+                answer,
+                Field(description="the skill's own action Theta* phi(x) at the given state"),
+            ),
+        )
+        return cast(type[OptimalActionFields], request), response
 
 
 def _answer_schema(item: QuestionnaireItem) -> JsonDict:
