@@ -1,5 +1,6 @@
 """No feedback leaks (SPEC section 7, issue 11): a walk through every trial of every study
-file shipped in studies/, once for each of its groups.
+file shipped in studies/ (and the tests' studies of actions and of a training block), once
+for each of its groups.
 
 In each trial the participant gets exactly the feedback kinds the study file gives their
 group there, and nothing of any other: the trial page (with every script it loads), /me,
@@ -29,7 +30,15 @@ from app.bots.answers import random_answers
 from app.config import Settings
 from app.design import StudyDesign, load_design
 
-STUDIES = sorted((Path(__file__).resolve().parents[2] / "studies").glob("*.toml"))
+TESTS = Path(__file__).resolve().parents[1]
+# Every shipped study file, and the tests' own studies of action demonstrations (with the
+# optimal action for one group) and of a training block with the replay.
+STUDIES = [
+    *sorted((TESTS.parent / "studies").glob("*.toml")),
+    TESTS / "actions_study.toml",
+    TESTS / "arm_actions_study.toml",
+    TESTS / "trials_study.toml",
+]
 ME = "/api/participants/me"
 PARTICIPANT_COOKIE = "teachlab_participant"
 # Words and keys that carry a kind of feedback in an answer or on a page.
