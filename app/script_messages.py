@@ -81,6 +81,41 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
         # TRANSLATORS: a line of the confirmation before submitting: "Via point 1: 90°, ...".
         "summary.item": N_("Via point %(index)s: %(point)s"),
     },
+    # An actions trial (SPEC 7): the given states one at a time and the action at each.
+    "actions": {
+        "clock": N_("t = %(seconds)s s"),
+        "action.save_actions": N_("Saving your actions"),
+        "action.submit": N_("Submitting"),
+        "submit.busy": N_("Submitting…"),
+        # TRANSLATORS: the heading over the given state shown: "State 2 of 5".
+        "actions.state_of": N_("State %(index)s of %(total)s"),
+        # TRANSLATORS: what the drawing shows, for screen readers: "State 2 of 5: 90°,
+        # 1.0 rad/s clockwise. Your action: 3.0 N·m anticlockwise."
+        "actions.state_description": N_(
+            "State %(index)s of %(total)s: %(state)s. Your action: %(action)s."
+        ),
+        # TRANSLATORS: a line of the confirmation before submitting: "State 1: 3.0 N·m ...".
+        "actions.summary_item": N_("State %(index)s: %(action)s"),
+        "unit.torque": N_("%(torque)s N·m"),
+        # TRANSLATORS: a torque in words; %(direction)s is "clockwise", "anticlockwise" or
+        # "no torque".
+        "torque.description": N_("%(torque)s N·m %(direction)s"),
+        "torque.none": N_("no torque"),
+        # TRANSLATORS: the arm's force in words: its strength and its two components.
+        "force.description": N_("%(force)s N (x = %(fx)s N, y = %(fy)s N)"),
+    },
+    # Only an actions trial that shows the optimal action carries these.
+    "optimal_action": {
+        "action.confirm": N_("Confirming your action"),
+        "optimal.confirmed": N_("Confirmed"),
+        # TRANSLATORS: %(states)s lists the states' numbers: "2, 4".
+        "optimal.confirm_all": N_(
+            "Please confirm your action at every state before you submit. Not confirmed yet: "
+            "state %(states)s."
+        ),
+        # TRANSLATORS: read after the state and the participant's action, once confirmed.
+        "optimal.description": N_("The optimal action here: %(action)s."),
+    },
     # The replay of the learnt movement: only the replay page carries these.
     "replay": {
         # The same clock as under the trial's movement.

@@ -35,10 +35,17 @@ import jinja2
 from fastapi import APIRouter, Depends, Form, Request
 from fastapi.responses import FileResponse, HTMLResponse, RedirectResponse, Response
 from fastapi.templating import Jinja2Templates
+from sqlalchemy.orm import Session
 
-from app.db import SessionDep
+from app.db import SessionDep, begin_reading
 from app.design import StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
+from app.routes.action_inputs import (
+    ActionInputs,
+    ConfirmedAction,
+    actions_trial_data,
+    api_action,
+)
 from app.routes.api import (
     DesignDep,
     MaybeTokenDep,
@@ -57,6 +64,7 @@ from app.schemas import (
     WaitStep,
 )
 from app.script_messages import script_messages
+from app.services.actions import reveals_of_trial
 from app.services.errors import NotAuthenticated, NotFound
 from app.services.participants import authenticate, return_with_key
 from app.services.previews import PreviewView, jump_preview, preview_view
@@ -317,13 +325,20 @@ def instructions_page(
 
 @router.get("/study", name="study_page")
 def study_page(
-    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+    request: Request,
+    state: MaybeStateDep,
+    design: DesignDep,
+    preview: PreviewDep,
+    token: MaybeTokenDep,
+    session: SessionDep,
 ) -> Response:
-    """The participant's current trial, with their saved sliders."""
+    """The participant's current trial, with their saved sliders (or actions)."""
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state))
+    if state.demonstration == "actions":
+        return _actions_page(request, state, design, preview, token, session)
     scripts = ["study", *(["guidance"] if state.guided else []), *_robot_scripts(design)]
     return _render(
         request,
@@ -334,6 +349,61 @@ def study_page(
         trial=state,
         v_max=design.v_max,
         **_robot_context(design, state.draft, state.points_per_trial),
+    )
+
+
+def _confirmed_actions(
+    session: Session, token: str | None, design: StudyDesign, state: ParticipantState
+) -> list[ConfirmedAction]:
+    """The actions the participant confirmed so far in the current trial, each with the
+    optimal action they were shown: a reload shows them again, fixed."""
+    begin_reading(session)
+    participant = authenticate(session, token)
+    reveals = reveals_of_trial(session, participant, state.phase, state.trial)
+    session.commit()
+    names = design.robot_model.action_names
+    return [
+        ConfirmedAction(
+            index=index,
+            action=api_action(reveal.action, names),
+            optimal=api_action(reveal.optimal, names),
+        )
+        for index, reveal in sorted(reveals.items())
+    ]
+
+
+def _actions_page(
+    request: Request,
+    state: ParticipantState,
+    design: DesignDep,
+    preview: PreviewView | None,
+    token: str | None,
+    session: Session,
+) -> Response:
+    """An actions trial: the given states one at a time and the action set at each. The
+    optimal action (its button, script, words and the values confirmed so far) is in the
+    page only where the trial gives that feedback."""
+    optimal_action = "optimal_action" in state.feedback
+    confirmed = _confirmed_actions(session, token, design, state) if optimal_action else None
+    scripts = [
+        "actions",
+        *(["optimal_action"] if optimal_action else []),
+        *_robot_scripts(design),
+    ]
+    return _render(
+        request,
+        design,
+        "actions.html",
+        scripts,
+        preview,
+        trial=state,
+        v_max=design.v_max,
+        robot=design.robot,
+        robot_description=None if design.robot == PENDULUM else robot_description(design),
+        given_states=state.given_states or [],
+        action_inputs=ActionInputs.of(state),
+        optimal_action=optimal_action,
+        actions_trial=actions_trial_data(state, confirmed),
     )
 
 

@@ -48,6 +48,28 @@ export function drawArrow(ctx, start, tip, colour) {
   ctx.restore();
 }
 
+// An arrow along the circle of `radius` around `centre` (canvas pixels), from canvas angle
+// `from` through `sweep` radians (positive: clockwise on screen, as canvas angles grow): a
+// torque drawn around the joint it turns.
+export function drawCurvedArrow(ctx, centre, radius, from, sweep, colour) {
+  if (Math.abs(sweep * radius) < 1) return;
+  const to = from + sweep;
+  const end = { x: centre.x + radius * Math.cos(to), y: centre.y + radius * Math.sin(to) };
+  // The tangent at the end, along the sweep: the head points the way the arc turns.
+  const turn = Math.sign(sweep);
+  const tangent = { x: -Math.sin(to) * turn, y: Math.cos(to) * turn };
+  const head = Math.min(12, Math.abs(sweep * radius) / 2);
+  ctx.save();
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineCap = "round";
+  ctx.beginPath();
+  ctx.arc(centre.x, centre.y, radius, from, to - (turn * head) / radius, sweep < 0);
+  ctx.stroke();
+  ctx.restore();
+  drawArrow(ctx, { x: end.x - tangent.x * head, y: end.y - tangent.y * head }, end, colour);
+}
+
 // A faint line through `points` (canvas pixels): the motion so far in a playback.
 export function drawPath(ctx, points, colour = TRAIL_COLOUR) {
   if (points.length < 2) return;

@@ -1,0 +1,273 @@
+// An actions trial (SPEC 7): the movement to teach, then the study's given states one at a
+// time ("State k of N", previous and next), the robot drawn at each with its velocity and
+// the action the participant sets there. The actions are saved on the server as they change
+// (a reload finds them again) and submitted together after an in-page confirmation. Where
+// the trial shows the optimal action, optimal-action.js (loaded only then) adds the
+// "Confirm" of each state through `actionsTrial` below.
+
+import {
+  ApiError,
+  DEMONSTRATIONS_URL,
+  DRAFT_URL,
+  apiRequest,
+  logEvent,
+  logPageActivity,
+  showStatus,
+  untilAnswered,
+} from "./api.js";
+import { actionView } from "./action-views.js";
+import { formatNumber, t } from "./messages.js";
+import { robotView } from "./robots.js";
+
+// As the states trial's sliders (trial.js): one request per gesture, saved before a reload.
+const DRAFT_DELAY_MS = 400;
+
+const trial = document.getElementById("trial");
+const phase = Number(trial.dataset.phase);
+// The trial of a phase of several (data-trial); a phase of one has none and sends none.
+const trialNumber = trial.dataset.trial ? Number(trial.dataset.trial) : null;
+const data = JSON.parse(document.getElementById("actions-trial").textContent);
+const givenStates = data.given_states;
+const form = document.getElementById("action-inputs");
+const fieldset = document.getElementById("action-fieldset");
+const view = actionView(trial, form, { bound: data.bound });
+const canvas = document.getElementById("state-canvas");
+const heading = document.getElementById("state-title");
+const description = document.getElementById("state-description");
+const previousButton = document.getElementById("previous-state");
+const nextButton = document.getElementById("next-state");
+const submitButton = document.getElementById("submit");
+const dialog = document.getElementById("confirm-dialog");
+const submitLabel = submitButton.textContent;
+
+// One entry per given state: the action set there, null until one is set (shown as 0).
+const actions = givenStates.map((_, index) => data.actions[index] ?? null);
+// The optimal action shown at a state after its action was confirmed (optimal-action.js).
+const optimalShown = givenStates.map(() => null);
+let shown = 0;
+
+logPageActivity("study", phase);
+
+window.addEventListener("pageshow", (event) => {
+  if (event.persisted) window.location.reload();
+});
+
+function goToCurrentStep() {
+  window.location.assign(trial.dataset.nextUrl);
+}
+
+function withTrial(body) {
+  return trialNumber === null ? body : { ...body, trial: trialNumber };
+}
+
+
+// --- the given state shown ------------------------------------------------------------------
+
+const stateListeners = [];
+
+function draw() {
+  view.draw(canvas, givenStates[shown], view.value(), optimalShown[shown]);
+}
+
+function describe() {
+  const words = [
+    t("actions.state_description", {
+      index: shown + 1,
+      total: givenStates.length,
+      state: view.describeState(givenStates[shown]),
+      action: view.describeAction(view.value()),
+    }),
+  ];
+  if (optimalShown[shown] !== null) {
+    words.push(t("optimal.description", { action: view.describeAction(optimalShown[shown]) }));
+  }
+  description.textContent = words.join(" ");
+}
+
+function show(index) {
+  shown = index;
+  view.set(actions[index]);
+  heading.textContent = t("actions.state_of", { index: index + 1, total: givenStates.length });
+  previousButton.disabled = index === 0;
+  nextButton.disabled = index === givenStates.length - 1;
+  for (const listener of stateListeners) listener(index);
+  draw();
+  describe();
+}
+
+previousButton.addEventListener("click", () => show(Math.max(0, shown - 1)));
+nextButton.addEventListener("click", () => show(Math.min(givenStates.length - 1, shown + 1)));
+window.addEventListener("resize", draw);
+
+// --- the movement to teach ------------------------------------------------------------------
+
+const clock = document.getElementById("target-clock");
+
+robotView(trial)
+  .playMovement(document.getElementById("target-canvas"), document.getElementById("replay"), {
+    skill: trial.dataset.skill,
+    onFrame: (time) => {
+      clock.textContent = t("clock", { seconds: formatNumber(time, 2) });
+    },
+  })
+  .then(
+    () => logEvent("trial_shown", phase),
+    () => {}, // already shown to the participant by playMovement
+  );
+
+// --- keeping the actions on the server ------------------------------------------------------
+
+let draftTimer = null;
+// One save at a time; changes made meanwhile go with one more request when it ends.
+let draftSaving = false;
+let draftChangedSince = false;
+
+function draftBody() {
+  return withTrial({ phase, actions: [...actions] });
+}
+
+function saveDraft() {
+  draftTimer = null;
+  if (draftSaving) {
+    draftChangedSince = true;
+    return;
+  }
+  draftSaving = true;
+  draftChangedSince = false;
+  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_actions"))
+    .catch((error) => {
+      if (error instanceof ApiError && error.status === 409) goToCurrentStep();
+      else showStatus(error.message);
+    })
+    .finally(() => {
+      draftSaving = false;
+      if (draftChangedSince) saveDraft();
+    });
+}
+
+function saveSoon() {
+  clearTimeout(draftTimer);
+  draftTimer = setTimeout(saveDraft, DRAFT_DELAY_MS);
+}
+
+window.addEventListener("pagehide", () => {
+  if (draftTimer === null) return;
+  clearTimeout(draftTimer);
+  draftTimer = null;
+  apiRequest("PUT", DRAFT_URL, draftBody(), { keepalive: true }).catch(() => {});
+});
+
+let moved = false;
+
+function changed(coordinate) {
+  if (!moved) {
+    moved = true;
+    logEvent("slider_move", phase, { state: shown + 1, coordinate });
+  }
+  actions[shown] = view.value();
+  draw();
+  describe();
+  saveSoon();
+}
+
+view.onInput(changed);
+view.enableDrag(canvas, () => givenStates[shown], changed);
+
+// --- what optimal-action.js builds on -------------------------------------------------------
+
+const submitGates = [];
+
+export const actionsTrial = {
+  phase,
+  withTrial,
+  // The state shown (0-based) and its action as the inputs hold it.
+  get shown() {
+    return shown;
+  },
+  currentAction: () => view.value(),
+  // Keeps `action` at `index` and shows `optimal` beside it, with the inputs fixed there.
+  fix(index, action, optimal) {
+    actions[index] = action;
+    optimalShown[index] = optimal;
+    if (index === shown) show(index);
+  },
+  isFixed: (index) => optimalShown[index] !== null,
+  // `listener(index)` runs whenever a state is shown.
+  onShow(listener) {
+    stateListeners.push(listener);
+    listener(shown);
+  },
+  setLocked(locked) {
+    fieldset.disabled = locked;
+    view.locked = locked;
+    draw();
+  },
+  // `gate()` returns null to let the submission go ahead, or the words that say why not.
+  addSubmitGate(gate) {
+    submitGates.push(gate);
+  },
+};
+
+// --- submitting -----------------------------------------------------------------------------
+
+const summary = document.getElementById("confirm-summary");
+
+function submittedActions() {
+  return actions.map((action) => (action === null ? zeroAction() : action));
+}
+
+function zeroAction() {
+  return trial.dataset.robot === "arm" ? { fx: 0, fy: 0 } : 0;
+}
+
+submitButton.addEventListener("click", () => {
+  for (const gate of submitGates) {
+    const refusal = gate();
+    if (refusal !== null) {
+      showStatus(refusal);
+      return;
+    }
+  }
+  summary.replaceChildren(
+    ...submittedActions().map((action, index) => {
+      const item = document.createElement("li");
+      item.textContent = t("actions.summary_item", {
+        index: index + 1,
+        action: view.describeAction(action),
+      });
+      return item;
+    }),
+  );
+  dialog.returnValue = "";
+  dialog.showModal();
+});
+
+function setBusy(busy) {
+  fieldset.disabled = busy || optimalShown[shown] !== null;
+  submitButton.disabled = busy;
+  submitButton.textContent = busy ? t("submit.busy") : submitLabel;
+}
+
+dialog.addEventListener("close", () => {
+  if (dialog.returnValue !== "confirm") return;
+  clearTimeout(draftTimer);
+  draftTimer = null;
+  setBusy(true);
+  // Fixed at confirmation: a retry after a lost answer sends it unchanged.
+  const body = withTrial({ phase, actions: submittedActions() });
+  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")).then(
+    (result) => {
+      window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
+    },
+    (error) => {
+      if (error instanceof ApiError && error.status === 409) {
+        goToCurrentStep();
+        return;
+      }
+      setBusy(false);
+      showStatus(error.message);
+    },
+  );
+});
+
+show(0);
