@@ -1,5 +1,6 @@
 // What an actions trial needs of its robot (SPEC 7): the inputs of one action, its drawing
-// at a given state beside the optimal one when that is shown, and an action in words. The
+// at a given state, with a second action beside it where a feedback shows one, and an
+// action in words. The
 // pendulum's torque u is a range input and a curved arrow around the bob; the arm's force
 // F = (fx, fy) is two number inputs and an arrow from the hand whose tip can be dragged
 // (pointer events: mouse, pen and touch alike). Either way the inputs hold the value: a
@@ -20,10 +21,10 @@ import {
 } from "./arm.js";
 import { describeArmPoint } from "./arm-viapoints.js";
 
-// The participant's action in the replay's orange, the optimal one in green, the state's
+// The participant's action in orange, an action shown beside it in green, the state's
 // velocity in slate grey: each at least 3:1 on white (WCAG 1.4.11), and named in the legend.
 export const ACTION_COLOUR = "#c9420e";
-export const OPTIMAL_COLOUR = "#15803d";
+export const BESIDE_COLOUR = "#15803d";
 const VELOCITY_COLOUR = "#64748b";
 // The pendulum's torque at the bound turns its arrow through 100 degrees.
 const TORQUE_SWEEP_AT_BOUND = (100 / 180) * Math.PI;
@@ -101,13 +102,13 @@ class PendulumActions {
     return describeTorque(action);
   }
 
-  draw(canvas, state, action, optimal) {
+  draw(canvas, state, action, beside) {
     const geometry = fitPendulum(canvas);
     drawScene(geometry);
     drawPendulum(geometry, state.q);
     drawVelocityArrow(geometry, state.q, state.qd, this.vMax, VELOCITY_COLOUR);
     drawTorque(geometry, state.q, action, this.bound, 8, ACTION_COLOUR);
-    if (optimal !== null) drawTorque(geometry, state.q, optimal, this.bound, 22, OPTIMAL_COLOUR);
+    if (beside !== null) drawTorque(geometry, state.q, beside, this.bound, 22, BESIDE_COLOUR);
   }
 
   // The pendulum's torque is set on its slider only.
@@ -209,15 +210,15 @@ class ArmActions {
     return geometry.toCanvas(state.px + force.fx * metres, state.py + force.fy * metres);
   }
 
-  draw(canvas, state, action, optimal) {
+  draw(canvas, state, action, beside) {
     const geometry = fitWorkspace(canvas);
     drawWorkspace(geometry, this.body);
     const pose = inverseKinematics(this.body, state.px, state.py);
     drawArm(geometry, this.body, pose.q1, pose.q2);
     drawVelocity(geometry, state.px, state.py, state.pxd, state.pyd, VELOCITY_COLOUR);
     const hand = geometry.toCanvas(state.px, state.py);
-    if (optimal !== null) {
-      drawArrow(geometry.context, hand, this.forceTip(geometry, state, optimal), OPTIMAL_COLOUR);
+    if (beside !== null) {
+      drawArrow(geometry.context, hand, this.forceTip(geometry, state, beside), BESIDE_COLOUR);
     }
     drawArrow(geometry.context, hand, this.forceTip(geometry, state, action), ACTION_COLOUR);
     if (!this.locked) {

@@ -1,9 +1,9 @@
 // An actions trial (SPEC 7): the movement to teach, then the study's given states one at a
 // time ("State k of N", previous and next), the robot drawn at each with its velocity and
 // the action the participant sets there. The actions are saved on the server as they change
-// (a reload finds them again) and submitted together after an in-page confirmation. Where
-// the trial shows the optimal action, optimal-action.js (loaded only then) adds the
-// "Confirm" of each state through `actionsTrial` below.
+// (a reload finds them again) and submitted together after an in-page confirmation. A trial
+// whose feedback adds to this loads its own module too, which builds on `actionsTrial`
+// below: a second action drawn beside the participant's at a state, fixing that state.
 
 import {
   ApiError,
@@ -42,8 +42,11 @@ const submitLabel = submitButton.textContent;
 
 // One entry per given state: the action set there, null until one is set (shown as 0).
 const actions = givenStates.map((_, index) => data.actions[index] ?? null);
-// The optimal action shown at a state after its action was confirmed (optimal-action.js).
-const optimalShown = givenStates.map(() => null);
+// The action shown beside the participant's at a state (by a feedback's module), which
+// fixes that state's action; null where there is none.
+const besideShown = givenStates.map(() => null);
+// That module's words for the action beside, after the state's own.
+let describeBeside = null;
 let shown = 0;
 
 logPageActivity("study", phase);
@@ -66,7 +69,7 @@ function withTrial(body) {
 const stateListeners = [];
 
 function draw() {
-  view.draw(canvas, givenStates[shown], view.value(), optimalShown[shown]);
+  view.draw(canvas, givenStates[shown], view.value(), besideShown[shown]);
 }
 
 function describe() {
@@ -78,8 +81,8 @@ function describe() {
       action: view.describeAction(view.value()),
     }),
   ];
-  if (optimalShown[shown] !== null) {
-    words.push(t("optimal.description", { action: view.describeAction(optimalShown[shown]) }));
+  if (besideShown[shown] !== null && describeBeside !== null) {
+    words.push(describeBeside(view.describeAction(besideShown[shown])));
   }
   description.textContent = words.join(" ");
 }
@@ -173,7 +176,7 @@ function changed(coordinate) {
 view.onInput(changed);
 view.enableDrag(canvas, () => givenStates[shown], changed);
 
-// --- what optimal-action.js builds on -------------------------------------------------------
+// --- what a feedback's module builds on -----------------------------------------------------
 
 const submitGates = [];
 
@@ -185,13 +188,18 @@ export const actionsTrial = {
     return shown;
   },
   currentAction: () => view.value(),
-  // Keeps `action` at `index` and shows `optimal` beside it, with the inputs fixed there.
-  fix(index, action, optimal) {
+  // Keeps `action` at `index` and shows `beside` next to it, with the inputs fixed there.
+  fix(index, action, beside) {
     actions[index] = action;
-    optimalShown[index] = optimal;
+    besideShown[index] = beside;
     if (index === shown) show(index);
   },
-  isFixed: (index) => optimalShown[index] !== null,
+  // `words(action)` says the action beside, given in words (after the state's).
+  set describeBeside(words) {
+    describeBeside = words;
+    describe();
+  },
+  isFixed: (index) => besideShown[index] !== null,
   // `listener(index)` runs whenever a state is shown.
   onShow(listener) {
     stateListeners.push(listener);
@@ -243,7 +251,7 @@ submitButton.addEventListener("click", () => {
 });
 
 function setBusy(busy) {
-  fieldset.disabled = busy || optimalShown[shown] !== null;
+  fieldset.disabled = busy || besideShown[shown] !== null;
   submitButton.disabled = busy;
   submitButton.textContent = busy ? t("submit.busy") : submitLabel;
 }

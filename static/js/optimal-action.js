@@ -15,6 +15,7 @@ const statesTotal = data.given_states.length;
 const button = document.getElementById("confirm-action");
 const buttonLabel = button.textContent;
 
+actionsTrial.describeBeside = (action) => t("optimal.description", { action });
 for (const { index, action, optimal } of data.confirmed) actionsTrial.fix(index, action, optimal);
 
 actionsTrial.onShow((index) => {

@@ -19,7 +19,7 @@ from fastapi import FastAPI
 from fastapi.testclient import TestClient
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
-from study_client import ORDINARY, Enrolled, app_on, enrol_in_group
+from study_client import ORDINARY, Enrolled, app_on, enrol_in_group, page_scripts
 
 from app.config import Settings
 
@@ -33,7 +33,6 @@ DRAFT = "/api/participants/me/draft"
 ARM_FIRST_POINTS = [
     {"px": 0.6 + 0.1 * k, "py": 0.5 + 0.1 * k, "pxd": 0.1, "pyd": 0.0} for k in range(5)
 ]
-IMPORT = re.compile(r"""from\s+"\./([\w-]+\.js)"|import\s+"\./([\w-]+\.js)\"""")
 
 
 class _Inputs(HTMLParser):
@@ -90,21 +89,6 @@ def _to_actions_block(client: TestClient, db: sessionmaker[Session], group: str)
     first = client.post(SUBMIT, json={"phase": 1, "points": ORDINARY}, headers=who.headers)
     assert first.status_code == 201, first.text
     return who
-
-
-def _scripts_reached(client: TestClient, entry_points: list[str]) -> dict[str, str]:
-    """The text of every script the page loads, and of every module they import."""
-    texts: dict[str, str] = {}
-    waiting = [src.rsplit("/", 1)[-1] for src in entry_points]
-    while waiting:
-        name = waiting.pop()
-        if name in texts:
-            continue
-        response = client.get(f"/static/js/{name}")
-        assert response.status_code == 200, name
-        texts[name] = response.text
-        waiting += [a or b for a, b in IMPORT.findall(response.text)]
-    return texts
 
 
 def test_the_pendulum_trial_shows_its_given_states_and_a_torque_within_u_max(
@@ -183,9 +167,7 @@ def test_a_trial_without_the_optimal_action_carries_none_of_it(
     assert "optimal" not in html.lower()
     assert "confirm-action" not in page.buttons
     assert "confirmed" not in _json_block(html, "actions-trial")
-    scripts = _scripts_reached(client, page.scripts)
-    assert "optimal-action.js" not in scripts
-    assert not [name for name, text in scripts.items() if "/optimal-action" in text]
+    assert "optimal" not in page_scripts(client, html, {}).lower()
 
 
 @pytest.mark.parametrize("web_app", [ARM_STUDY], indirect=True)
