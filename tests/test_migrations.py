@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 import math
 from datetime import UTC, datetime
 
@@ -434,7 +435,9 @@ def test_submissions_before_actions_are_of_states_and_reveals_are_one_per_state(
             rows = connection.execute(
                 text("SELECT demonstration, noise, score, actions, action_error FROM submission")
             ).all()
-            assert [tuple(row) for row in rows] == [("states", "[0.1]", 50.0, None, None)]
+            # Raw SQL reads JSON as text on SQLite and decoded on PostgreSQL.
+            rows = [(d, n if isinstance(n, list) else json.loads(n), *rest) for d, n, *rest in rows]
+            assert rows == [("states", [0.1], 50.0, None, None)]
             connection.execute(text(reveal), {"now": "2026-12-01 10:06:00"})
         with engine.connect() as connection, pytest.raises(sa.exc.IntegrityError):
             connection.execute(text(reveal), {"now": "2026-12-01 10:07:00"})

@@ -43,7 +43,10 @@ def test_the_participant_api_addresses_nobody_but_the_token_holder(client: TestC
     assert participant_paths
     for path in participant_paths:
         assert path == "/api/participants" or path.startswith("/api/participants/me"), path
-        assert not re.search(r"\{[^}]+\}", path), path  # no id to put another's in
+        # No id to put another's in: the only path parameters name one of the token holder's
+        # own trials (its phase and trial number).
+        parameters = set(re.findall(r"\{([^}]+)\}", path))
+        assert parameters <= {"phase", "trial"}, path
 
 
 def test_one_token_changes_only_its_own_rows(client: TestClient, db: sessionmaker[Session]) -> None:
