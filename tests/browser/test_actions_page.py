@@ -4,11 +4,17 @@ confirms it, sees the optimal action beside theirs (the confirmed state's inputs
 also after a reload), cannot submit before every state is confirmed, and submits the set.
 The page passes axe's WCAG rules with an optimal action drawn; a screenshot is saved. One
 page walk (tests/actions_study.toml, the target group, phase 2 trial 1).
+
+The arm's actions page too (tests/arm_actions_study.toml, the target group, phase 2): the
+force set by dragging its arrow's tip with the mouse and with the two labelled inputs, both
+held to |F| <= F_max when pushed beyond it, each confirmed beside the optimal force, axe's
+rules, a screenshot, and the forces stored as set.
 """
 
 from __future__ import annotations
 
 import json
+import math
 import secrets
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,7 +25,7 @@ from axe_playwright_python.base import AXE_SCRIPT, AxeResults
 from live_site import LiveServer, serving_in_thread
 from page_watch import PageWatch
 from playwright.sync_api import Browser, Page, expect
-from study_client import ORDINARY
+from study_client import ARM_ORDINARY, ORDINARY
 
 from app.config import Settings
 from app.db import migrate_to_head
@@ -29,19 +35,23 @@ from app.routes.api import PARTICIPANT_COOKIE
 pytestmark = pytest.mark.browser
 
 ACTIONS_STUDY = Path(__file__).resolve().parents[1] / "actions_study.toml"
+ARM_ACTIONS_STUDY = Path(__file__).resolve().parents[1] / "arm_actions_study.toml"
+F_MAX = 15.0  # the arm study's bound [N]
+FORCE_STEP = 0.1  # the force inputs' step [N]
+# static/js/arm.js's view: VIEW_SPAN metres fit the canvas's shorter side, from VIEW_LOW;
+# static/js/action-views.js draws a force at the bound 0.6 m long.
+VIEW_LOW, VIEW_SPAN, METRES_AT_BOUND = -0.5, 3.0, 0.6
 AXE_OPTIONS = {
     "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
     "resultTypes": ["violations"],
 }
 
 
-@pytest.fixture(scope="module")
-def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    folder = tmp_path_factory.mktemp("actions-site")
+def _served(study: Path, folder: Path) -> Iterator[LiveServer]:
     database_url = f"sqlite:///{folder / 'study.db'}"
     migrate_to_head(database_url)
     settings = Settings(
-        database_url=database_url, study_file=ACTIONS_STUDY, admin_token=secrets.token_urlsafe(32)
+        database_url=database_url, study_file=study, admin_token=secrets.token_urlsafe(32)
     )
     app = create_app(settings)
     try:
@@ -51,14 +61,26 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
         app.state.engine.dispose()
 
 
-def _target_in_the_actions_block(server: LiveServer) -> str:
-    """The token of a participant of the target group at phase 2, trial 1 (actions)."""
-    with httpx.Client(base_url=server.base_url, timeout=30.0) as api:
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    yield from _served(ACTIONS_STUDY, tmp_path_factory.mktemp("actions-site"))
+
+
+@pytest.fixture(scope="module")
+def arm_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    yield from _served(ARM_ACTIONS_STUDY, tmp_path_factory.mktemp("arm-actions-site"))
+
+
+def _target_in_the_actions_block(server: LiveServer, points: list[dict[str, float]]) -> str:
+    """The token of a participant of the target group at phase 2, trial 1 (actions), who
+    has submitted ``points`` in phase 1."""
+    # Long enough for the arm's first submission on a busy machine.
+    with httpx.Client(base_url=server.base_url, timeout=120.0) as api:
         for _ in range(4):  # one block of 4 holds both groups
             token = api.post("/api/participants", json={"consent": True}).json()["token"]
             api.cookies.clear()
             headers = {"Authorization": f"Bearer {token}"}
-            body = {"phase": 1, "points": ORDINARY}
+            body = {"phase": 1, "points": points}
             submitted = api.post("/api/participants/me/demonstrations", json=body, headers=headers)
             assert submitted.status_code == 201, submitted.text
             if (
@@ -78,7 +100,7 @@ def _press(page: Page, selector: str, key: str, times: int = 1) -> None:
 def test_the_torque_is_set_confirmed_beside_the_optimal_one_and_submitted_by_keyboard(
     server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
 ) -> None:
-    token = _target_in_the_actions_block(server)
+    token = _target_in_the_actions_block(server, ORDINARY)
     watch = PageWatch(request.node)
     context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 900}))
     context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
@@ -147,3 +169,103 @@ def test_the_torque_is_set_confirmed_beside_the_optimal_one_and_submitted_by_key
     assert json.loads(rows[0]["actions"]) == [[1.5], [-2.0], [0.0]]
     reveals = server.query('SELECT "index" FROM optimal_action_reveal ORDER BY "index"')
     assert [row["index"] for row in reveals] == [0, 1, 2]
+
+
+def _on_canvas(page: Page, x: float, y: float) -> tuple[float, float]:
+    """Where the world point (x, y) [m] is on the screen of the state's drawing, as arm.js
+    maps it (scrolled into view: a pointer acts only on what is shown)."""
+    canvas = page.locator("#state-canvas")
+    canvas.scroll_into_view_if_needed()
+    box = canvas.bounding_box()
+    assert box is not None
+    scale = min(box["width"], box["height"]) / VIEW_SPAN
+    middle = VIEW_LOW + VIEW_SPAN / 2
+    return (
+        box["x"] + box["width"] / 2 + scale * (x - middle),
+        box["y"] + box["height"] / 2 - scale * (y - middle),
+    )
+
+
+def _drag_force_tip(page: Page, hand: tuple[float, float], force: tuple[float, float]) -> None:
+    """Drag the force arrow's tip from the hand (no force yet) to where ``force`` [N] ends."""
+    per_newton = METRES_AT_BOUND / F_MAX
+    start = _on_canvas(page, *hand)
+    end = _on_canvas(page, hand[0] + force[0] * per_newton, hand[1] + force[1] * per_newton)
+    page.mouse.move(*start)
+    page.mouse.down()
+    page.mouse.move(*end, steps=4)
+    page.mouse.up()
+
+
+def _shown_force(page: Page) -> tuple[float, float]:
+    return (float(page.input_value("#action-fx")), float(page.input_value("#action-fy")))
+
+
+def test_the_arm_s_force_is_dragged_or_typed_held_to_its_bound_and_confirmed(
+    arm_server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
+) -> None:
+    token = _target_in_the_actions_block(arm_server, ARM_ORDINARY)
+    watch = PageWatch(request.node)
+    context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 900}))
+    context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": arm_server.base_url}])
+    page = context.new_page()
+    fx = page.get_by_label("Force x in N (to the right)")
+    fy = page.get_by_label("Force y in N (upwards)")
+    confirm = page.locator("#confirm-action")
+    description = page.locator("#state-description")
+    set_forces: list[tuple[float, float]] = []
+    try:
+        page.goto(arm_server.url("/study"))
+        expect(page.locator("#state-title")).to_have_text("State 1 of 5")
+        # State 1, the hand at (0.5, 0.5) m: dragged to (6, 3) N, within a pixel's newtons.
+        _drag_force_tip(page, (0.5, 0.5), (6.0, 3.0))
+        assert _shown_force(page) == pytest.approx((6.0, 3.0), abs=0.35)
+        # Dragged on far past the bound: held on it, in the drag's direction.
+        _drag_force_tip(page, (0.5, 0.5), (40.0, 0.0))
+        held = _shown_force(page)
+        assert F_MAX - FORCE_STEP <= math.hypot(*held) <= F_MAX
+        assert held[0] == pytest.approx(F_MAX, abs=0.2) and abs(held[1]) < 0.5
+        expect(page.locator("#action-force-readout")).to_contain_text("15.0 N")
+        set_forces.append(held)
+        confirm.click()
+        expect(confirm).to_have_text("Confirmed")
+        expect(description).to_contain_text("The optimal action here: ")
+        expect(fx).to_be_disabled()
+
+        # State 2: the two inputs, typed; a component pushed past the bound is held back.
+        page.get_by_role("button", name="Next state").click()
+        expect(page.locator("#state-title")).to_have_text("State 2 of 5")
+        assert "optimal action here" not in description.inner_text()
+        fx.fill("2.5")
+        fy.fill("-1.5")
+        assert _shown_force(page) == (2.5, -1.5)
+        fx.fill("14")
+        fy.fill("10")  # |(14, 10)| = 17.2 N: fy held at the room 14 N leaves, 5.3 N
+        assert _shown_force(page) == (14.0, 5.3)
+        set_forces.append((14.0, 5.3))
+        confirm.click()
+        expect(confirm).to_have_text("Confirmed")
+        expect(description).to_contain_text("The optimal action here: ")
+
+        page.evaluate(AXE_SCRIPT)
+        results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+        page.screenshot(path=artifacts_dir / "actions-arm-optimal.png", full_page=True)
+        assert not results.violations_count, results.generate_report()
+
+        for index in range(3, 6):  # no force at the other states, each confirmed
+            page.get_by_role("button", name="Next state").click()
+            expect(page.locator("#state-title")).to_have_text(f"State {index} of 5")
+            confirm.click()
+            expect(confirm).to_have_text("Confirmed")
+            set_forces.append((0.0, 0.0))
+        page.get_by_role("button", name="Submit my actions").click()
+        expect(page.locator("#confirm-summary li")).to_have_count(5)
+        page.locator("#confirm-submit").click()
+        page.wait_for_url(arm_server.url("/done"))  # the study's last trial, no replay
+        watch.check()
+    finally:
+        context.close()
+    (row,) = arm_server.query("SELECT actions FROM submission WHERE phase = 2")
+    assert json.loads(row["actions"]) == [list(force) for force in set_forces]
+    reveals = arm_server.query('SELECT "index" FROM optimal_action_reveal ORDER BY "index"')
+    assert [row["index"] for row in reveals] == [0, 1, 2, 3, 4]
