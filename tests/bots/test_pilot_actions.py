@@ -1,7 +1,8 @@
 """`teachlab pilot` through studies beyond the paper's: a phase of several trials (the bots
 send the trial /me gives), and action demonstrations (the bots set actions at the given
-states and confirm each where the optimal action is shown), over HTTP and on the fast path.
-The arm's bots over HTTP: tests/api/test_actions_api.py, on the app it has started."""
+states and confirm each where the optimal action is shown), over HTTP and on the fast path,
+and `teachlab power`'s plan from such a pilot's comparisons. The arm's bots over HTTP:
+tests/api/test_actions_api.py, on the app it has started."""
 
 from __future__ import annotations
 
@@ -12,8 +13,11 @@ import pytest
 from sqlalchemy import create_engine, func, select
 from sqlalchemy.orm import Session
 
+from app.analysis import analyse, plan_from_design
+from app.analysis.report import analysis_json
 from app.bots.local import run_local_pilot
 from app.bots.pilot import run_pilot
+from app.bots.power import contrast_powers
 from app.bots.teachers import teacher_factory
 from app.config import get_settings
 from app.db import create_db_engine
@@ -90,6 +94,15 @@ def test_a_pilot_gives_actions_and_sees_the_optimal_ones_only_in_the_target_grou
         assert "optimal_action_shown" in kinds
     finally:
         engine.dispose()
+    # `teachlab power --from` plans each of the study's comparisons from the pilot's
+    # analysis: the learners shown the optimal action improve, so each effect is planned for.
+    document = analysis_json(analyse(data.records, plan_from_design(design), design.groups))
+    powers = contrast_powers(document)
+    assert [(row.label.split(":")[0], row.measure) for row in powers] == [
+        ("training", "e_l2"),
+        ("training", "e_rmse"),
+    ]
+    assert all(row.needed is not None and row.needed.n_per_group >= 2 for row in powers)
     # The fast path walks the same trials and gives every actions trial its action error.
     local = run_local_pilot(teacher_factory(teacher), BOTS, 4, design)
     assert [(r.phase, r.trial) for r in local] == [(r.phase, r.trial) for r in data.records]
