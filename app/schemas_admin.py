@@ -131,12 +131,15 @@ class SubmissionDetail(BaseModel):
         description="The via points by the robot's coordinate names: the pendulum's q, qd; "
         "the arm's px, py, pxd, pyd."
     )
-    noise: list[float] | list[list[float]] = Field(
+    noise: list[float] | list[list[float]] | None = Field(
         description="The teacher's noise eps_i: one per point (pendulum), or one row of "
-        "outputs per point (arm)."
+        "outputs per point (arm); null in an actions trial, whose actions are taught as set."
     )
     abs_det_phibar: float
-    score: float
+    score: float | None = Field(
+        description="100 |det Phibar| (the arm's relative to the optimum); null in an actions "
+        "trial, which has no score."
+    )
     theta: Theta | list[list[float]] = Field(
         description="The learnt parameters theta~: (k, d) for the pendulum, Theta~ row by "
         "row (2 x 5) for the arm."

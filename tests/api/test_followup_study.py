@@ -110,7 +110,7 @@ def _submit_and_continue(client: TestClient, who: Enrolled, phase: int, trial: i
 
 
 def test_the_arm_variant_is_served_with_forces_replays_and_the_optimal_force(
-    arm_file: Path, client: TestClient, db: sessionmaker[Session]
+    arm_file: Path, client: TestClient, db: sessionmaker[Session], settings: Settings
 ) -> None:
     design = load_design(arm_file)
     assert design.robot == "arm"
@@ -143,3 +143,14 @@ def test_the_arm_variant_is_served_with_forces_replays_and_the_optimal_force(
         assert [answer["fx"], answer["fy"]] == pytest.approx(optimal[index].tolist())
     _submit_and_continue(client, target, 3, 1)
     assert client.get(ME, headers=target.headers).json()["trial"] == 2
+
+    # The experimenter's record of them: the actions trials have no noise and no score.
+    admin = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    record = client.get(f"/api/admin/participants/{target.participant_id}", headers=admin)
+    assert record.status_code == 200, record.text
+    submissions = record.json()["submissions"]
+    assert [(s["phase"], s["noise"], s["score"]) for s in submissions] == [
+        (1, None, None),
+        (2, None, None),
+        (3, None, None),
+    ]
