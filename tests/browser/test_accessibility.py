@@ -3,9 +3,11 @@
 axe-core (bundled by axe-playwright-python) runs in Chromium on each page, in each state a
 person meets it, for every study file shipped in studies/: the consent page (and its
 message when the box is not ticked), each step of the instructions, a trial that is not
-guided (and its confirmation dialog), a guided trial with its score shown, the completion
-page; the experimenter's sign-in form (and its refusal), dashboard, a participant's page,
-the analysis page and a preview's trial with its preview bar. Each is checked at laptop and
+guided (and its confirmation dialog), a guided trial with its score shown, an actions
+trial with an optimal action shown and the replay after a trial (where the study gives
+them: studies/followup.toml), the completion page; the experimenter's sign-in form (and its
+refusal), dashboard, a participant's page, the analysis page and a preview's trial with its
+preview bar. Each is checked at laptop and
 at phone size, and no rule of the tags WCAG_TAGS may be violated. Screenshots of every check
 go to test-artifacts/accessibility/<study>/.
 
@@ -112,30 +114,46 @@ class ApiParticipant:
             answered = self.client.post(path, json={"answers": answers})
             assert answered.status_code == 201, answered.text
 
-    def submit(self, phase: int, design: StudyDesign) -> None:
-        body = {"phase": phase, "points": _points(design, phase)}
+    def submit(self, state: dict[str, Any], design: StudyDesign, *, go_on: bool = True) -> None:
+        """Submit the current trial: via points, or actions at its given states (each
+        confirmed first where the optimal action is shown); then go on from its replay,
+        where it has one, unless ``go_on`` is False (left at the replay)."""
+        phase, trial, feedback = state["phase"], state["trial"], state["feedback"]
+        body: dict[str, Any] = {"phase": phase, "trial": trial}
+        if state["demonstration"] == "actions":
+            body["actions"] = _actions(design, state)
+            for index, action in enumerate(body["actions"] if "optimal_action" in feedback else []):
+                reveal = {"phase": phase, "trial": trial, "index": index, "action": action}
+                shown = self.client.post("/api/participants/me/optimal-action", json=reveal)
+                assert shown.status_code == 200, shown.text
+        else:
+            body["points"] = _points(design, phase)
         response = self.client.post("/api/participants/me/demonstrations", json=body)
         assert response.status_code == 201, response.text
+        if go_on and "replay" in feedback:
+            path = f"/api/participants/me/trials/{phase}/{trial}/continue"
+            going_on = self.client.post(path)
+            assert going_on.status_code == 201, going_on.text
 
     def check_score(self, design: StudyDesign) -> None:
         points = _points(design, self.state()["phase"])
         response = self.client.post("/api/participants/me/score", json={"points": points})
         assert response.status_code == 200, response.text
 
-    def advance_until(self, design: StudyDesign, *, guided: bool) -> bool:
-        """Submit phases until the current trial is (or is not) guided; False if none is."""
+    def advance_until(self, design: StudyDesign, wanted: Callable[[dict[str, Any]], bool]) -> bool:
+        """Submit trials until the current one is ``wanted`` (of its /me); False if none is."""
         state = self.state()
         while not state["completed"]:
-            if state["guided"] == guided:
+            if wanted(state):
                 return True
-            self.submit(state["phase"], design)
+            self.submit(state, design)
             state = self.state()
         return False
 
     def complete(self, design: StudyDesign) -> None:
         state = self.state()
         while not state["completed"]:
-            self.submit(state["phase"], design)
+            self.submit(state, design)
             state = self.state()
 
 
@@ -164,6 +182,16 @@ def _points(design: StudyDesign, phase: int) -> list[dict[str, float]]:
     ]
 
 
+def _actions(design: StudyDesign, state: dict[str, Any]) -> list[Any]:
+    """An action inside the trial's bound at each given state, different from each other and
+    from phase to phase: a torque for the pendulum, a force for the arm."""
+    bound, phase = state["action_bound"], state["phase"]
+    shares = [0.6 * math.sin(phase + 2 * i + 1) for i in range(len(state["given_states"]))]
+    if design.robot == "arm":
+        return [{"fx": bound * share, "fy": -bound * share / 2} for share in shares]
+    return [round(bound * share, 1) for share in shares]
+
+
 def _enrol(server: LiveServer, external_id: str) -> ApiParticipant:
     # Long enough for the first submission of a study whose index needs the machine
     # teacher's optimum searched (the arm's: seconds, more on a busy machine).
@@ -183,30 +211,50 @@ class Cast:
 
     unguided: ApiParticipant
     guided: ApiParticipant | None
+    # At a trial that shows the optimal action, and at the replay of a submitted trial.
+    shown_optimal: ApiParticipant | None = None
+    at_replay: ApiParticipant | None = None
     finished: list[ApiParticipant] = field(default_factory=list)
 
 
-def _someone_at(site: StudySite, name: str, *, guided: bool) -> ApiParticipant | None:
-    """A new participant whose current trial is (or is not) guided; None if the design has
-    no such trial. Groups come in permuted blocks, so two blocks hold every group."""
-    if guided and not any(phase.guided_groups for phase in site.design.phases):
-        return None
+def _gives(site: StudySite, kind: str) -> bool:
+    return any(kind in kinds for phase in site.design.phases for kinds in phase.feedback.values())
+
+
+def _someone_at(
+    site: StudySite, name: str, wanted: Callable[[dict[str, Any]], bool]
+) -> ApiParticipant:
+    """A new participant whose current trial is ``wanted``. Groups come in permuted blocks,
+    so two blocks hold every group."""
     for attempt in range(2 * site.design.block_size):
         participant = _enrol(site.server, f"a11y-{site.name}-{name}-{attempt}")
-        if participant.advance_until(site.design, guided=guided):
+        if participant.advance_until(site.design, wanted):
             return participant
         participant.client.close()
-    pytest.fail(f"no participant reached a trial with guided={guided}")
+    pytest.fail(f"no participant reached a trial wanted for {name}")
+
+
+def _someone_at_a_replay(site: StudySite) -> ApiParticipant:
+    """A new participant who has submitted their first trial with the replay and not gone on."""
+    participant = _someone_at(site, "replay", lambda state: "replay" in state["feedback"])
+    participant.submit(participant.state(), site.design, go_on=False)
+    return participant
 
 
 @pytest.fixture(scope="module")
 def cast(site: StudySite) -> Iterator[Cast]:
-    unguided = _someone_at(site, "unguided", guided=False)
-    assert unguided is not None
-    guided = _someone_at(site, "guided", guided=True)
-    if guided is not None:
+    unguided = _someone_at(site, "unguided", lambda state: not state["guided"])
+    guided = None
+    if _gives(site, "score"):
+        guided = _someone_at(site, "guided", lambda state: state["guided"])
         guided.check_score(site.design)  # a score check for the experimenter's page to list
     cast = Cast(unguided, guided)
+    if _gives(site, "optimal_action"):
+        cast.shown_optimal = _someone_at(
+            site, "optimal", lambda state: "optimal_action" in state["feedback"]
+        )
+    if _gives(site, "replay"):
+        cast.at_replay = _someone_at_a_replay(site)
     started: list[ApiParticipant] = []  # the rest only started: their group had enough
     done: dict[str, int] = dict.fromkeys(site.design.groups, 0)
     while min(done.values()) < COMPLETED_PER_GROUP:
@@ -217,8 +265,9 @@ def cast(site: StudySite) -> Iterator[Cast]:
             done[participant.group] += 1
             cast.finished.append(participant)
     yield cast
-    for participant in [unguided, *([guided] if guided else []), *started]:
-        participant.client.close()
+    for participant in [unguided, guided, cast.shown_optimal, cast.at_replay, *started]:
+        if participant is not None:
+            participant.client.close()
 
 
 # --- checking a page --------------------------------------------------------------------------
@@ -319,10 +368,29 @@ def test_the_participant_pages_pass_the_wcag_rules(
     trial.goto(server.url("/study"))
     expect(trial.get_by_role("button", name="Replay the movement")).to_be_enabled()
     checker.check(trial, "05-trial")
-    trial.get_by_role("button", name="Submit my via points").click()
+    by_actions = site.design.phases[cast.unguided.state()["phase"] - 1].demonstration == "actions"
+    submit = "Submit my actions" if by_actions else "Submit my via points"
+    trial.get_by_role("button", name=submit).click()
     expect(trial.locator("#confirm-dialog")).to_be_visible()
     checker.check(trial, "06-trial-confirm")
     trial.keyboard.press("Escape")
+
+    if cast.shown_optimal is not None:
+        shown = _as_participant(visitors, site, cast.shown_optimal)
+        shown.goto(server.url("/study"))
+        shown.get_by_role("button", name="Confirm this action").click()
+        expect(shown.locator("#state-description")).to_contain_text(
+            "The optimal action here: ", timeout=LIVE_UPDATE_MS
+        )
+        checker.check(shown, "07-trial-optimal-action")
+
+    if cast.at_replay is not None:
+        replay = _as_participant(visitors, site, cast.at_replay)
+        replay.goto(server.url("/replay"))
+        expect(replay.get_by_role("button", name="Replay", exact=True)).to_be_enabled(
+            timeout=LIVE_UPDATE_MS
+        )
+        checker.check(replay, "07-replay")
 
     if cast.guided is not None:
         guided = _as_participant(visitors, site, cast.guided)
@@ -385,12 +453,13 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     page.wait_for_function("document.querySelector('img.figure').complete")
     checker.check(page, "24-analysis")
 
-    # Preview as a group that is guided somewhere: its bar, and a jump to its guided phase,
-    # where that group sees the score.
-    group, phase = next(
-        (group, number)
+    # Preview as a group that gets feedback on the trial page somewhere (the score, or the
+    # optimal action): its bar, and a jump to that phase, where that group sees it.
+    group, phase, kinds = next(
+        (group, number, kinds)
         for number, trial in enumerate(site.design.phases, start=1)
-        for group in trial.guided_groups
+        for group, kinds in trial.feedback.items()
+        if {"score", "optimal_action"} & set(kinds)
     )
     page.goto(server.url("/admin"))
     page.get_by_role("button", name=f"Preview as {group}").click()
@@ -403,7 +472,8 @@ def test_the_experimenter_pages_pass_the_wcag_rules(
     bar.get_by_role("button", name="Go").click()
     page.wait_for_url(re.compile(r"/(study|questionnaire)$"))
     if page.url.endswith("/study"):
-        expect(page.get_by_role("button", name="Check score")).to_be_visible()
+        feedback = "Check score" if "score" in kinds else "Confirm this action"
+        expect(page.get_by_role("button", name=feedback)).to_be_visible()
     expect(page.get_by_label("Jump to")).to_have_value(str(phase))
     checker.check(page, "25-preview-guided-trial")  # the bar, on the page axe checks most
     checker.assert_clean()
