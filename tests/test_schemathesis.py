@@ -36,7 +36,7 @@ from hypothesis import HealthCheck
 from hypothesis.stateful import Bundle, initialize
 from schemathesis.generation.stateful.state_machine import StepInput, StepOutput
 from sqlalchemy.orm import sessionmaker
-from study_client import BASE_URL, Enrolled, app_on, enrol_in_group, ordinary_points, submit
+from study_client import BASE_URL, Enrolled, app_on, enrol_in_group, ordinary_points
 
 import app.models  # noqa: F401 (registers the tables)
 from app.bots.answers import random_answers
@@ -91,9 +91,12 @@ class Served:
 
 
 def _first_guided(design: StudyDesign) -> tuple[int, str] | None:
+    """The first phase, and its first group, whose trial gives feedback while it is under
+    way (the score, or the optimal action), so that those requests get past the 409."""
     for number, phase in enumerate(design.phases, start=1):
-        if phase.guided_groups:
-            return number, phase.guided_groups[0]
+        for group, kinds in phase.feedback.items():
+            if {"score", "optimal_action"} & set(kinds):
+                return number, group
     return None
 
 
@@ -118,7 +121,8 @@ def _fresh_app(study_file: Path, database: Path) -> FastAPI:
 
 @pytest.fixture
 def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
-    """The study's app with a participant of a guided group at their first guided phase."""
+    """The study's app with a participant of a guided group at their first guided phase
+    (guided: given the score or the optimal action there)."""
     web_app = _fresh_app(request.param, tmp_path / "study.db")
     design: StudyDesign = web_app.state.design
     guided = _first_guided(design)
@@ -126,9 +130,10 @@ def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
     with TestClient(web_app, base_url=BASE_URL) as client:
         db = sessionmaker(reading(web_app.state.engine), expire_on_commit=False)
         participant = enrol_in_group(client, db, group)
-        for earlier in range(1, phase):
+        _answer_questionnaires_due(client, participant)
+        while (state := _state(client, participant))["phase"] < phase:
+            _submit_trial(client, participant, design, state)
             _answer_questionnaires_due(client, participant)
-            submit(client, participant, earlier, _points(design))
     yield Served(web_app, participant, ADMIN_HEADERS)
     web_app.state.engine.dispose()
 
@@ -141,6 +146,26 @@ def _answer_questionnaires_due(client: TestClient, participant: Enrolled) -> Non
         path = f"/api/participants/me/questionnaires/{step['name']}"
         response = client.post(path, json=answers, headers=participant.headers)
         assert response.status_code == 201, response.text
+
+
+def _submit_trial(
+    client: TestClient, participant: Enrolled, design: StudyDesign, state: dict[str, Any]
+) -> None:
+    """Submit the participant's current trial (via points, or no action at each given
+    state) and go on from its replay where it has one."""
+    phase, trial = state["phase"], state["trial"]
+    body: dict[str, Any] = {"phase": phase, "trial": trial}
+    if state["demonstration"] == "states":
+        body["points"] = _points(design)
+    else:
+        action = 0.0 if design.robot == "pendulum" else {"fx": 0.0, "fy": 0.0}
+        body["actions"] = [action] * len(state["given_states"])
+    path = "/api/participants/me/demonstrations"
+    submitted = client.post(path, json=body, headers=participant.headers)
+    assert submitted.status_code == 201, submitted.text
+    if "replay" in state["feedback"]:
+        path = f"/api/participants/me/trials/{phase}/{trial}/continue"
+        assert client.post(path, headers=participant.headers).status_code == 201
 
 
 def _state(client: TestClient, participant: Enrolled) -> dict[str, Any]:
