@@ -426,6 +426,8 @@ def replay_page(
         step=state.step,
         phases_total=design.phases_total,
         trials_total=phase.trials,
+        # What was submitted, in the page's words: via points, or actions at given states.
+        by_actions=phase.demonstration == "actions",
         v_max=design.v_max,
         robot=design.robot,
         robot_description=None if design.robot == PENDULUM else robot_description(design),

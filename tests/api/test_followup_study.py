@@ -20,6 +20,7 @@ from study_client import Enrolled, app_on, enrol_in_group
 
 from app.config import Settings
 from app.design import StudyDesign, load_design
+from app.routes.api import PARTICIPANT_COOKIE
 from app.teaching import get_skill, optimal_actions
 
 FOLLOWUP = Path(__file__).resolve().parents[2] / "studies" / "followup.toml"
@@ -128,7 +129,15 @@ def test_the_arm_variant_is_served_with_forces_replays_and_the_optimal_force(
     refused = client.post(SUBMIT, json=beyond, headers=target.headers)
     assert refused.status_code == 422 and "actions[0]" in refused.json()["detail"]
 
-    _submit_and_continue(client, target, 1, 1)
+    body = {"phase": 1, "trial": 1, "actions": _forces(5, 1)}
+    assert client.post(SUBMIT, json=body, headers=target.headers).status_code == 201
+    client.cookies.set(PARTICIPANT_COOKIE, target.token)
+    replay_page = client.get("/replay")  # in the words of what they submitted
+    client.cookies.clear()
+    assert replay_page.status_code == 200
+    assert "from the actions you just submitted" in replay_page.text
+    going_on = client.post(f"{ME}/trials/1/1/continue", headers=target.headers)
+    assert going_on.status_code == 201
     _submit_and_continue(client, target, 2, 1)
     state = client.get(ME, headers=target.headers).json()
     assert (state["phase"], state["trial"], state["trials_total"]) == (3, 1, 8)

@@ -152,6 +152,7 @@ def teach_trial(
         timeout=NEXT_PAGE_MS
     )
     if phase == 1:
+        expect(page.locator("#replay .lead")).to_contain_text("from the actions you just submitted")
         page.screenshot(path=folder / "03-replay-p1.png", full_page=True)
     page.get_by_role("button", name="Continue").click()
 
