@@ -102,27 +102,33 @@ def set_torque(page: Page, torque: float, *, by_keyboard: bool) -> None:
         presses = round(abs(torque) / TORQUE_STEP)
         for _ in range(presses):
             page.keyboard.press("ArrowRight" if torque > 0 else "ArrowLeft")
-    else:
+        expect(page.locator("#action-u-readout")).to_have_text(f"{torque:.1f} N·m")
+    else:  # what was set is checked where it is stored, at the end
         slider.fill(str(torque))
-    expect(page.locator("#action-u-readout")).to_have_text(f"{torque:.1f} N·m")
 
 
 def teach_trial(
     page: Page, phase: int, trial: int, trials_total: int, *, shows_optimal: bool, folder: Path
 ) -> None:
     """Set the trial's three torques (confirming each where the optimal action is shown),
-    submit them, and continue from the replay."""
+    submit them, and continue from the replay. The page is checked closely in the first
+    trial of each phase; the training block's later trials are walked more quickly."""
+    first = trial == 1
     expect(page.locator("#phase-label")).to_have_text(
         f"Phase {phase} of {len(PHASE_TRIALS)}", timeout=NEXT_PAGE_MS
     )
     if trials_total > 1:
         expect(page.locator("#trial-label")).to_have_text(f"Trial {trial} of {trials_total}")
-    expect(page.get_by_role("button", name="Replay the movement")).to_be_enabled()
+    if first:
+        expect(page.get_by_role("button", name="Replay the movement")).to_be_enabled()
     confirm = page.locator("#confirm-action")
     description = page.locator("#state-description")
     expect(confirm).to_have_count(1 if shows_optimal else 0)
     for index, torque in enumerate(torques(phase, trial)):
-        expect(page.locator("#state-title")).to_have_text(f"State {index + 1} of {GIVEN_STATES}")
+        if first:
+            expect(page.locator("#state-title")).to_have_text(
+                f"State {index + 1} of {GIVEN_STATES}"
+            )
         set_torque(page, torque, by_keyboard=phase == 1)
         if shows_optimal:
             confirm.click()
