@@ -281,14 +281,21 @@ def _stateful_test(study_file: Path) -> Any:
     return test
 
 
+# The study files whose figure is left to the others': the operation and its answers are
+# the same in every file, and the figure of this one's design (its comparisons, with data)
+# is drawn by the analysis page of tests/browser/test_accessibility.py, whose walk fails
+# on any failed request. Seconds saved: the figure costs a second or more a request.
+FIGURE_TESTED_ELSEWHERE = {"followup"}
+
 for _study_file in STUDY_FILES:
     _schema = _schema_of(_study_file)
     globals()[f"test_{_study_file.stem}_every_operation_answers_as_documented"] = _stateless_test(
         _study_file, _schema.exclude(path=FIGURE), EXAMPLES_PER_OPERATION
     )
-    globals()[f"test_{_study_file.stem}_the_figure_answers_as_documented"] = _stateless_test(
-        _study_file, _schema.include(path=FIGURE), FIGURE_EXAMPLES
-    )
+    if _study_file.stem not in FIGURE_TESTED_ELSEWHERE:
+        globals()[f"test_{_study_file.stem}_the_figure_answers_as_documented"] = _stateless_test(
+            _study_file, _schema.include(path=FIGURE), FIGURE_EXAMPLES
+        )
     globals()[f"test_{_study_file.stem}_participants_walk_the_links"] = _stateful_test(_study_file)
 
 
