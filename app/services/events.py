@@ -51,10 +51,11 @@ def event_hash(
     return hashlib.sha256((prev_hash + canonical_json(row)).encode()).hexdigest()
 
 
-# Built once: constructing a statement costs more than SQLite takes to run it.
-_LAST_HASH = select(Event.hash).order_by(Event.id.desc()).limit(1)
 # A declarative class's table is typed as any FromClause; Event's is the Table it declares.
-_INSERT_EVENT = insert(cast(Table, Event.__table__))
+_EVENTS = cast(Table, Event.__table__)
+# Built once: constructing a statement costs more than SQLite takes to run it.
+_LAST_HASH = select(_EVENTS.c.hash).order_by(_EVENTS.c.id.desc()).limit(1)
+_INSERT_EVENT = insert(_EVENTS)
 
 
 def append_event(
@@ -68,12 +69,14 @@ def append_event(
 ) -> None:
     """Add one row at the end of the chain (committed with the caller's transaction).
 
-    The row is inserted with a Core statement: the log is append-only, so nothing needs
-    the ORM object, and its unit of work would double the cost of every logged request.
+    The chain's end is read and the row inserted with Core statements on the session's
+    connection: the log is append-only, so nothing needs an ORM object, and the ORM's
+    execution (and its unit of work) would double the cost of every logged request.
     """
     lock_for_update(session, EVENT_CHAIN_LOCK)
     session.flush()  # rows the caller added so far come before this one in the chain
-    prev_hash = session.scalar(_LAST_HASH) or GENESIS_HASH
+    connection = session.connection()
+    prev_hash = connection.scalar(_LAST_HASH) or GENESIS_HASH
     row = {
         "participant_id": participant_id,
         "kind": kind,
@@ -89,7 +92,7 @@ def append_event(
         payload=payload,
         created_at=created_at,
     )
-    session.execute(_INSERT_EVENT, {**row, "prev_hash": prev_hash, "hash": row_hash})
+    connection.execute(_INSERT_EVENT, {**row, "prev_hash": prev_hash, "hash": row_hash})
 
 
 def recomputed_hash(event: Event) -> str:
