@@ -260,13 +260,17 @@ async def get_engine(request: Request) -> Engine:
     return request.app.state.engine
 
 
-async def get_session(engine: Annotated[Engine, Depends(get_engine)]) -> AsyncIterator[Session]:
-    """One session per request; whatever the route did not commit is rolled back.
+async def get_session(request: Request) -> AsyncIterator[Session]:
+    """One session per request on the app's engine; whatever the route did not commit is
+    rolled back.
+
+    It reads the engine itself rather than through :func:`get_engine`: every request has
+    a session, and each dependency costs it a step of FastAPI's dependency solving.
 
     Routes end their transactions themselves, so closing the session here, on the event
     loop, only returns an already released connection (or rolls back a failed request).
     """
-    with Session(engine, expire_on_commit=False) as session:
+    with Session(request.app.state.engine, expire_on_commit=False) as session:
         yield session
 
 

@@ -223,6 +223,7 @@ def _document_common_answers(app: FastAPI) -> None:
     def openapi() -> dict[str, Any]:
         if app.openapi_schema is None:
             schema = generate()
+            api.document_participant_credentials(schema)
             schemas = schema.setdefault("components", {}).setdefault("schemas", {})
             problem = ValidationProblem.model_json_schema(ref_template=_REF)
             schemas.update(problem.pop("$defs", {}))

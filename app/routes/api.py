@@ -20,9 +20,12 @@ from datetime import datetime
 from functools import lru_cache
 from typing import Annotated, Any, cast
 
-from fastapi import APIRouter, Depends, Query, Request, Response, Security, status
+from fastapi import APIRouter, Depends, Query, Request, Response, status
 from fastapi import Path as UrlPath
+from fastapi.encoders import jsonable_encoder
+from fastapi.routing import APIRoute
 from fastapi.security import APIKeyCookie, HTTPBearer
+from fastapi.security.base import SecurityBase
 from pydantic import BaseModel
 from pydantic_core import to_json
 from sqlalchemy.orm import Session
@@ -62,10 +65,10 @@ from app.schemas import (
 from app.services.actions import reveal_optimal_action
 from app.services.errors import Conflict, NotFound
 from app.services.participants import (
+    NO_SAVED_SLIDERS,
     authenticate,
     create_participant,
-    current_draft,
-    current_draft_actions,
+    current_sliders,
     record_client_event,
     require_token,
     return_with_key,
@@ -158,25 +161,48 @@ async def participant_token_or_none(request: Request) -> str | None:
 TokenDep = Annotated[str, Depends(participant_token)]
 MaybeTokenDep = Annotated[str | None, Depends(participant_token_or_none)]
 
-# The two ways to send the token, named in the schema; reading them is _token_from's job
-# (shared with the pages and the rate limit), so these declare and do not check.
-PARTICIPANT_CREDENTIALS = [
-    Security(
-        HTTPBearer(
-            scheme_name="ParticipantToken",
-            description="The token from POST /api/participants.",
-            auto_error=False,
-        )
+# The two ways to send the token, as the schema names them. Reading them is _token_from's
+# job (shared with the pages and the rate limit), so they are declared to the schema only
+# (ParticipantRoute, document_participant_credentials): as dependencies of every route
+# they would cost each participant request two steps of FastAPI's dependency solving.
+_PARTICIPANT_SCHEMES: tuple[SecurityBase, ...] = (
+    HTTPBearer(
+        scheme_name="ParticipantToken",
+        description="The token from POST /api/participants.",
     ),
-    Security(
-        APIKeyCookie(
-            name=PARTICIPANT_COOKIE,
-            scheme_name="ParticipantCookie",
-            description="The same token as the cookie the enrolment sets (browsers).",
-            auto_error=False,
-        )
+    APIKeyCookie(
+        name=PARTICIPANT_COOKIE,
+        scheme_name="ParticipantCookie",
+        description="The same token as the cookie the enrolment sets (browsers).",
     ),
+)
+# Either credential will do: one requirement each.
+PARTICIPANT_SECURITY: list[dict[str, list[str]]] = [
+    {scheme.scheme_name: []} for scheme in _PARTICIPANT_SCHEMES
 ]
+
+
+class ParticipantRoute(APIRoute):
+    """A route of the participant's own API: its operation in the schema says that it takes
+    the participant's token (:data:`PARTICIPANT_SECURITY`)."""
+
+    def __init__(self, path: str, endpoint: Callable[..., Any], **kwargs: Any) -> None:
+        kwargs["openapi_extra"] = {
+            "security": [dict(requirement) for requirement in PARTICIPANT_SECURITY],
+            **(kwargs.get("openapi_extra") or {}),
+        }
+        super().__init__(path, endpoint, **kwargs)
+
+
+def document_participant_credentials(schema: dict[str, Any]) -> None:
+    """Add the participant's credentials to the security schemes of an OpenAPI ``schema``,
+    as FastAPI writes those of a security dependency."""
+    schemes = schema.setdefault("components", {}).setdefault("securitySchemes", {})
+    for scheme in _PARTICIPANT_SCHEMES:
+        schemes[scheme.scheme_name] = jsonable_encoder(
+            scheme.model, by_alias=True, exclude_none=True
+        )
+
 
 limit_score_checks = ClientRateLimit("score checks", "score_checks_per_minute", _token_from)
 # Events and saved drafts share one allowance: both are what a page sends as it is used.
@@ -258,14 +284,25 @@ def _api_action(row: list[float], design: StudyDesign) -> float | dict[str, floa
     return dict(zip(names, row, strict=True))
 
 
+def json_answer(answer: BaseModel, status_code: int = status.HTTP_200_OK) -> Response:
+    """``answer`` as the JSON body of a route that declares its type as ``response_model``.
+
+    The model was validated as it was built. Returned as is, FastAPI would validate it again
+    against the response model, in a second hop to the threadpool for a plain ``def``
+    route, before serialising it; returned as a Response it is serialised once, to the
+    same bytes. The busiest routes answer this way.
+    """
+    return Response(answer.model_dump_json(), status_code, media_type="application/json")
+
+
 def participant_state(
     session: Session, participant: Participant, design: StudyDesign
 ) -> ParticipantState:
     """Where ``participant`` is: phase, skill, guidance, the box and the saved sliders."""
     completed = participant.completed_at is not None
     visits = session_state(session, participant, design)
-    draft = None if completed else current_draft(session, participant)
-    draft_actions = None if completed else current_draft_actions(session, participant)
+    saved = NO_SAVED_SLIDERS if completed else current_sliders(session, participant)
+    draft, draft_actions = saved.points, saved.actions
     code = participant.completion_code if completed or visits.closed else None
     outcome: Outcome = "closed" if visits.closed else "completed"
     phase = current_phase_design(participant, design)
@@ -376,12 +413,15 @@ def participant_router(design: StudyDesign) -> APIRouter:
     ]
     EnrolmentBody = bodies.enrolment
     router = APIRouter(prefix="/api", tags=["participant"])
-    own = APIRouter(dependencies=PARTICIPANT_CREDENTIALS, responses=NEEDS_TOKEN)
+    own = APIRouter(responses=NEEDS_TOKEN, route_class=ParticipantRoute)
+    # The routes act on ``design`` itself (the app's, which never changes while it runs),
+    # not on a dependency that would fetch it again for every request.
 
     @router.post(
         "/participants",
         operation_id="enrol",
         status_code=status.HTTP_201_CREATED,
+        response_model=ParticipantCreated,
         responses={
             201: {"links": _ENROLMENT_LINKS},
             200: {
@@ -397,11 +437,9 @@ def participant_router(design: StudyDesign) -> APIRouter:
     def enrol(
         body: EnrolmentBody,  # type: ignore[valid-type]
         request: Request,
-        response: Response,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
-    ) -> ParticipantCreated:
+    ) -> Response:
         """Start the study after consent; the token comes back in the body and as a cookie."""
         # Here and not as a dependency: one that took the body too would validate it again
         # and report each of its problems twice.
@@ -417,21 +455,21 @@ def participant_router(design: StudyDesign) -> APIRouter:
             recruiter_params=consent.recruiter_params,
             now=now,
         )
-        if not enrolment.created:
-            response.status_code = status.HTTP_200_OK
-        set_participant_cookie(request, response, enrolment.token)
-        return ParticipantCreated(
+        created = ParticipantCreated(
             token=enrolment.token,
             phase=enrolment.participant.current_phase,
             phases_total=design.phases_total,
         )
+        response = json_answer(
+            created, status.HTTP_201_CREATED if enrolment.created else status.HTTP_200_OK
+        )
+        set_participant_cookie(request, response, enrolment.token)
+        return response
 
-    @own.get("/participants/me", operation_id="my_state")
-    def my_state(
-        token: TokenDep, session: SessionDep, design: DesignDep, now: NowDep
-    ) -> ParticipantState:
+    @own.get("/participants/me", operation_id="my_state", response_model=ParticipantState)
+    def my_state(token: TokenDep, session: SessionDep, now: NowDep) -> Response:
         """Where the participant is: phase, skill, guidance, the box and the saved sliders."""
-        return read_participant_state(session, token, design, now)
+        return json_answer(read_participant_state(session, token, design, now))
 
     @own.put(
         "/participants/me/draft",
@@ -444,7 +482,6 @@ def participant_router(design: StudyDesign) -> APIRouter:
         body: DraftBody,  # type: ignore[valid-type]
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> None:
         """Save the sliders' current values so that a reload or a second tab restores them."""
@@ -473,7 +510,6 @@ def participant_router(design: StudyDesign) -> APIRouter:
         request: Request,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> None:
         """Log a page view, focus change, trial display or slider move."""
@@ -493,6 +529,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
     @own.post(
         "/participants/me/score",
         operation_id="check_score",
+        response_model=ScoreResponse,
         dependencies=[Depends(limit_score_checks.dependency)],
         responses={409: _refusal("the current trial is not guided"), **RATE_LIMITED},
     )
@@ -500,21 +537,21 @@ def participant_router(design: StudyDesign) -> APIRouter:
         body: ScoreBody,  # type: ignore[valid-type]
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
-    ) -> ScoreResponse:
+    ) -> Response:
         """100 |det Phibar| of the points; only in a guided trial."""
         request = cast(PointsBody, body)
         points = _as_tuples(request.points, design)
         begin_reading(session)
         participant = authenticate(session, token)
         score = score_points(session, participant, design, points, now, request.trial)
-        return ScoreResponse(score=score)
+        return json_answer(ScoreResponse(score=score))
 
     @own.post(
         "/participants/me/demonstrations",
         operation_id="submit_demonstration",
         status_code=status.HTTP_201_CREATED,
+        response_model=DemonstrationOutcome,
         responses={
             201: {"links": _NEXT_PHASE_LINKS},
             200: {"model": DemonstrationOutcome, "description": "a repeat of a submitted trial"},
@@ -523,12 +560,10 @@ def participant_router(design: StudyDesign) -> APIRouter:
     )
     def submit(
         body: DemonstrationBody,  # type: ignore[valid-type]
-        response: Response,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
-    ) -> DemonstrationOutcome:
+    ) -> Response:
         """Submit the trial's via points, or its actions at the given states (once); the
         answer says what comes next."""
         demonstration = cast(PhasePointsBody, body)
@@ -545,12 +580,13 @@ def participant_router(design: StudyDesign) -> APIRouter:
             actions=None if rows is None else [row for row in rows if row is not None],
             now=now,
         )
-        if not outcome.created:
-            response.status_code = status.HTTP_200_OK
-        return DemonstrationOutcome(
+        answer = DemonstrationOutcome(
             next_phase=outcome.next_phase,
             completed=outcome.completed,
             completion_code=outcome.completion_code,
+        )
+        return json_answer(
+            answer, status.HTTP_201_CREATED if outcome.created else status.HTTP_200_OK
         )
 
     @router.get(
@@ -558,7 +594,7 @@ def participant_router(design: StudyDesign) -> APIRouter:
         operation_id="robot",
         response_model=RobotDescription,
     )
-    def robot(design: DesignDep) -> Response:
+    def robot() -> Response:
         """What a page needs to draw the study's robot and set its via points: its kind and
         body, every coordinate's name, unit, range and display scale, the reach."""
         return robot_response(design)
@@ -569,19 +605,17 @@ def participant_router(design: StudyDesign) -> APIRouter:
         response_model=trajectory_model(design),
         responses={404: _refusal("not a skill of the study")},
     )
-    def trajectory(
-        name: SkillName, design: DesignDep, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60
-    ) -> Response:
+    def trajectory(name: SkillName, fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60) -> Response:
         """The skill's target behaviour (the 10 kHz rollout) at ``fps`` frames per second."""
         return trajectory_response(name, design, fps)
 
     _replay_routes(own, design)
     if bodies.optimal_action is not None and bodies.optimal_action_answer is not None:
-        _optimal_action_route(own, bodies.optimal_action, bodies.optimal_action_answer)
+        _optimal_action_route(own, design, bodies.optimal_action, bodies.optimal_action_answer)
     if design.questionnaires:
         _questionnaire_routes(own, design, bodies.questionnaires)
     if design.sessions:
-        _return_visit_routes(router, own)
+        _return_visit_routes(router, own, design)
     router.include_router(own)
     return router
 
@@ -615,7 +649,6 @@ def _replay_routes(own: APIRouter, design: StudyDesign) -> None:
         trial: TrialNumber,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
         fps: Annotated[int, Query(ge=1, le=MAX_FPS)] = 60,
     ) -> Response:
@@ -648,7 +681,6 @@ def _replay_routes(own: APIRouter, design: StudyDesign) -> None:
         response: Response,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> ReplayContinuedResponse:
         """Go on from the replay of this trial: records when, and the seconds spent on it."""
@@ -667,7 +699,10 @@ def _replay_routes(own: APIRouter, design: StudyDesign) -> None:
 
 
 def _optimal_action_route(
-    own: APIRouter, request_type: type[OptimalActionFields], answer_type: type[BaseModel]
+    own: APIRouter,
+    design: StudyDesign,
+    request_type: type[OptimalActionFields],
+    answer_type: type[BaseModel],
 ) -> None:
     """``POST /participants/me/optimal-action``, in a study with actions phases."""
     OptimalActionBody = request_type
@@ -687,7 +722,6 @@ def _optimal_action_route(
         body: OptimalActionBody,  # type: ignore[valid-type]
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> Any:
         """Confirm the action at one given state and see the optimal action there (only
@@ -744,7 +778,6 @@ def _questionnaire_routes(
         body: QuestionnaireAnswersRequest,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> None:
         """Save the answers given so far (finished or not) so that a reload restores them."""
@@ -758,10 +791,10 @@ def _questionnaire_routes(
         )
 
     for questionnaire, body_type in submissions.items():
-        _submission_route(own, questionnaire, body_type)
+        _submission_route(own, design, questionnaire, body_type)
 
 
-def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
+def _submission_route(own: APIRouter, design: StudyDesign, name: str, body_type: type[Any]) -> None:
     """``POST /participants/me/questionnaires/<name>``, its body exact for the questionnaire."""
     AnswersBody = body_type
 
@@ -782,7 +815,6 @@ def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
         response: Response,
         token: TokenDep,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> QuestionnaireSubmitted:
         """Submit the questionnaire's answers (once); a 422 names the item at fault."""
@@ -802,7 +834,7 @@ def _submission_route(own: APIRouter, name: str, body_type: type[Any]) -> None:
         )
 
 
-def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
+def _return_visit_routes(router: APIRouter, own: APIRouter, design: StudyDesign) -> None:
     """Signing in again from a return link, and the return window as a calendar file."""
 
     @router.post(
@@ -815,7 +847,6 @@ def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
         request: Request,
         response: Response,
         session: SessionDep,
-        design: DesignDep,
         now: NowDep,
     ) -> ParticipantCreated:
         """Sign in with the return link's key (or the recruiter id): a new token."""
@@ -840,9 +871,7 @@ def _return_visit_routes(router: APIRouter, own: APIRouter) -> None:
             409: _refusal("not between two sessions"),
         },
     )
-    def calendar(
-        request: Request, token: TokenDep, session: SessionDep, design: DesignDep, now: NowDep
-    ) -> Response:
+    def calendar(request: Request, token: TokenDep, session: SessionDep, now: NowDep) -> Response:
         """The next session's window as an event to add to a calendar (.ics)."""
         state = read_participant_state(session, token, design, now)
         if not isinstance(state.step, WaitStep):

@@ -12,9 +12,11 @@ import secrets
 from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import datetime, timedelta
-from typing import Any
+from functools import cache
+from typing import Any, cast
 
-from sqlalchemy import bindparam, select
+from sqlalchemy import Insert, Table, bindparam, select
+from sqlalchemy.dialects import postgresql, sqlite
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -251,51 +253,71 @@ def save_draft(
     participant = reread_for_writing(session, participant)
     require_current_trial(participant, phase, trial)  # a submission may have moved them on
     require_session_open(session, participant, design)
-    draft = session.get(Draft, participant.id)
-    if draft is None:
-        session.add(
-            Draft(
-                participant_id=participant.id,
-                phase=phase,
-                trial=trial,
-                points=values,
-                actions=draft_actions,
-                updated_at=now,
-            )
-        )
-    else:
-        draft.phase, draft.trial, draft.points, draft.updated_at = phase, trial, values, now
-        draft.actions = draft_actions
+    row = {
+        "participant_id": participant.id,
+        "phase": phase,
+        "trial": trial,
+        "points": values,
+        "actions": draft_actions,
+        "updated_at": now,
+    }
+    session.connection().execute(_draft_upsert(session.get_bind().dialect.name), row)
     mark_seen(session, participant, design, now)
     session.commit()
 
 
-def _current_draft_row(session: Session, participant: Participant) -> Draft | None:
+# A declarative class's table is typed as any FromClause; Draft's is the Table it declares.
+_DRAFTS = cast(Table, Draft.__table__)
+
+
+@cache
+def _draft_upsert(dialect: str) -> Insert:
+    """The statement that stores a participant's one draft row, new or replacing theirs.
+
+    One INSERT ... ON CONFLICT DO UPDATE (SQLite and PostgreSQL say it alike) instead of
+    loading the row and flushing an ORM update: the sliders are saved every pause of the
+    page, and the two round trips through the ORM were most of such a request's work.
+    Built once per dialect.
+    """
+    insert = postgresql.insert if dialect == "postgresql" else sqlite.insert
+    statement = insert(_DRAFTS)
+    replaced = {
+        column.name: statement.excluded[column.name]
+        for column in _DRAFTS.columns
+        if not column.primary_key
+    }
+    return statement.on_conflict_do_update(index_elements=[_DRAFTS.c.participant_id], set_=replaced)
+
+
+@dataclass(frozen=True)
+class SavedSliders:
+    """What the participant's current trial has saved: the via points of a states trial
+    (coordinates in the robot's order) or the actions set so far in an actions trial (rows
+    of the robot's outputs, None where an action is not set yet); the other is None."""
+
+    points: list[tuple[float, ...]] | None
+    actions: list[list[float] | None] | None
+
+
+NO_SAVED_SLIDERS = SavedSliders(points=None, actions=None)
+
+
+def current_sliders(session: Session, participant: Participant) -> SavedSliders:
+    """The saved sliders of the participant's current trial (nothing saved: both None).
+
+    One look-up of the draft row gives both: the session forgets a row nothing refers to,
+    so asking for the points and the actions separately would read it twice.
+    """
     draft = session.get(Draft, participant.id)
     if draft is None or (draft.phase, draft.trial) != (
         participant.current_phase,
         participant.current_trial,
     ):
-        return None
-    return draft
-
-
-def current_draft(session: Session, participant: Participant) -> list[tuple[float, ...]] | None:
-    """The saved via points of the participant's current trial, if any, as coordinates in
-    the robot's order (None in an actions trial: see :func:`current_draft_actions`)."""
-    draft = _current_draft_row(session, participant)
-    if draft is None or draft.actions is not None:
-        return None
-    return [tuple(float(value) for value in point) for point in draft.points]
-
-
-def current_draft_actions(
-    session: Session, participant: Participant
-) -> list[list[float] | None] | None:
-    """The actions saved so far in the participant's current actions trial, if any, as
-    rows of the robot's outputs (None where an action is not set yet)."""
-    draft = _current_draft_row(session, participant)
-    return None if draft is None else draft.actions
+        return NO_SAVED_SLIDERS
+    if draft.actions is not None:
+        return SavedSliders(points=None, actions=draft.actions)
+    points = [tuple(float(value) for value in point) for point in draft.points]
+    return SavedSliders(points=points, actions=None)
 
 
 def record_client_event(
