@@ -68,3 +68,31 @@ def test_the_enrolment_links_to_the_participants_endpoints(client: TestClient) -
     assert links["state"]["parameters"] == {
         "header.Authorization": "Bearer {$response.body#/token}"
     }
+
+
+def test_the_participants_own_endpoints_name_their_credentials(client: TestClient) -> None:
+    """Every /api/participants/me... operation takes the token as a Bearer header or the
+    cookie (either will do), and the schema describes both; the enrolment takes none."""
+    schema = client.get("/openapi.json").json()
+    either = [{"ParticipantToken": []}, {"ParticipantCookie": []}]
+    own = {
+        f"{method.upper()} {path}": operation.get("security")
+        for path, item in schema["paths"].items()
+        if path.startswith("/api/participants/me")
+        for method, operation in item.items()
+    }
+    assert {"GET /api/participants/me", "POST /api/participants/me/events"} <= set(own)
+    assert {name: security for name, security in own.items() if security != either} == {}
+    assert "security" not in schema["paths"]["/api/participants"]["post"]
+    schemes = schema["components"]["securitySchemes"]
+    assert schemes["ParticipantToken"] == {
+        "type": "http",
+        "scheme": "bearer",
+        "description": "The token from POST /api/participants.",
+    }
+    assert schemes["ParticipantCookie"] == {
+        "type": "apiKey",
+        "in": "cookie",
+        "name": "teachlab_participant",
+        "description": "The same token as the cookie the enrolment sets (browsers).",
+    }
