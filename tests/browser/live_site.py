@@ -23,6 +23,10 @@ from typing import Any
 import httpx
 import pytest
 
+from app.config import Settings
+from app.db import migrate_to_head
+from app.main import create_app
+
 SERVER_START_SECONDS = 60.0
 
 
@@ -149,3 +153,25 @@ def serving_in_thread(folder: Path, app: Any) -> Iterator[LiveServer]:
     finally:
         server.should_exit = True
         thread.join(timeout=10)
+
+
+@contextmanager
+def serving_study_in_thread(
+    study_file: Path, folder: Path, clock: Any = None
+) -> Iterator[LiveServer]:
+    """The app of ``study_file`` on a new migrated SQLite database in ``folder``, served in a
+    thread of this process (:func:`serving_in_thread`); ``clock``, when given, is what "now"
+    is for it."""
+    database_url = f"sqlite:///{folder / 'study.db'}"
+    migrate_to_head(database_url)
+    settings = Settings(
+        database_url=database_url, study_file=study_file, admin_token=secrets.token_urlsafe(32)
+    )
+    app = create_app(settings)
+    if clock is not None:
+        app.state.clock = clock
+    try:
+        with serving_in_thread(folder, app) as live:
+            yield live
+    finally:
+        app.state.engine.dispose()

@@ -7,9 +7,9 @@ guided (and its confirmation dialog), a guided trial with its score shown, an ac
 trial with an optimal action shown and the replay after a trial (where the study gives
 them: studies/followup.toml), the completion page; the experimenter's sign-in form (and its
 refusal), dashboard, a participant's page, the analysis page and a preview's trial with its
-preview bar. Each is checked at laptop and
-at phone size, and no rule of the tags WCAG_TAGS may be violated. Screenshots of every check
-go to test-artifacts/accessibility/<study>/.
+preview bar. Each is checked at laptop and at phone size, and no rule of the tags WCAG_TAGS
+(axe_check.py) may be violated. Screenshots of every check go to
+test-artifacts/accessibility/<study>/.
 
 The API documentation (/docs) is left out: it is Swagger UI, third-party markup and style
 sheets that teachlab serves but does not write.
@@ -29,7 +29,7 @@ from typing import Any
 import httpx
 import numpy as np
 import pytest
-from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from axe_check import run_axe
 from live_site import LiveServer, serving, with_short_days
 from playwright.sync_api import Page, ViewportSize, expect
 
@@ -41,8 +41,6 @@ pytestmark = pytest.mark.browser
 
 STUDIES_DIR = Path(__file__).resolve().parents[2] / "studies"
 STUDY_FILES = sorted(STUDIES_DIR.glob("*.toml"))
-WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
-AXE_OPTIONS = {"runOnly": {"type": "tag", "values": WCAG_TAGS}, "resultTypes": ["violations"]}
 VIEWPORTS: dict[str, ViewportSize] = {
     "laptop": {"width": 1280, "height": 800},
     "phone": {"width": 390, "height": 844},
@@ -273,14 +271,6 @@ def cast(site: StudySite) -> Iterator[Cast]:
 # --- checking a page --------------------------------------------------------------------------
 
 
-def _run_axe(page: Page) -> AxeResults:
-    """axe-core's verdict on the page as it is now; the script is added once per document
-    (the package's own runner adds its half megabyte again on every run)."""
-    if not page.evaluate("typeof window.axe === 'object'"):
-        page.evaluate(AXE_SCRIPT)
-    return AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
-
-
 @dataclass
 class Checker:
     """Runs axe on a page at every viewport, saving a screenshot of each; collects what fails."""
@@ -292,7 +282,7 @@ class Checker:
         start = page.viewport_size
         for size, viewport in VIEWPORTS.items():
             page.set_viewport_size(viewport)
-            results = _run_axe(page)
+            results = run_axe(page)
             page.screenshot(path=self.folder / f"{name}-{size}.png", full_page=True)
             if results.violations_count:
                 self.failures.append(f"{name} at {size} size: {results.generate_report()}")

@@ -15,21 +15,17 @@ from __future__ import annotations
 
 import json
 import math
-import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
-from axe_playwright_python.base import AXE_SCRIPT, AxeResults
-from live_site import LiveServer, serving_in_thread
+from axe_check import run_axe
+from live_site import LiveServer, serving_study_in_thread
 from page_watch import PageWatch
 from playwright.sync_api import Browser, Page, expect
 from study_client import ARM_ORDINARY, ORDINARY
 
-from app.config import Settings
-from app.db import migrate_to_head
-from app.main import create_app
 from app.routes.api import PARTICIPANT_COOKIE
 
 pytestmark = pytest.mark.browser
@@ -41,34 +37,19 @@ FORCE_STEP = 0.1  # the force inputs' step [N]
 # static/js/arm.js's view: VIEW_SPAN metres fit the canvas's shorter side, from VIEW_LOW;
 # static/js/action-views.js draws a force at the bound 0.6 m long.
 VIEW_LOW, VIEW_SPAN, METRES_AT_BOUND = -0.5, 3.0, 0.6
-AXE_OPTIONS = {
-    "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
-    "resultTypes": ["violations"],
-}
-
-
-def _served(study: Path, folder: Path) -> Iterator[LiveServer]:
-    database_url = f"sqlite:///{folder / 'study.db'}"
-    migrate_to_head(database_url)
-    settings = Settings(
-        database_url=database_url, study_file=study, admin_token=secrets.token_urlsafe(32)
-    )
-    app = create_app(settings)
-    try:
-        with serving_in_thread(folder, app) as live:
-            yield live
-    finally:
-        app.state.engine.dispose()
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    yield from _served(ACTIONS_STUDY, tmp_path_factory.mktemp("actions-site"))
+    with serving_study_in_thread(ACTIONS_STUDY, tmp_path_factory.mktemp("actions-site")) as live:
+        yield live
 
 
 @pytest.fixture(scope="module")
 def arm_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    yield from _served(ARM_ACTIONS_STUDY, tmp_path_factory.mktemp("arm-actions-site"))
+    folder = tmp_path_factory.mktemp("arm-actions-site")
+    with serving_study_in_thread(ARM_ACTIONS_STUDY, folder) as live:
+        yield live
 
 
 def _target_in_the_actions_block(server: LiveServer, points: list[dict[str, float]]) -> str:
@@ -142,8 +123,7 @@ def test_the_torque_is_set_confirmed_beside_the_optimal_one_and_submitted_by_key
         _press(page, "#confirm-action", "Enter")
         expect(confirm).to_have_text("Confirmed")
 
-        page.evaluate(AXE_SCRIPT)
-        results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+        results = run_axe(page)
         page.screenshot(path=artifacts_dir / "actions-pendulum-optimal.png", full_page=True)
         assert not results.violations_count, results.generate_report()
 
@@ -247,8 +227,7 @@ def test_the_arm_s_force_is_dragged_or_typed_held_to_its_bound_and_confirmed(
         expect(confirm).to_have_text("Confirmed")
         expect(description).to_contain_text("The optimal action here: ")
 
-        page.evaluate(AXE_SCRIPT)
-        results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+        results = run_axe(page)
         page.screenshot(path=artifacts_dir / "actions-arm-optimal.png", full_page=True)
         assert not results.violations_count, results.generate_report()
 

@@ -15,17 +15,12 @@ Screenshots go to test-artifacts/followup/<group>/.
 from __future__ import annotations
 
 import json
-import secrets
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from live_site import LiveServer, serving_in_thread
+from live_site import LiveServer, serving_study_in_thread
 from playwright.sync_api import Page, expect
-
-from app.config import Settings
-from app.db import migrate_to_head
-from app.main import create_app
 
 pytestmark = pytest.mark.browser
 
@@ -43,18 +38,8 @@ NEXT_PAGE_MS = 30_000
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    folder = tmp_path_factory.mktemp("followup-site")
-    database_url = f"sqlite:///{folder / 'study.db'}"
-    migrate_to_head(database_url)
-    settings = Settings(
-        database_url=database_url, study_file=FOLLOWUP, admin_token=secrets.token_urlsafe(32)
-    )
-    app = create_app(settings)
-    try:
-        with serving_in_thread(folder, app) as live:
-            yield live
-    finally:
-        app.state.engine.dispose()
+    with serving_study_in_thread(FOLLOWUP, tmp_path_factory.mktemp("followup-site")) as live:
+        yield live
 
 
 def torques(phase: int, trial: int) -> list[float]:

@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from axe_check import run_axe
 from live_site import LiveServer, serving
 from playwright.sync_api import Page, Request, expect
 
@@ -34,10 +34,6 @@ captions = "intro.vtt"
 """
 PHASES = 6
 POINTS = [{"q": 1.2, "qd": -0.5}, {"q": -0.3, "qd": 2.5}]
-AXE_OPTIONS = {
-    "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
-    "resultTypes": ["violations"],
-}
 RECORD_POLICY_VIOLATIONS = """
 window.__violations = [];
 document.addEventListener("securitypolicyviolation", (event) => {
@@ -118,8 +114,7 @@ def test_the_instruction_video_plays_with_captions_and_is_logged(
     expect(step.get_by_role("heading", name="Watch the introduction")).to_be_visible()
     video = page.locator("#instruction-video")
     expect(video).to_be_visible()
-    page.evaluate(AXE_SCRIPT)
-    axe = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+    axe = run_axe(page)
     assert axe.violations_count == 0, axe.generate_report()
     # The captions are loaded and shown: both cues of the test file.
     page.wait_for_function(

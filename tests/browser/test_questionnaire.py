@@ -14,7 +14,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import pytest
-from axe_playwright_python.base import AXE_SCRIPT, AxeResults
+from axe_check import assert_no_violation
 from live_site import LiveServer, serving
 from playwright.sync_api import Page, ViewportSize, expect
 from questionnaire_study import write_study
@@ -23,8 +23,6 @@ pytestmark = pytest.mark.browser
 
 LAPTOP: ViewportSize = {"width": 1280, "height": 800}
 PHONE: ViewportSize = {"width": 390, "height": 844}
-WCAG_TAGS = ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]
-AXE_OPTIONS = {"runOnly": {"type": "tag", "values": WCAG_TAGS}, "resultTypes": ["violations"]}
 # The machine is shared: allow for a slow answer rather than fail on a busy moment.
 DRAFT_TIMEOUT_S = 20.0
 
@@ -34,13 +32,6 @@ def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
     folder = tmp_path_factory.mktemp("questionnaire-site")
     with serving(folder, TEACHLAB_STUDY_FILE=str(write_study(folder))) as live:
         yield live
-
-
-def assert_accessible(page: Page) -> None:
-    if not page.evaluate("typeof window.axe === 'object'"):
-        page.evaluate(AXE_SCRIPT)
-    results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
-    assert results.violations_count == 0, results.generate_report()
 
 
 def saved_draft(server: LiveServer, participant_id: int, expected: dict) -> None:
@@ -73,7 +64,7 @@ def test_a_questionnaire_is_answered_with_the_keyboard(
     page.wait_for_url(server.url("/questionnaire"))
     (row,) = server.query("SELECT id FROM participant WHERE external_id = ?", external_id)
     expect(page.get_by_role("heading", name="About you")).to_be_visible()
-    assert_accessible(page)
+    assert_no_violation(page)
 
     # Radios: arrow keys move the choice within the group; checkboxes: Space ticks.
     hand = page.get_by_role("group", name="Which hand do you write with?")
@@ -109,7 +100,7 @@ def test_a_questionnaire_is_answered_with_the_keyboard(
     expect(error).to_have_text("Please check this answer: it is not one the question accepts.")
     expect(age).to_be_focused()
     expect(age).to_have_attribute("aria-invalid", "true")
-    assert_accessible(page)
+    assert_no_violation(page)
     page.screenshot(path=artifacts_dir / f"questionnaire-refused-{viewport['width']}.png")
 
     page.keyboard.press("Backspace")

@@ -6,46 +6,28 @@ trial. One page walk (tests/replay_study.toml, the target group); a screenshot i
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Iterator
 from pathlib import Path
 
 import httpx
 import pytest
-from axe_playwright_python.base import AXE_SCRIPT, AxeResults
-from live_site import LiveServer, serving_in_thread
+from axe_check import run_axe
+from live_site import LiveServer, serving_study_in_thread
 from page_watch import PageWatch
 from playwright.sync_api import Browser, expect
 from study_client import ORDINARY
 
-from app.config import Settings
-from app.db import migrate_to_head
-from app.main import create_app
 from app.routes.api import PARTICIPANT_COOKIE
 
 pytestmark = pytest.mark.browser
 
 REPLAY_STUDY = Path(__file__).resolve().parents[1] / "replay_study.toml"
-AXE_OPTIONS = {
-    "runOnly": {"type": "tag", "values": ["wcag2a", "wcag2aa", "wcag21a", "wcag21aa"]},
-    "resultTypes": ["violations"],
-}
 
 
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
-    folder = tmp_path_factory.mktemp("replay-site")
-    database_url = f"sqlite:///{folder / 'study.db'}"
-    migrate_to_head(database_url)
-    settings = Settings(
-        database_url=database_url, study_file=REPLAY_STUDY, admin_token=secrets.token_urlsafe(32)
-    )
-    app = create_app(settings)
-    try:
-        with serving_in_thread(folder, app) as live:
-            yield live
-    finally:
-        app.state.engine.dispose()
+    with serving_study_in_thread(REPLAY_STUDY, tmp_path_factory.mktemp("replay-site")) as live:
+        yield live
 
 
 def _target_who_submitted_trial_1(server: LiveServer) -> str:
@@ -86,8 +68,7 @@ def test_the_replay_plays_the_learnt_movement_and_continues_to_the_next_trial(
         expect(page.locator("#replay-clock")).not_to_have_text("t = 0.00 s")
         replay.click()  # plays again from the start (a script error would fail the watch)
 
-        page.evaluate(AXE_SCRIPT)
-        results = AxeResults(page.evaluate("options => axe.run(document, options)", AXE_OPTIONS))
+        results = run_axe(page)
         page.screenshot(path=artifacts_dir / "replay-pendulum.png", full_page=True)
         assert not results.violations_count, results.generate_report()
 

@@ -8,22 +8,18 @@ server's UTC.
 
 from __future__ import annotations
 
-import secrets
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from zoneinfo import ZoneInfo
 
 import httpx
 import pytest
-from live_site import LiveServer, serving_in_thread
+from live_site import LiveServer, serving_study_in_thread
 from page_watch import PageWatch
 from playwright.sync_api import Browser, expect
 from return_study import SetClock, write_study
 from study_client import ORDINARY
 
-from app.config import Settings
-from app.db import migrate_to_head
-from app.main import create_app
 from app.routes.api import PARTICIPANT_COOKIE
 
 pytestmark = pytest.mark.browser
@@ -39,20 +35,8 @@ def clock() -> SetClock:
 @pytest.fixture(scope="module")
 def server(tmp_path_factory: pytest.TempPathFactory, clock: SetClock) -> Iterator[LiveServer]:
     folder = tmp_path_factory.mktemp("return-site")
-    database_url = f"sqlite:///{folder / 'study.db'}"
-    migrate_to_head(database_url)
-    settings = Settings(
-        database_url=database_url,
-        study_file=write_study(folder),
-        admin_token=secrets.token_urlsafe(32),
-    )
-    app = create_app(settings)
-    app.state.clock = clock
-    try:
-        with serving_in_thread(folder, app) as live:
-            yield live
-    finally:
-        app.state.engine.dispose()
+    with serving_study_in_thread(write_study(folder), folder, clock) as live:
+        yield live
 
 
 def test_the_wait_page_the_calendar_an_early_return_and_the_return(
