@@ -18,7 +18,9 @@ from pathlib import Path
 
 import httpx
 
-START_SECONDS = 60.0
+# A bound on a start that failed, not a speed goal: a fresh image's first start compiles
+# the kernels (tens of seconds of CPU) while the other tests share the two cores.
+START_SECONDS = 180.0
 STOP_SECONDS = 15.0
 
 
