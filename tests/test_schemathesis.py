@@ -173,8 +173,15 @@ def _state(client: TestClient, participant: Enrolled) -> dict[str, Any]:
 
 
 def _schema_of(study_file: Path) -> Any:
+    """The study's ``/openapi.json`` as schemathesis reads it, built once per study file.
+
+    The document is taken from the app itself rather than asked of it over ASGI
+    (``from_asgi``), which would start the app: the arm's optimum searched (seconds of CPU)
+    in every worker at collection, for a document that does not depend on it.
+    """
     documented = create_app(Settings(database_url="sqlite://", study_file=study_file))
-    schema = schemathesis.openapi.from_asgi("/openapi.json", documented)
+    schema = schemathesis.openapi.from_dict(documented.openapi())
+    schema.app = documented  # where schemathesis's own probes go, as from_asgi sets it
     schema.hook("filter_failure")(_keep_unless_beyond_the_reach)
     return schema
 
@@ -218,8 +225,7 @@ def _stateless_test(study_file: Path, schema: Any, examples: int) -> Any:
     return test
 
 
-def _stateful_test(study_file: Path) -> Any:
-    schema = _schema_of(study_file)
+def _stateful_test(study_file: Path, schema: Any) -> Any:
     enrolments = schema["/api/participants"]["POST"].as_strategy()
 
     @pytest.mark.study_file(study_file)
@@ -296,7 +302,9 @@ for _study_file in STUDY_FILES:
         globals()[f"test_{_study_file.stem}_the_figure_answers_as_documented"] = _stateless_test(
             _study_file, _schema.include(path=FIGURE), FIGURE_EXAMPLES
         )
-    globals()[f"test_{_study_file.stem}_participants_walk_the_links"] = _stateful_test(_study_file)
+    globals()[f"test_{_study_file.stem}_participants_walk_the_links"] = _stateful_test(
+        _study_file, _schema
+    )
 
 
 def test_every_study_file_is_covered() -> None:

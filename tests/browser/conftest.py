@@ -7,7 +7,8 @@ page in its own context (own cookies), so each test starts as a new visitor. Eve
 opened through ``visitors`` is watched (page_watch.py): a console error or warning, an
 uncaught script error or a failed request of the site fails the test, unless the test
 names that request with ``@pytest.mark.expected_failure``. Screenshots go to
-``test-artifacts/`` at the repository root.
+``test-artifacts/`` at the repository root, as JPEG: a full page's PNG costs Chromium four
+times the CPU (0.4 s against 0.1 s), and the suite takes a few hundred.
 """
 
 from __future__ import annotations

@@ -283,7 +283,7 @@ class Checker:
         for size, viewport in VIEWPORTS.items():
             page.set_viewport_size(viewport)
             results = run_axe(page)
-            page.screenshot(path=self.folder / f"{name}-{size}.png", full_page=True)
+            page.screenshot(path=self.folder / f"{name}-{size}.jpg", full_page=True)
             if results.violations_count:
                 self.failures.append(f"{name} at {size} size: {results.generate_report()}")
         if start is not None:

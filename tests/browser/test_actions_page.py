@@ -124,7 +124,7 @@ def test_the_torque_is_set_confirmed_beside_the_optimal_one_and_submitted_by_key
         expect(confirm).to_have_text("Confirmed")
 
         results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "actions-pendulum-optimal.png", full_page=True)
+        page.screenshot(path=artifacts_dir / "actions-pendulum-optimal.jpg", full_page=True)
         assert not results.violations_count, results.generate_report()
 
         _press(page, "#next-state", "Enter")
@@ -228,7 +228,7 @@ def test_the_arm_s_force_is_dragged_or_typed_held_to_its_bound_and_confirmed(
         expect(description).to_contain_text("The optimal action here: ")
 
         results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "actions-arm-optimal.png", full_page=True)
+        page.screenshot(path=artifacts_dir / "actions-arm-optimal.jpg", full_page=True)
         assert not results.violations_count, results.generate_report()
 
         for index in range(3, 6):  # no force at the other states, each confirmed

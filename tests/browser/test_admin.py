@@ -70,7 +70,7 @@ def _sign_in(page: Page, server: LiveServer, shots: Path) -> None:
     page.fill("#token", "not-the-token")
     page.click("button[type=submit]")
     expect(page.get_by_role("alert")).to_contain_text("not right")
-    page.screenshot(path=shots / "login.png")
+    page.screenshot(path=shots / "login.jpg")
     page.fill("#token", server.admin_token)
     page.click("button[type=submit]")
     expect(page).to_have_url(server.url("/admin"))
@@ -108,7 +108,7 @@ def test_the_experimenter_watches_the_study_live_and_downloads_it(
     expect(page.locator("#chart-abs_det_phibar .mark").first).to_be_visible(timeout=LIVE_UPDATE_MS)
     expect(page.locator("#chart-e_rmse .mark").first).to_be_visible(timeout=LIVE_UPDATE_MS)
     expect(page.locator("#results-note")).to_contain_text("submissions")
-    page.screenshot(path=shots / "dashboard.png", full_page=True)
+    page.screenshot(path=shots / "dashboard.jpg", full_page=True)
 
     # The study link with Prolific's placeholders is there to copy.
     prolific = page.get_by_label("Prolific")
@@ -136,7 +136,7 @@ def test_the_experimenter_watches_the_study_live_and_downloads_it(
     page.locator("#recent-table tbody tr", has_text="BROWSER-mid").get_by_role("link").click()
     expect(page.get_by_role("heading", name=re.compile(r"Participant #\d+"))).to_be_visible()
     expect(page.locator("table").first).to_contain_text("P3")
-    page.screenshot(path=shots / "participant.png", full_page=True)
+    page.screenshot(path=shots / "participant.jpg", full_page=True)
 
     # Or found by the recruiter id a participant quotes in a message.
     page.get_by_role("link", name="Dashboard").click()
@@ -158,7 +158,7 @@ def test_the_experimenter_watches_the_study_live_and_downloads_it(
     )
     page.get_by_role("button", name=re.compile("det")).click()
     expect(page.locator("img.figure")).to_be_visible(timeout=LIVE_UPDATE_MS)
-    page.screenshot(path=shots / "analysis.png", full_page=True)
+    page.screenshot(path=shots / "analysis.jpg", full_page=True)
 
     # Signing out closes the experimenter's side again.
     page.get_by_role("button", name="Sign out").click()

@@ -179,7 +179,7 @@ def phase_points(phase: int) -> list[Point]:
 
 
 def shoot(page: Page, folder: Path, name: str) -> None:
-    page.screenshot(path=folder / f"{name}.png", full_page=True)
+    page.screenshot(path=folder / f"{name}.jpg", full_page=True)
 
 
 def enrol_into(

@@ -122,9 +122,9 @@ def teach_trial(
         if index + 1 < GIVEN_STATES:
             page.get_by_role("button", name="Next state").click()
     if phase == 1:
-        page.screenshot(path=folder / "01-p1-by-keyboard.png", full_page=True)
+        page.screenshot(path=folder / "01-p1-by-keyboard.jpg", full_page=True)
     if (phase, trial) == (TRAINING_PHASE, 1):
-        page.screenshot(path=folder / "02-p3-trial-1.png", full_page=True)
+        page.screenshot(path=folder / "02-p3-trial-1.jpg", full_page=True)
     if not shows_optimal:  # not a word of it on the page as it is now, the last state's text too
         expect(description).to_contain_text(f"State {GIVEN_STATES} of {GIVEN_STATES}")
         assert "optimal" not in page.content().lower()
@@ -144,7 +144,7 @@ def teach_trial(
     )
     if phase == 1:
         expect(page.locator("#replay .lead")).to_contain_text("from the actions you just submitted")
-        page.screenshot(path=folder / "03-replay-p1.png", full_page=True)
+        page.screenshot(path=folder / "03-replay-p1.jpg", full_page=True)
     page.get_by_role("button", name="Continue").click()
 
 
@@ -165,7 +165,7 @@ def test_a_participant_of_each_group_takes_the_followup_study(
                 page.wait_for_url(server.url("/study"), timeout=NEXT_PAGE_MS)
     page.wait_for_url(server.url("/done"), timeout=NEXT_PAGE_MS)
     expect(page.locator("#completion-code")).to_be_visible()
-    page.screenshot(path=folder / "04-done.png", full_page=True)
+    page.screenshot(path=folder / "04-done.jpg", full_page=True)
 
     rows = server.query(
         "SELECT phase, trial, demonstration, actions, feedback_seconds FROM submission"

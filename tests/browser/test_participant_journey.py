@@ -97,7 +97,7 @@ def click_slider(page: Page, selector: str, fraction: float) -> None:
 
 
 def shoot(page: Page, folder: Path, name: str) -> None:
-    page.screenshot(path=folder / f"{name}.png", full_page=True)
+    page.screenshot(path=folder / f"{name}.jpg", full_page=True)
 
 
 def wait_for_saved_draft(

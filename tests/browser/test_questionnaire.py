@@ -101,7 +101,7 @@ def test_a_questionnaire_is_answered_with_the_keyboard(
     expect(age).to_be_focused()
     expect(age).to_have_attribute("aria-invalid", "true")
     assert_no_violation(page)
-    page.screenshot(path=artifacts_dir / f"questionnaire-refused-{viewport['width']}.png")
+    page.screenshot(path=artifacts_dir / f"questionnaire-refused-{viewport['width']}.jpg")
 
     page.keyboard.press("Backspace")
     page.keyboard.press("Backspace")

@@ -69,7 +69,7 @@ def test_the_replay_plays_the_learnt_movement_and_continues_to_the_next_trial(
         replay.click()  # plays again from the start (a script error would fail the watch)
 
         results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "replay-pendulum.png", full_page=True)
+        page.screenshot(path=artifacts_dir / "replay-pendulum.jpg", full_page=True)
         assert not results.violations_count, results.generate_report()
 
         page.reload()  # the replay is still the step
