@@ -23,6 +23,8 @@ FIGURE_NAME = "comparisons.png"
 #: The learning curves' figure, written beside the report of a study with a training block.
 CURVES_FIGURE_NAME = "learning_curves.png"
 _MISSING = "–"
+# A measure that does not apply to a phase (|det Phibar| of an actions trial).
+_NOT_APPLICABLE = "n/a"
 
 
 @dataclass(frozen=True)
@@ -150,6 +152,11 @@ def report_tables(
     phase_note = "Mean ± sd (ddof = 1) of every submission, before the outlier rule."
     if analysis.learning_curves:
         phase_note += " A phase of several trials is in its learning curve, trial by trial."
+    if any(m not in cell for cell in by_phase.values() for m in MEASURES):
+        phase_note += (
+            f" {_NOT_APPLICABLE}: |det Phibar| scores the states a participant chose, and an"
+            " actions trial's states are the study's."
+        )
     phases = Table(
         "Per phase and group",
         phase_note,
@@ -159,7 +166,7 @@ def report_tables(
                 f"P{phase}",
                 c["skill"],
                 group,
-                *(_mean_sd(c[m], value_of(m)) for m in MEASURES),
+                *(_mean_sd(c[m], value_of(m)) if m in c else _NOT_APPLICABLE for m in MEASURES),
                 str(c["diverged"]),
             )
             for (phase, group), c in by_phase.items()

@@ -16,7 +16,7 @@ from dataclasses import dataclass
 import numpy as np
 import numpy.typing as npt
 
-from app.analysis.curves import LearningCurve, learning_curves
+from app.analysis.curves import LearningCurve, applicable_measures, learning_curves
 from app.analysis.plan import AnalysisPlan, Comparison
 from app.analysis.records import MEASURES, SubmissionRecord, TrialKey, records_by_participant
 from app.analysis.summary import Summary, Values, finite_or_none, summarise
@@ -205,7 +205,9 @@ def phase_summaries(
 ) -> tuple[PhaseSummary, ...]:
     """Mean and sd of every measure per phase of one trial and group, with the diverged
     rollouts counted (a phase of several trials is summarised trial by trial in its learning
-    curves: pooling its trials would mix the start of a training block with its end)."""
+    curves: pooling its trials would mix the start of a training block with its end). A
+    measure that does not apply to the phase's demonstration (|det Phibar| of the states an
+    actions trial gives) is left out."""
     cells: dict[tuple[int, str], list[SubmissionRecord]] = {}
     for record in records:
         cells.setdefault((record.phase, record.group), []).append(record)
@@ -216,7 +218,8 @@ def phase_summaries(
         for group in groups:
             cell = cells.get((phase, group), [])
             diverged = sum(r.diverged for r in cell)
-            for measure in MEASURES:
+            applicable = applicable_measures(plan.demonstration_of(phase))
+            for measure in (m for m in MEASURES if m in applicable):
                 values = [getattr(r, measure) for r in cell]
                 out.append(
                     PhaseSummary(

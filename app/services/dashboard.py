@@ -22,6 +22,7 @@ from sqlalchemy import ColumnElement, case, func, select
 from sqlalchemy.orm import Session
 
 from app.analysis import MEASURES, StudyAnalysis, SubmissionRecord, analyse
+from app.analysis.curves import applicable_measures
 from app.analysis.plan import plan_from_design
 from app.db import utcnow
 from app.design import StudyDesign
@@ -325,11 +326,16 @@ def _cell_statistics(session: Session) -> dict[tuple[int, int, str], dict[str, A
     return {(row.phase, row.trial, row.group): row._asdict() for row in session.execute(spread)}
 
 
-def _measure_cell(group: str, stats: dict[str, Any] | None, measure: str) -> MeasureCell:
-    """n, mean and the sample sd ``sqrt(sum((x - mean)^2) / (n - 1))``, None where undefined."""
+def _measure_cell(
+    group: str, stats: dict[str, Any] | None, measure: str, *, applies: bool = True
+) -> MeasureCell:
+    """n, mean and the sample sd ``sqrt(sum((x - mean)^2) / (n - 1))``, None where undefined
+    (or where the measure does not ``apply`` to the trial)."""
     if stats is None:
         return MeasureCell(group, 0, None, None, 0)
     n = int(stats["n"])
+    if not applies:
+        return MeasureCell(group, n, None, None, int(stats["n_diverged"]))
     sd = math.sqrt(max(stats[f"ss_{measure}"], 0.0) / (n - 1)) if n > 1 else None
     return MeasureCell(group, n, float(stats[f"mean_{measure}"]), sd, int(stats["n_diverged"]))
 
@@ -339,7 +345,9 @@ def results(session: Session, design: StudyDesign) -> Results:
 
     One entry per phase of one trial, one per trial of a phase of several. The numbers are
     those of the analysis's per-phase summary and learning curves (before any outlier rule),
-    computed in the database because the dashboard asks for them every few seconds.
+    computed in the database because the dashboard asks for them every few seconds. A
+    measure that does not apply to the phase's demonstration (|det Phibar| of the states an
+    actions trial gives) has no mean and no sd there.
     """
     cells = _cell_statistics(session)
     phases = tuple(
@@ -348,7 +356,12 @@ def results(session: Session, design: StudyDesign) -> Results:
             phase.skill,
             {
                 measure: tuple(
-                    _measure_cell(group, cells.get((number, trial, group)), measure)
+                    _measure_cell(
+                        group,
+                        cells.get((number, trial, group)),
+                        measure,
+                        applies=measure in applicable_measures(phase.demonstration),
+                    )
                     for group in design.groups
                 )
                 for measure in MEASURES
