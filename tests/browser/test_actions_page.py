@@ -15,15 +15,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
 import pytest
 from axe_check import run_axe
 from live_site import LiveServer, serving_study_in_thread
-from page_watch import PageWatch
-from playwright.sync_api import Browser, Page, expect
+from playwright.sync_api import Page, expect
 from study_client import ARM_ORDINARY, ORDINARY
 
 from app.routes.api import PARTICIPANT_COOKIE
@@ -79,71 +78,63 @@ def _press(page: Page, selector: str, key: str, times: int = 1) -> None:
 
 
 def test_the_torque_is_set_confirmed_beside_the_optimal_one_and_submitted_by_keyboard(
-    server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
+    server: LiveServer, visitors: Callable[..., Page], artifacts_dir: Path
 ) -> None:
     token = _target_in_the_actions_block(server, ORDINARY)
-    watch = PageWatch(request.node)
-    context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 900}))
-    context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
-    page = context.new_page()
+    page = visitors({"width": 1280, "height": 900})
+    page.context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
     heading = page.locator("#state-title")
     torque = page.get_by_role("slider", name="Torque")
     readout = page.locator("#action-u-readout")
     confirm = page.locator("#confirm-action")
     description = page.locator("#state-description")
-    try:
-        page.goto(server.url("/study"))
-        expect(heading).to_have_text("State 1 of 3")
-        expect(page.get_by_role("img", name="The pendulum at the state shown")).to_be_visible()
-        expect(page.locator("#previous-state")).to_be_disabled()
-        _press(page, "#action-u", "ArrowRight", 15)
-        expect(readout).to_have_text("1.5 N·m")
-        expect(torque).to_have_attribute("aria-valuetext", "1.5 N·m anticlockwise")
-        expect(description).to_contain_text("State 1 of 3")
-        assert "optimal action here" not in description.inner_text()
-        _press(page, "#confirm-action", "Enter")
-        expect(confirm).to_have_text("Confirmed")
-        expect(torque).to_be_disabled()
-        expect(description).to_contain_text("The optimal action here: ")
+    page.goto(server.url("/study"))
+    expect(heading).to_have_text("State 1 of 3")
+    expect(page.get_by_role("img", name="The pendulum at the state shown")).to_be_visible()
+    expect(page.locator("#previous-state")).to_be_disabled()
+    _press(page, "#action-u", "ArrowRight", 15)
+    expect(readout).to_have_text("1.5 N·m")
+    expect(torque).to_have_attribute("aria-valuetext", "1.5 N·m anticlockwise")
+    expect(description).to_contain_text("State 1 of 3")
+    assert "optimal action here" not in description.inner_text()
+    _press(page, "#confirm-action", "Enter")
+    expect(confirm).to_have_text("Confirmed")
+    expect(torque).to_be_disabled()
+    expect(description).to_contain_text("The optimal action here: ")
 
-        page.reload()  # the confirmed action and its optimal one come back, fixed
-        expect(heading).to_have_text("State 1 of 3")
-        expect(torque).to_be_disabled()
-        expect(torque).to_have_value("1.5")
-        expect(description).to_contain_text("The optimal action here: ")
+    page.reload()  # the confirmed action and its optimal one come back, fixed
+    expect(heading).to_have_text("State 1 of 3")
+    expect(torque).to_be_disabled()
+    expect(torque).to_have_value("1.5")
+    expect(description).to_contain_text("The optimal action here: ")
 
-        _press(page, "#next-state", "Enter")
-        expect(heading).to_have_text("State 2 of 3")
-        expect(torque).to_be_enabled()
-        expect(torque).to_have_value("0")
-        # The optimal action is that state's only: none drawn or said at a new state.
-        assert "optimal action here" not in description.inner_text()
-        _press(page, "#action-u", "ArrowLeft", 20)
-        expect(readout).to_have_text("-2.0 N·m")
-        _press(page, "#confirm-action", "Enter")
-        expect(confirm).to_have_text("Confirmed")
+    _press(page, "#next-state", "Enter")
+    expect(heading).to_have_text("State 2 of 3")
+    expect(torque).to_be_enabled()
+    expect(torque).to_have_value("0")
+    # The optimal action is that state's only: none drawn or said at a new state.
+    assert "optimal action here" not in description.inner_text()
+    _press(page, "#action-u", "ArrowLeft", 20)
+    expect(readout).to_have_text("-2.0 N·m")
+    _press(page, "#confirm-action", "Enter")
+    expect(confirm).to_have_text("Confirmed")
 
-        results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "actions-pendulum-optimal.jpg", full_page=True)
-        assert not results.violations_count, results.generate_report()
+    results = run_axe(page)
+    page.screenshot(path=artifacts_dir / "actions-pendulum-optimal.jpg", full_page=True)
+    assert not results.violations_count, results.generate_report()
 
-        _press(page, "#next-state", "Enter")
-        expect(heading).to_have_text("State 3 of 3")
-        _press(page, "#submit", "Enter")  # state 3 is not confirmed yet
-        expect(page.locator("#status-message")).to_contain_text("Not confirmed yet: state 3")
-        expect(page.locator("#confirm-dialog")).not_to_be_visible()
-        _press(page, "#confirm-action", "Enter")  # no torque at state 3
-        expect(confirm).to_have_text("Confirmed")
-        _press(page, "#submit", "Enter")
-        expect(page.locator("#confirm-summary li")).to_have_count(3)
-        expect(page.locator("#confirm-summary li").nth(1)).to_have_text(
-            "State 2: 2.0 N·m clockwise"
-        )
-        _press(page, "#confirm-submit", "Enter")
-        page.wait_for_url(server.url("/replay"))  # the target group's replay of trial 1
-        watch.check()
-    finally:
-        context.close()
+    _press(page, "#next-state", "Enter")
+    expect(heading).to_have_text("State 3 of 3")
+    _press(page, "#submit", "Enter")  # state 3 is not confirmed yet
+    expect(page.locator("#status-message")).to_contain_text("Not confirmed yet: state 3")
+    expect(page.locator("#confirm-dialog")).not_to_be_visible()
+    _press(page, "#confirm-action", "Enter")  # no torque at state 3
+    expect(confirm).to_have_text("Confirmed")
+    _press(page, "#submit", "Enter")
+    expect(page.locator("#confirm-summary li")).to_have_count(3)
+    expect(page.locator("#confirm-summary li").nth(1)).to_have_text("State 2: 2.0 N·m clockwise")
+    _press(page, "#confirm-submit", "Enter")
+    page.wait_for_url(server.url("/replay"))  # the target group's replay of trial 1
     rows = server.query("SELECT trial, demonstration, actions FROM submission WHERE phase = 2")
     assert [(row["trial"], row["demonstration"]) for row in rows] == [(1, "actions")]
     assert json.loads(rows[0]["actions"]) == [[1.5], [-2.0], [0.0]]
@@ -182,68 +173,64 @@ def _shown_force(page: Page) -> tuple[float, float]:
 
 
 def test_the_arm_s_force_is_dragged_or_typed_held_to_its_bound_and_confirmed(
-    arm_server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
+    arm_server: LiveServer, visitors: Callable[..., Page], artifacts_dir: Path
 ) -> None:
     token = _target_in_the_actions_block(arm_server, ARM_ORDINARY)
-    watch = PageWatch(request.node)
-    context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 900}))
-    context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": arm_server.base_url}])
-    page = context.new_page()
+    page = visitors({"width": 1280, "height": 900})
+    page.context.add_cookies(
+        [{"name": PARTICIPANT_COOKIE, "value": token, "url": arm_server.base_url}]
+    )
     fx = page.get_by_label("Force x in N (to the right)")
     fy = page.get_by_label("Force y in N (upwards)")
     confirm = page.locator("#confirm-action")
     description = page.locator("#state-description")
     set_forces: list[tuple[float, float]] = []
-    try:
-        page.goto(arm_server.url("/study"))
-        expect(page.locator("#state-title")).to_have_text("State 1 of 5")
-        # State 1, the hand at (0.5, 0.5) m: dragged to (6, 3) N, within a pixel's newtons.
-        _drag_force_tip(page, (0.5, 0.5), (6.0, 3.0))
-        assert _shown_force(page) == pytest.approx((6.0, 3.0), abs=0.35)
-        # Dragged on far past the bound: held on it, in the drag's direction.
-        _drag_force_tip(page, (0.5, 0.5), (40.0, 0.0))
-        held = _shown_force(page)
-        assert F_MAX - FORCE_STEP <= math.hypot(*held) <= F_MAX
-        assert held[0] == pytest.approx(F_MAX, abs=0.2) and abs(held[1]) < 0.5
-        expect(page.locator("#action-force-readout")).to_contain_text("15.0 N")
-        set_forces.append(held)
-        confirm.click()
-        expect(confirm).to_have_text("Confirmed")
-        expect(description).to_contain_text("The optimal action here: ")
-        expect(fx).to_be_disabled()
+    page.goto(arm_server.url("/study"))
+    expect(page.locator("#state-title")).to_have_text("State 1 of 5")
+    # State 1, the hand at (0.5, 0.5) m: dragged to (6, 3) N, within a pixel's newtons.
+    _drag_force_tip(page, (0.5, 0.5), (6.0, 3.0))
+    assert _shown_force(page) == pytest.approx((6.0, 3.0), abs=0.35)
+    # Dragged on far past the bound: held on it, in the drag's direction.
+    _drag_force_tip(page, (0.5, 0.5), (40.0, 0.0))
+    held = _shown_force(page)
+    assert F_MAX - FORCE_STEP <= math.hypot(*held) <= F_MAX
+    assert held[0] == pytest.approx(F_MAX, abs=0.2) and abs(held[1]) < 0.5
+    expect(page.locator("#action-force-readout")).to_contain_text("15.0 N")
+    set_forces.append(held)
+    confirm.click()
+    expect(confirm).to_have_text("Confirmed")
+    expect(description).to_contain_text("The optimal action here: ")
+    expect(fx).to_be_disabled()
 
-        # State 2: the two inputs, typed; a component pushed past the bound is held back.
+    # State 2: the two inputs, typed; a component pushed past the bound is held back.
+    page.get_by_role("button", name="Next state").click()
+    expect(page.locator("#state-title")).to_have_text("State 2 of 5")
+    assert "optimal action here" not in description.inner_text()
+    fx.fill("2.5")
+    fy.fill("-1.5")
+    assert _shown_force(page) == (2.5, -1.5)
+    fx.fill("14")
+    fy.fill("10")  # |(14, 10)| = 17.2 N: fy held at the room 14 N leaves, 5.3 N
+    assert _shown_force(page) == (14.0, 5.3)
+    set_forces.append((14.0, 5.3))
+    confirm.click()
+    expect(confirm).to_have_text("Confirmed")
+    expect(description).to_contain_text("The optimal action here: ")
+
+    results = run_axe(page)
+    page.screenshot(path=artifacts_dir / "actions-arm-optimal.jpg", full_page=True)
+    assert not results.violations_count, results.generate_report()
+
+    for index in range(3, 6):  # no force at the other states, each confirmed
         page.get_by_role("button", name="Next state").click()
-        expect(page.locator("#state-title")).to_have_text("State 2 of 5")
-        assert "optimal action here" not in description.inner_text()
-        fx.fill("2.5")
-        fy.fill("-1.5")
-        assert _shown_force(page) == (2.5, -1.5)
-        fx.fill("14")
-        fy.fill("10")  # |(14, 10)| = 17.2 N: fy held at the room 14 N leaves, 5.3 N
-        assert _shown_force(page) == (14.0, 5.3)
-        set_forces.append((14.0, 5.3))
+        expect(page.locator("#state-title")).to_have_text(f"State {index} of 5")
         confirm.click()
         expect(confirm).to_have_text("Confirmed")
-        expect(description).to_contain_text("The optimal action here: ")
-
-        results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "actions-arm-optimal.jpg", full_page=True)
-        assert not results.violations_count, results.generate_report()
-
-        for index in range(3, 6):  # no force at the other states, each confirmed
-            page.get_by_role("button", name="Next state").click()
-            expect(page.locator("#state-title")).to_have_text(f"State {index} of 5")
-            confirm.click()
-            expect(confirm).to_have_text("Confirmed")
-            set_forces.append((0.0, 0.0))
-        page.get_by_role("button", name="Submit my actions").click()
-        expect(page.locator("#confirm-summary li")).to_have_count(5)
-        page.locator("#confirm-submit").click()
-        page.wait_for_url(arm_server.url("/done"))  # the study's last trial, no replay
-        watch.check()
-    finally:
-        context.close()
+        set_forces.append((0.0, 0.0))
+    page.get_by_role("button", name="Submit my actions").click()
+    expect(page.locator("#confirm-summary li")).to_have_count(5)
+    page.locator("#confirm-submit").click()
+    page.wait_for_url(arm_server.url("/done"))  # the study's last trial, no replay
     (row,) = arm_server.query("SELECT actions FROM submission WHERE phase = 2")
     assert json.loads(row["actions"]) == [list(force) for force in set_forces]
     reveals = arm_server.query('SELECT "index" FROM optimal_action_reveal ORDER BY "index"')

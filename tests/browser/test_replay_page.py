@@ -6,15 +6,14 @@ trial. One page walk (tests/replay_study.toml, the target group); a screenshot i
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
 import pytest
 from axe_check import run_axe
 from live_site import LiveServer, serving_study_in_thread
-from page_watch import PageWatch
-from playwright.sync_api import Browser, expect
+from playwright.sync_api import Page, expect
 from study_client import ORDINARY
 
 from app.routes.api import PARTICIPANT_COOKIE
@@ -48,40 +47,34 @@ def _target_who_submitted_trial_1(server: LiveServer) -> str:
 
 
 def test_the_replay_plays_the_learnt_movement_and_continues_to_the_next_trial(
-    server: LiveServer, browser: Browser, request: pytest.FixtureRequest, artifacts_dir: Path
+    server: LiveServer, visitors: Callable[..., Page], artifacts_dir: Path
 ) -> None:
     token = _target_who_submitted_trial_1(server)
-    watch = PageWatch(request.node)
-    context = watch.watch(browser.new_context(viewport={"width": 1280, "height": 800}))
-    context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
-    page = context.new_page()
-    try:
-        page.goto(server.url("/study"))  # sent on to the replay that is their step
-        page.wait_for_url(server.url("/replay"))
-        expect(page.get_by_role("heading", level=1)).to_have_text("What the robot learned from you")
-        canvas = page.get_by_role("img", name="over the movement you taught")
-        expect(canvas).to_be_visible()
-        expect(page.locator("#replay-legend li")).to_have_count(2)
-        replay = page.get_by_role("button", name="Replay", exact=True)
-        expect(replay).to_be_enabled()  # the learnt movement has loaded and plays
-        # Playing: the clock under the drawing moves on from the start.
-        expect(page.locator("#replay-clock")).not_to_have_text("t = 0.00 s")
-        replay.click()  # plays again from the start (a script error would fail the watch)
+    page = visitors({"width": 1280, "height": 800})
+    page.context.add_cookies([{"name": PARTICIPANT_COOKIE, "value": token, "url": server.base_url}])
+    page.goto(server.url("/study"))  # sent on to the replay that is their step
+    page.wait_for_url(server.url("/replay"))
+    expect(page.get_by_role("heading", level=1)).to_have_text("What the robot learned from you")
+    canvas = page.get_by_role("img", name="over the movement you taught")
+    expect(canvas).to_be_visible()
+    expect(page.locator("#replay-legend li")).to_have_count(2)
+    replay = page.get_by_role("button", name="Replay", exact=True)
+    expect(replay).to_be_enabled()  # the learnt movement has loaded and plays
+    # Playing: the clock under the drawing moves on from the start.
+    expect(page.locator("#replay-clock")).not_to_have_text("t = 0.00 s")
+    replay.click()  # plays again from the start (a script error would fail the watch)
 
-        results = run_axe(page)
-        page.screenshot(path=artifacts_dir / "replay-pendulum.jpg", full_page=True)
-        assert not results.violations_count, results.generate_report()
+    results = run_axe(page)
+    page.screenshot(path=artifacts_dir / "replay-pendulum.jpg", full_page=True)
+    assert not results.violations_count, results.generate_report()
 
-        page.reload()  # the replay is still the step
-        expect(page).to_have_url(server.url("/replay"))
-        expect(replay).to_be_enabled()
-        page.get_by_role("button", name="Continue").focus()
-        page.keyboard.press("Enter")
-        page.wait_for_url(server.url("/study"))
-        expect(page.locator("#trial-label")).to_have_text("Trial 2 of 2")
-        assert "learnt" not in page.content()
-        watch.check()
-    finally:
-        context.close()
+    page.reload()  # the replay is still the step
+    expect(page).to_have_url(server.url("/replay"))
+    expect(replay).to_be_enabled()
+    page.get_by_role("button", name="Continue").focus()
+    page.keyboard.press("Enter")
+    page.wait_for_url(server.url("/study"))
+    expect(page.locator("#trial-label")).to_have_text("Trial 2 of 2")
+    assert "learnt" not in page.content()
     rows = server.query("SELECT trial, feedback_seconds FROM submission")
     assert [row["trial"] for row in rows] == [1] and rows[0]["feedback_seconds"] > 0
