@@ -20,7 +20,9 @@ bounded so that the run stays short.
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+import sqlite3
+from collections.abc import Callable, Iterator
+from contextlib import closing
 from dataclasses import dataclass
 from itertools import count
 from pathlib import Path
@@ -105,8 +107,9 @@ def _points(design: StudyDesign) -> list[dict[str, float]]:
     return ordinary_points(design.robot, design.points_per_trial)
 
 
-def _fresh_app(study_file: Path, database: Path) -> FastAPI:
-    """The app of ``study_file`` on a new SQLite database at ``database``."""
+def _fresh_app(study_file: Path, database: Path, *, create_tables: bool = True) -> FastAPI:
+    """The app of ``study_file`` on the SQLite database at ``database``: a new one, or
+    one that holds the study's tables already (``create_tables=False``)."""
     settings = Settings(
         database_url=f"sqlite:///{database}",
         study_file=study_file,
@@ -115,26 +118,63 @@ def _fresh_app(study_file: Path, database: Path) -> FastAPI:
         score_checks_per_minute=100_000,
     )
     engine = create_db_engine(settings.database_url)
-    Base.metadata.create_all(engine)
+    if create_tables:
+        Base.metadata.create_all(engine)
     return app_on(settings, engine)
 
 
+@dataclass(frozen=True)
+class Prepared:
+    """A study's database with a participant of a guided group at their first guided phase
+    (guided: given the score or the optimal action there), and that participant."""
+
+    database: Path
+    participant: Enrolled
+
+
+@pytest.fixture(scope="session")
+def prepared(tmp_path_factory: pytest.TempPathFactory) -> Callable[[Path], Prepared]:
+    """Each study file's database of ``served``, made once per worker: every operation's
+    test starts from a copy of it instead of enrolling and walking a participant again."""
+    made: dict[Path, Prepared] = {}
+
+    def prepare(study_file: Path) -> Prepared:
+        if study_file not in made:
+            database = tmp_path_factory.mktemp(f"prepared-{study_file.stem}") / "study.db"
+            web_app = _fresh_app(study_file, database)
+            design: StudyDesign = web_app.state.design
+            guided = _first_guided(design)
+            group, phase = (guided[1], guided[0]) if guided else (design.groups[0], 1)
+            with TestClient(web_app, base_url=BASE_URL) as client:
+                db = sessionmaker(reading(web_app.state.engine), expire_on_commit=False)
+                participant = enrol_in_group(client, db, group)
+                _answer_questionnaires_due(client, participant)
+                while (state := _state(client, participant))["phase"] < phase:
+                    _submit_trial(client, participant, design, state)
+                    _answer_questionnaires_due(client, participant)
+            web_app.state.engine.dispose()
+            made[study_file] = Prepared(database, participant)
+        return made[study_file]
+
+    return prepare
+
+
 @pytest.fixture
-def served(request: pytest.FixtureRequest, tmp_path: Path) -> Iterator[Served]:
-    """The study's app with a participant of a guided group at their first guided phase
-    (guided: given the score or the optimal action there)."""
-    web_app = _fresh_app(request.param, tmp_path / "study.db")
-    design: StudyDesign = web_app.state.design
-    guided = _first_guided(design)
-    group, phase = (guided[1], guided[0]) if guided else (design.groups[0], 1)
-    with TestClient(web_app, base_url=BASE_URL) as client:
-        db = sessionmaker(reading(web_app.state.engine), expire_on_commit=False)
-        participant = enrol_in_group(client, db, group)
-        _answer_questionnaires_due(client, participant)
-        while (state := _state(client, participant))["phase"] < phase:
-            _submit_trial(client, participant, design, state)
-            _answer_questionnaires_due(client, participant)
-    yield Served(web_app, participant, ADMIN_HEADERS)
+def served(
+    request: pytest.FixtureRequest, tmp_path: Path, prepared: Callable[[Path], Prepared]
+) -> Iterator[Served]:
+    """The study's app on a copy of its prepared database (:func:`prepared`): each
+    operation meets the participant where the walk left them, whatever the others did."""
+    study = prepared(request.param)
+    database = tmp_path / "study.db"
+    # SQLite's backup copies what was committed, the write-ahead log's pages included.
+    with (
+        closing(sqlite3.connect(study.database)) as source,
+        closing(sqlite3.connect(database)) as copy,
+    ):
+        source.backup(copy)
+    web_app = _fresh_app(request.param, database, create_tables=False)
+    yield Served(web_app, study.participant, ADMIN_HEADERS)
     web_app.state.engine.dispose()
 
 
@@ -287,18 +327,18 @@ def _stateful_test(study_file: Path, schema: Any) -> Any:
     return test
 
 
-# The study files whose figure is left to the others': the operation and its answers are
-# the same in every file, and the figure of this one's design (its comparisons, with data)
-# is drawn by the analysis page of tests/browser/test_accessibility.py, whose walk fails
-# on any failed request. Seconds saved: the figure costs a second or more a request.
-FIGURE_TESTED_ELSEWHERE = {"followup"}
+# The one study file whose figure schemathesis tests: the operation and its answers are the
+# same in every file, and the figure of each design (its comparisons, with data) is drawn
+# by the analysis page of tests/browser/test_accessibility.py, whose walk fails on any
+# failed request. Seconds saved: the figure costs a second or more a request.
+FIGURE_TESTED_IN = "paper"
 
 for _study_file in STUDY_FILES:
     _schema = _schema_of(_study_file)
     globals()[f"test_{_study_file.stem}_every_operation_answers_as_documented"] = _stateless_test(
         _study_file, _schema.exclude(path=FIGURE), EXAMPLES_PER_OPERATION
     )
-    if _study_file.stem not in FIGURE_TESTED_ELSEWHERE:
+    if _study_file.stem == FIGURE_TESTED_IN:
         globals()[f"test_{_study_file.stem}_the_figure_answers_as_documented"] = _stateless_test(
             _study_file, _schema.include(path=FIGURE), FIGURE_EXAMPLES
         )
