@@ -15,6 +15,7 @@ simulation never blocks the event loop.
 # time (per design) and FastAPI must see them as types, not as names to look up.
 
 import json
+from collections import OrderedDict
 from collections.abc import Callable
 from datetime import datetime
 from functools import lru_cache
@@ -398,8 +399,31 @@ def read_participant_state(
     return state
 
 
+# Routers already built, by design (its JSON, checked against the design itself on a hit).
+_BUILT_ROUTERS: OrderedDict[str, tuple[StudyDesign, APIRouter]] = OrderedDict()
+_ROUTERS_KEPT = 16
+
+
 def participant_router(design: StudyDesign) -> APIRouter:
-    """The participant API, its bodies validated (and documented) exactly for ``design``."""
+    """The participant API, its bodies validated (and documented) exactly for ``design``.
+
+    Built once per design: its body models and its routes cost tens of milliseconds to
+    make, and a process that makes many apps of one study (a test suite, a pilot) would
+    build the same router again for each. The router holds no state of its own (the rate
+    limits and the rest live in each app's state), so apps may share it.
+    """
+    key = design.model_dump_json()
+    built = _BUILT_ROUTERS.get(key)
+    if built is None or built[0] != design:
+        built = (design, _build_participant_router(design))
+        _BUILT_ROUTERS[key] = built
+        while len(_BUILT_ROUTERS) > _ROUTERS_KEPT:
+            _BUILT_ROUTERS.popitem(last=False)
+    _BUILT_ROUTERS.move_to_end(key)
+    return built[1]
+
+
+def _build_participant_router(design: StudyDesign) -> APIRouter:
     bodies = request_bodies(design)
     # mypy sees these as variables, not types; FastAPI reads them as the bodies' types, and
     # each route casts its body to the static base the model subclasses to read its fields.
