@@ -29,6 +29,7 @@ import argparse
 import asyncio
 import os
 import secrets
+import ssl
 import sys
 import tempfile
 import time
@@ -81,8 +82,12 @@ async def run_participants(
     """All ``n`` at once, each with its own connection; (log, records, failures, seconds)."""
     log = RequestLog()
     rngs = [np.random.default_rng(s) for s in np.random.SeedSequence(seed).spawn(n)]
+    # One TLS context for all: each client would otherwise load the CA bundle into one of
+    # its own (88 ms of CPU a client here, 18 s for 200), though the server is plain HTTP.
+    tls = ssl.create_default_context()
     clients = [
-        httpx.AsyncClient(base_url=base_url, timeout=REQUEST_TIMEOUT_SECONDS) for _ in range(n)
+        httpx.AsyncClient(base_url=base_url, timeout=REQUEST_TIMEOUT_SECONDS, verify=tls)
+        for _ in range(n)
     ]
     participants = [
         ScriptedParticipant(client, log, f"{run_id}-{k}", rng, think_seconds=think)
