@@ -124,6 +124,22 @@ let draftTimer = null;
 // One save at a time; changes made meanwhile go with one more request when it ends.
 let draftSaving = false;
 let draftChangedSince = false;
+// The save's request on the wire, if any (settled, never rejected). A submission confirmed
+// meanwhile is sent once it is answered: sent at once, it could reach the server first and
+// make the save a 409 of a trial already submitted. A save waiting to retry is not waited
+// for; it sends nothing more once the submission is under way.
+let draftOnItsWay = Promise.resolve();
+let submitting = false;
+
+function sendDraft() {
+  if (submitting) return Promise.resolve(); // the submission carries them
+  const sent = apiRequest("PUT", DRAFT_URL, draftBody());
+  draftOnItsWay = sent.then(
+    () => {},
+    () => {},
+  );
+  return sent;
+}
 
 function draftBody() {
   return withTrial({ phase, actions: [...actions] });
@@ -131,13 +147,14 @@ function draftBody() {
 
 function saveDraft() {
   draftTimer = null;
+  if (submitting) return;
   if (draftSaving) {
     draftChangedSince = true;
     return;
   }
   draftSaving = true;
   draftChangedSince = false;
-  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_actions"))
+  untilAnswered(sendDraft, t("action.save_actions"))
     .catch((error) => {
       if (error instanceof ApiError && error.status === 409) goToCurrentStep();
       else showStatus(error.message);
@@ -260,22 +277,26 @@ dialog.addEventListener("close", () => {
   if (dialog.returnValue !== "confirm") return;
   clearTimeout(draftTimer);
   draftTimer = null;
+  submitting = true;
   setBusy(true);
   // Fixed at confirmation: a retry after a lost answer sends it unchanged.
   const body = withTrial({ phase, actions: submittedActions() });
-  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")).then(
-    (result) => {
-      window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
-    },
-    (error) => {
-      if (error instanceof ApiError && error.status === 409) {
-        goToCurrentStep();
-        return;
-      }
-      setBusy(false);
-      showStatus(error.message);
-    },
-  );
+  draftOnItsWay
+    .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
+    .then(
+      (result) => {
+        window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
+      },
+      (error) => {
+        if (error instanceof ApiError && error.status === 409) {
+          goToCurrentStep();
+          return;
+        }
+        submitting = false;
+        setBusy(false);
+        showStatus(error.message);
+      },
+    );
 });
 
 show(0);

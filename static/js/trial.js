@@ -72,6 +72,22 @@ let draftTimer = null;
 // back) are saved by one more request when it ends, not by a queue of retrying copies.
 let draftSaving = false;
 let draftMovedSince = false;
+// The save's request on the wire, if any (settled, never rejected). A submission confirmed
+// meanwhile is sent once it is answered: sent at once, it could reach the server first and
+// make the save a 409 of a trial already submitted. A save waiting to retry is not waited
+// for; it sends nothing more once the submission is under way.
+let draftOnItsWay = Promise.resolve();
+let submitting = false;
+
+function sendDraft() {
+  if (submitting) return Promise.resolve(); // the submission carries them
+  const sent = apiRequest("PUT", DRAFT_URL, draftBody());
+  draftOnItsWay = sent.then(
+    () => {},
+    () => {},
+  );
+  return sent;
+}
 
 function draftBody() {
   const body = { phase, points: controls.points() };
@@ -81,6 +97,7 @@ function draftBody() {
 
 function saveDraft() {
   draftTimer = null;
+  if (submitting) return;
   if (draftSaving) {
     draftMovedSince = true;
     return;
@@ -88,7 +105,7 @@ function saveDraft() {
   draftSaving = true;
   draftMovedSince = false;
   // The retry reads the sliders again, so it saves what they show when it runs.
-  untilAnswered(() => apiRequest("PUT", DRAFT_URL, draftBody()), t("action.save_sliders"))
+  untilAnswered(sendDraft, t("action.save_sliders"))
     .catch((error) => {
       if (error instanceof ApiError && error.status === 409) goToCurrentPhase();
       else showStatus(error.message);
@@ -147,21 +164,25 @@ dialog.addEventListener("close", () => {
   if (dialog.returnValue !== "confirm") return;
   clearTimeout(draftTimer);
   draftTimer = null;
+  submitting = true;
   setBusy(true);
   // The body is fixed at confirmation; a retry after a lost answer sends it unchanged and
   // the server answers with the first result.
   const body = draftBody();
-  untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")).then(
-    (result) => {
-      window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
-    },
-    (error) => {
-      if (error instanceof ApiError && error.status === 409) {
-        goToCurrentPhase();
-        return;
-      }
-      setBusy(false);
-      showStatus(error.message);
-    },
-  );
+  draftOnItsWay
+    .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
+    .then(
+      (result) => {
+        window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
+      },
+      (error) => {
+        if (error instanceof ApiError && error.status === 409) {
+          goToCurrentPhase();
+          return;
+        }
+        submitting = false;
+        setBusy(false);
+        showStatus(error.message);
+      },
+    );
 });
