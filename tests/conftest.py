@@ -44,7 +44,9 @@ def pytest_collection_modifyitems(config: pytest.Config, items: list[pytest.Item
     apps are started once (scripts/test runs ``--dist loadgroup``); a module that tests
     every study file is split into a group per file (``study_file`` marker), so the
     workers share its files. The groups with browser or slow tests go first: ending the
-    run on short groups keeps both workers busy to the end."""
+    run on short groups keeps both workers busy to the end (scripts/test passes
+    ``--no-loadscope-reorder``, without which xdist would reorder the groups by their
+    number of tests)."""
     group_of: dict[str, str] = {}
     for item in items:
         group = item.nodeid.split("::", 1)[0]
