@@ -8,7 +8,6 @@
 import {
   ApiError,
   DEMONSTRATIONS_URL,
-  DRAFT_URL,
   apiRequest,
   logEvent,
   logPageActivity,
@@ -16,11 +15,9 @@ import {
   untilAnswered,
 } from "./api.js";
 import { actionView } from "./action-views.js";
+import { draftKeeper } from "./drafts.js";
 import { formatNumber, t } from "./messages.js";
 import { robotView } from "./robots.js";
-
-// As the states trial's sliders (trial.js): one request per gesture, saved before a reload.
-const DRAFT_DELAY_MS = 400;
 
 const trial = document.getElementById("trial");
 const phase = Number(trial.dataset.phase);
@@ -120,61 +117,10 @@ robotView(trial)
 
 // --- keeping the actions on the server ------------------------------------------------------
 
-let draftTimer = null;
-// One save at a time; changes made meanwhile go with one more request when it ends.
-let draftSaving = false;
-let draftChangedSince = false;
-// The save's request on the wire, if any (settled, never rejected). A submission confirmed
-// meanwhile is sent once it is answered: sent at once, it could reach the server first and
-// make the save a 409 of a trial already submitted. A save waiting to retry is not waited
-// for; it sends nothing more once the submission is under way.
-let draftOnItsWay = Promise.resolve();
-let submitting = false;
-
-function sendDraft() {
-  if (submitting) return Promise.resolve(); // the submission carries them
-  const sent = apiRequest("PUT", DRAFT_URL, draftBody());
-  draftOnItsWay = sent.then(
-    () => {},
-    () => {},
-  );
-  return sent;
-}
-
-function draftBody() {
-  return withTrial({ phase, actions: [...actions] });
-}
-
-function saveDraft() {
-  draftTimer = null;
-  if (submitting) return;
-  if (draftSaving) {
-    draftChangedSince = true;
-    return;
-  }
-  draftSaving = true;
-  draftChangedSince = false;
-  untilAnswered(sendDraft, t("action.save_actions"))
-    .catch((error) => {
-      if (error instanceof ApiError && error.status === 409) goToCurrentStep();
-      else showStatus(error.message);
-    })
-    .finally(() => {
-      draftSaving = false;
-      if (draftChangedSince) saveDraft();
-    });
-}
-
-function saveSoon() {
-  clearTimeout(draftTimer);
-  draftTimer = setTimeout(saveDraft, DRAFT_DELAY_MS);
-}
-
-window.addEventListener("pagehide", () => {
-  if (draftTimer === null) return;
-  clearTimeout(draftTimer);
-  draftTimer = null;
-  apiRequest("PUT", DRAFT_URL, draftBody(), { keepalive: true }).catch(() => {});
+const drafts = draftKeeper({
+  body: () => withTrial({ phase, actions: [...actions] }),
+  what: "action.save_actions",
+  onConflict: goToCurrentStep,
 });
 
 let moved = false;
@@ -187,7 +133,7 @@ function changed(coordinate) {
   actions[shown] = view.value();
   draw();
   describe();
-  saveSoon();
+  drafts.changed();
 }
 
 view.onInput(changed);
@@ -275,13 +221,11 @@ function setBusy(busy) {
 
 dialog.addEventListener("close", () => {
   if (dialog.returnValue !== "confirm") return;
-  clearTimeout(draftTimer);
-  draftTimer = null;
-  submitting = true;
+  const saved = drafts.submitting();
   setBusy(true);
   // Fixed at confirmation: a retry after a lost answer sends it unchanged.
   const body = withTrial({ phase, actions: submittedActions() });
-  draftOnItsWay
+  saved
     .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
     .then(
       (result) => {
@@ -292,7 +236,7 @@ dialog.addEventListener("close", () => {
           goToCurrentStep();
           return;
         }
-        submitting = false;
+        drafts.resumed();
         setBusy(false);
         showStatus(error.message);
       },

@@ -4,19 +4,15 @@
 import {
   ApiError,
   DEMONSTRATIONS_URL,
-  DRAFT_URL,
   apiRequest,
   logEvent,
   logPageActivity,
   showStatus,
   untilAnswered,
 } from "./api.js";
+import { draftKeeper } from "./drafts.js";
 import { formatNumber, t } from "./messages.js";
 import { robotView } from "./robots.js";
-
-// Long enough to send one request per slider gesture, short enough that a reload a moment
-// later still finds the sliders where they were.
-const DRAFT_DELAY_MS = 400;
 
 const trial = document.getElementById("trial");
 const phase = Number(trial.dataset.phase);
@@ -67,62 +63,17 @@ robot.playMovement(document.getElementById("target-canvas"), document.getElement
 
 // --- keeping the sliders on the server ------------------------------------------------------
 
-let draftTimer = null;
-// One save at a time: moves made while one is under way (or waiting for the server to come
-// back) are saved by one more request when it ends, not by a queue of retrying copies.
-let draftSaving = false;
-let draftMovedSince = false;
-// The save's request on the wire, if any (settled, never rejected). A submission confirmed
-// meanwhile is sent once it is answered: sent at once, it could reach the server first and
-// make the save a 409 of a trial already submitted. A save waiting to retry is not waited
-// for; it sends nothing more once the submission is under way.
-let draftOnItsWay = Promise.resolve();
-let submitting = false;
-
-function sendDraft() {
-  if (submitting) return Promise.resolve(); // the submission carries them
-  const sent = apiRequest("PUT", DRAFT_URL, draftBody());
-  draftOnItsWay = sent.then(
-    () => {},
-    () => {},
-  );
-  return sent;
-}
+const drafts = draftKeeper({
+  body: draftBody,
+  what: "action.save_sliders",
+  onConflict: goToCurrentPhase,
+});
 
 function draftBody() {
   const body = { phase, points: controls.points() };
   if (trialNumber !== null) body.trial = trialNumber;
   return body;
 }
-
-function saveDraft() {
-  draftTimer = null;
-  if (submitting) return;
-  if (draftSaving) {
-    draftMovedSince = true;
-    return;
-  }
-  draftSaving = true;
-  draftMovedSince = false;
-  // The retry reads the sliders again, so it saves what they show when it runs.
-  untilAnswered(sendDraft, t("action.save_sliders"))
-    .catch((error) => {
-      if (error instanceof ApiError && error.status === 409) goToCurrentPhase();
-      else showStatus(error.message);
-    })
-    .finally(() => {
-      draftSaving = false;
-      if (draftMovedSince) saveDraft();
-    });
-}
-
-// Leaving the page within the delay still saves the last move.
-window.addEventListener("pagehide", () => {
-  if (draftTimer === null) return;
-  clearTimeout(draftTimer);
-  draftTimer = null;
-  apiRequest("PUT", DRAFT_URL, draftBody(), { keepalive: true }).catch(() => {});
-});
 
 let moved = false;
 
@@ -132,8 +83,7 @@ controls.onInput((index, coordinate) => {
     logEvent("slider_move", phase, { point: index + 1, coordinate });
   }
   drawPoints();
-  clearTimeout(draftTimer);
-  draftTimer = setTimeout(saveDraft, DRAFT_DELAY_MS);
+  drafts.changed();
 });
 
 // --- submitting -----------------------------------------------------------------------------
@@ -162,14 +112,12 @@ function setBusy(busy) {
 
 dialog.addEventListener("close", () => {
   if (dialog.returnValue !== "confirm") return;
-  clearTimeout(draftTimer);
-  draftTimer = null;
-  submitting = true;
+  const saved = drafts.submitting();
   setBusy(true);
   // The body is fixed at confirmation; a retry after a lost answer sends it unchanged and
   // the server answers with the first result.
   const body = draftBody();
-  draftOnItsWay
+  saved
     .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
     .then(
       (result) => {
@@ -180,7 +128,7 @@ dialog.addEventListener("close", () => {
           goToCurrentPhase();
           return;
         }
-        submitting = false;
+        drafts.resumed();
         setBusy(false);
         showStatus(error.message);
       },

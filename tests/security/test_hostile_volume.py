@@ -317,9 +317,9 @@ def test_the_default_allowance_outlasts_the_trial_page(
     logs its page view, trial display and first slider move once: a participant moving a
     slider step by step without stopping for a minute sends 60 s / DRAFT_DELAY_MS drafts,
     which the default allowance takes twice over, with the page's events besides."""
-    trial_js = (REPO_ROOT / "static" / "js" / "trial.js").read_text(encoding="utf-8")
-    delay = re.search(r"const DRAFT_DELAY_MS = (\d+);", trial_js)
-    assert delay is not None, "trial.js no longer says its draft delay"
+    drafts_js = (REPO_ROOT / "static" / "js" / "drafts.js").read_text(encoding="utf-8")
+    delay = re.search(r"const DRAFT_DELAY_MS = (\d+);", drafts_js)
+    assert delay is not None, "drafts.js no longer says the trial pages' draft delay"
     drafts_a_minute = 60_000 // int(delay.group(1))
     allowance = Settings().events_per_minute
     assert allowance >= 2 * drafts_a_minute + 3
