@@ -5,15 +5,7 @@
 // whose feedback adds to this loads its own module too, which builds on `actionsTrial`
 // below: a second action drawn beside the participant's at a state, fixing that state.
 
-import {
-  ApiError,
-  DEMONSTRATIONS_URL,
-  apiRequest,
-  logEvent,
-  logPageActivity,
-  showStatus,
-  untilAnswered,
-} from "./api.js";
+import { logEvent, logPageActivity, showStatus } from "./api.js";
 import { actionView } from "./action-views.js";
 import { draftKeeper } from "./drafts.js";
 import { formatNumber, t } from "./messages.js";
@@ -121,6 +113,8 @@ const drafts = draftKeeper({
   body: () => withTrial({ phase, actions: [...actions] }),
   what: "action.save_actions",
   onConflict: goToCurrentStep,
+  nextUrl: trial.dataset.nextUrl,
+  doneUrl: trial.dataset.doneUrl,
 });
 
 let moved = false;
@@ -221,26 +215,7 @@ function setBusy(busy) {
 
 dialog.addEventListener("close", () => {
   if (dialog.returnValue !== "confirm") return;
-  const saved = drafts.submitting();
-  setBusy(true);
-  // Fixed at confirmation: a retry after a lost answer sends it unchanged.
-  const body = withTrial({ phase, actions: submittedActions() });
-  saved
-    .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
-    .then(
-      (result) => {
-        window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
-      },
-      (error) => {
-        if (error instanceof ApiError && error.status === 409) {
-          goToCurrentStep();
-          return;
-        }
-        drafts.resumed();
-        setBusy(false);
-        showStatus(error.message);
-      },
-    );
+  drafts.submit(withTrial({ phase, actions: submittedActions() }), setBusy);
 });
 
 show(0);

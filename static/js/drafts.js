@@ -1,5 +1,6 @@
 // Keeping a trial's work on the server as the participant changes it (the sliders of a
-// states trial, the actions of an actions trial), so that a reload finds it again.
+// states trial, the actions of an actions trial), so that a reload finds it again, and
+// submitting it once confirmed.
 //
 // One save at a time: changes made while one is under way (or waiting for the server to
 // come back) go with one more request when it ends, not with a queue of retrying copies.
@@ -10,7 +11,14 @@
 // again button) is not waited for, and nothing more is saved once the submission is under
 // way: it carries the work itself.
 
-import { ApiError, DRAFT_URL, apiRequest, showStatus, untilAnswered } from "./api.js";
+import {
+  ApiError,
+  DEMONSTRATIONS_URL,
+  DRAFT_URL,
+  apiRequest,
+  showStatus,
+  untilAnswered,
+} from "./api.js";
 import { t } from "./messages.js";
 
 // Long enough to send one request per gesture, short enough that a reload a moment later
@@ -18,9 +26,10 @@ import { t } from "./messages.js";
 const DRAFT_DELAY_MS = 400;
 
 // `body()` gives the draft as the page shows it now, `what` is the message key that names
-// the save to the participant, and `onConflict()` runs when the server answers that the
-// trial is no longer theirs to change (409: another tab moved on).
-export function draftKeeper({ body, what, onConflict }) {
+// the save to the participant, `onConflict()` runs when the server answers that the trial
+// is no longer theirs to change (409: another tab moved on), and `nextUrl` and `doneUrl`
+// are where a submitted trial goes on to (the study's next step, or its end).
+export function draftKeeper({ body, what, onConflict, nextUrl, doneUrl }) {
   let timer = null;
   let saving = false;
   let changedSince = false;
@@ -72,17 +81,30 @@ export function draftKeeper({ body, what, onConflict }) {
       clearTimeout(timer);
       timer = setTimeout(save, DRAFT_DELAY_MS);
     },
-    // The trial is being submitted: nothing more is saved. Settles once the save on the
-    // wire, if any, is answered; send the submission then.
-    submitting() {
+    // Submit `submission`, fixed at confirmation (a retry after a lost answer sends it
+    // unchanged and the server answers with the first result), once the save on the wire,
+    // if any, is answered; nothing more is saved meanwhile. `setBusy(busy)` shows the page
+    // busy while it is under way; a refusal other than a 409 gives the page back.
+    submit(submission, setBusy) {
       clearTimeout(timer);
       timer = null;
       submitting = true;
-      return onItsWay;
-    },
-    // The submission failed and the work may change again.
-    resumed() {
-      submitting = false;
+      setBusy(true);
+      const post = () => apiRequest("POST", DEMONSTRATIONS_URL, submission);
+      onItsWay
+        .then(() => untilAnswered(post, t("action.submit")))
+        .then(
+          (result) => window.location.assign(result.completed ? doneUrl : nextUrl),
+          (error) => {
+            if (error instanceof ApiError && error.status === 409) {
+              onConflict();
+              return;
+            }
+            submitting = false;
+            setBusy(false);
+            showStatus(error.message);
+          },
+        );
     },
   };
 }

@@ -1,15 +1,7 @@
 // One trial: play the movement to teach, let the participant set the via points, keep the
 // sliders saved on the server as they move, and submit after an in-page confirmation.
 
-import {
-  ApiError,
-  DEMONSTRATIONS_URL,
-  apiRequest,
-  logEvent,
-  logPageActivity,
-  showStatus,
-  untilAnswered,
-} from "./api.js";
+import { logEvent, logPageActivity } from "./api.js";
 import { draftKeeper } from "./drafts.js";
 import { formatNumber, t } from "./messages.js";
 import { robotView } from "./robots.js";
@@ -67,6 +59,8 @@ const drafts = draftKeeper({
   body: draftBody,
   what: "action.save_sliders",
   onConflict: goToCurrentPhase,
+  nextUrl: trial.dataset.nextUrl,
+  doneUrl: trial.dataset.doneUrl,
 });
 
 function draftBody() {
@@ -111,26 +105,5 @@ function setBusy(busy) {
 }
 
 dialog.addEventListener("close", () => {
-  if (dialog.returnValue !== "confirm") return;
-  const saved = drafts.submitting();
-  setBusy(true);
-  // The body is fixed at confirmation; a retry after a lost answer sends it unchanged and
-  // the server answers with the first result.
-  const body = draftBody();
-  saved
-    .then(() => untilAnswered(() => apiRequest("POST", DEMONSTRATIONS_URL, body), t("action.submit")))
-    .then(
-      (result) => {
-        window.location.assign(result.completed ? trial.dataset.doneUrl : trial.dataset.nextUrl);
-      },
-      (error) => {
-        if (error instanceof ApiError && error.status === 409) {
-          goToCurrentPhase();
-          return;
-        }
-        drafts.resumed();
-        setBusy(false);
-        showStatus(error.message);
-      },
-    );
+  if (dialog.returnValue === "confirm") drafts.submit(draftBody(), setBusy);
 });
