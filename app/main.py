@@ -7,6 +7,7 @@ that cannot serve (gone, locked, full) is 503 with ``Retry-After``, never a 500.
 
 from __future__ import annotations
 
+import gc
 import json
 from collections.abc import AsyncIterator, Sequence
 from contextlib import asynccontextmanager
@@ -250,9 +251,26 @@ def _error_answer(description: str) -> dict[str, Any]:
 
 @asynccontextmanager
 async def _prepared_science(app: FastAPI) -> AsyncIterator[None]:
-    """Before the first request: the study's optimum searched and its kernels loaded."""
+    """Before the first request: the study's optimum searched and its kernels loaded, and
+    what the process holds for good kept out of the garbage collector's way."""
     await run_in_threadpool(prepare_study_science, app.state.design)
+    freeze_long_lived_objects()
     yield
+
+
+def freeze_long_lived_objects() -> None:
+    """Move every object alive now out of the collector's generations, once a process.
+
+    The modules of numpy, scipy, numba, SQLAlchemy and FastAPI and the warmed-up caches are
+    some 200,000 objects that live as long as the server. Each full collection traversed
+    them all: under load it paused every request for 150 to 240 ms several times a run
+    (bench/load.py), against some 30 ms for the objects requests leave. Garbage is
+    collected first so that none is kept; later apps of the process (tests) find the
+    objects frozen and skip this.
+    """
+    if gc.get_freeze_count() == 0:
+        gc.collect()
+        gc.freeze()
 
 
 def create_app(settings: Settings | None = None, design: StudyDesign | None = None) -> FastAPI:
