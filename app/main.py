@@ -266,7 +266,8 @@ def freeze_long_lived_objects() -> None:
     them all: under load it paused every request for 150 to 240 ms several times a run
     (bench/load.py), against some 30 ms for the objects requests leave. Garbage is
     collected first so that none is kept; later apps of the process (tests) find the
-    objects frozen and skip this.
+    objects frozen and skip this. A frozen object that later dies in a reference cycle is
+    never freed, which is why this runs once, after the warm-up, and not per request.
     """
     if gc.get_freeze_count() == 0:
         gc.collect()

@@ -20,9 +20,7 @@ bounded so that the run stays short.
 
 from __future__ import annotations
 
-import sqlite3
 from collections.abc import Callable, Iterator
-from contextlib import closing
 from dataclasses import dataclass
 from itertools import count
 from pathlib import Path
@@ -46,6 +44,7 @@ from app.config import Settings
 from app.db import Base, create_db_engine, reading
 from app.design import StudyDesign, load_design
 from app.main import create_app
+from app.services.integrity import backup_sqlite
 
 # Tens of seconds a study file: the run starts these groups early (tests/conftest.py).
 pytestmark = pytest.mark.slow
@@ -167,12 +166,8 @@ def served(
     operation meets the participant where the walk left them, whatever the others did."""
     study = prepared(request.param)
     database = tmp_path / "study.db"
-    # SQLite's backup copies what was committed, the write-ahead log's pages included.
-    with (
-        closing(sqlite3.connect(study.database)) as source,
-        closing(sqlite3.connect(database)) as copy,
-    ):
-        source.backup(copy)
+    # What was committed, the write-ahead log's pages included, as `teachlab backup` copies.
+    backup_sqlite(f"sqlite:///{study.database}", database)
     web_app = _fresh_app(request.param, database, create_tables=False)
     yield Served(web_app, study.participant, ADMIN_HEADERS)
     web_app.state.engine.dispose()
