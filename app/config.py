@@ -63,6 +63,13 @@ class Settings(BaseSettings):
         ge=256,
         description="Largest detail of a client event, as compact JSON (UTF-8 bytes).",
     )
+    participant_requests_at_once: int | None = Field(
+        default=None,
+        ge=1,
+        description="Participant API requests let into the app at a time, the others waiting "
+        "in the order of what participants wait for (app.request_order); unset: 1 on SQLite, "
+        "8 on PostgreSQL.",
+    )
     sqlite_busy_timeout_seconds: float = Field(
         default=30.0,
         gt=0,

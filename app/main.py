@@ -24,6 +24,7 @@ from starlette.types import ASGIApp, Message, Receive, Scope, Send
 from app.config import Settings, get_settings
 from app.db import create_db_engine, utcnow
 from app.design import StudyDesign, design_from_settings
+from app.request_order import RequestOrder, default_at_once
 from app.routes import admin, api, docs, health, media, pages
 from app.schemas import ErrorMessage, ValidationProblem
 from app.security import install_security
@@ -304,6 +305,9 @@ def create_app(settings: Settings | None = None, design: StudyDesign | None = No
     app.add_middleware(DatabaseRecovery, faults=app.state.database_faults)
     app.add_middleware(BodySizeLimit, max_bytes=settings.max_body_bytes)
     install_security(app, settings)
+    # Outermost: a request that waits its turn has cost nothing yet.
+    at_once = settings.participant_requests_at_once or default_at_once(settings.database_url)
+    app.add_middleware(RequestOrder, at_once=at_once)
     _document_common_answers(app)
     app.include_router(api.participant_router(app.state.design))
     app.include_router(pages.router)
