@@ -32,6 +32,7 @@ import asyncio
 import heapq
 import itertools
 import threading
+import time
 from dataclasses import dataclass, field
 
 from starlette.types import ASGIApp, Receive, Scope, Send
@@ -48,6 +49,9 @@ _BACKGROUND = frozenset(
 )
 _ANSWER_DRAFTS = "/api/participants/me/answers/"
 _READS = frozenset({"GET", "HEAD", "OPTIONS"})
+
+# The key of the request's scope state that says how long it waited at the door [s].
+WAITED_SECONDS = "teachlab_waited_seconds"
 
 # SQLite runs in the server's process: its requests spend their time on the CPU, and its
 # writes go one at a time anyway. A PostgreSQL request waits on the network for much of its
@@ -114,7 +118,12 @@ class RequestOrder:
         if rank is None:
             await self.app(scope, receive, send)
             return
-        await self._enter(rank)
+        arrived = time.monotonic()
+        if await self._enter(rank):
+            # What the request did happened when it reached the server, not when it went
+            # in: the participant API's "now" (app.routes.api.request_time) goes back by
+            # the wait.
+            scope.setdefault("state", {})[WAITED_SECONDS] = time.monotonic() - arrived
         stalled = False
 
         def stall() -> None:
@@ -135,11 +144,12 @@ class RequestOrder:
                 self.running -= 1
                 self._let_in()
 
-    async def _enter(self, rank: int) -> None:
+    async def _enter(self, rank: int) -> bool:
+        """Go in, once the door lets this request in; whether it had to wait."""
         with self._lock:
             if self._door_open() and not self._waiting:
                 self.running += 1
-                return
+                return False
             waiter = _Waiter(rank, next(self._arrivals), asyncio.get_running_loop().create_future())
             heapq.heappush(self._waiting, waiter)
             self._let_in()  # those ahead may all have been cancelled
@@ -152,6 +162,7 @@ class RequestOrder:
                     self.running -= 1
                     self._let_in()
             raise
+        return True
 
     def _door_open(self) -> bool:
         return self.stalled > 0 or self.running < self.at_once

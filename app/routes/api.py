@@ -17,7 +17,7 @@ simulation never blocks the event loop.
 import json
 from collections import OrderedDict
 from collections.abc import Callable
-from datetime import datetime
+from datetime import datetime, timedelta
 from functools import lru_cache
 from typing import Annotated, Any, cast
 
@@ -35,6 +35,7 @@ from app.db import SessionDep, begin_durable, begin_reading, utcnow
 from app.design import Outcome, StudyDesign
 from app.models import Participant
 from app.rate_limit import RATE_LIMITED, ClientRateLimit, EnrolmentRateLimit
+from app.request_order import WAITED_SECONDS
 from app.schemas import (
     ArmAction,
     ClientEventFields,
@@ -118,9 +119,12 @@ Clock = Callable[[], datetime]
 
 
 async def request_time(request: Request) -> datetime:
-    """Now, by the app's clock (``app.state.clock``, UTC): a test sets it, none waits."""
+    """When the request reached the server, by the app's clock (``app.state.clock``, UTC;
+    a test sets it, none waits): now, less the time it waited its turn
+    (:mod:`app.request_order`), so that an event is stamped when the participant acted."""
     clock: Clock = request.app.state.clock
-    return clock()
+    waited = request.scope.get("state", {}).get(WAITED_SECONDS, 0.0)
+    return clock() - timedelta(seconds=waited) if waited else clock()
 
 
 NowDep = Annotated[datetime, Depends(request_time)]

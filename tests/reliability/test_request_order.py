@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import asyncio
 import threading
+from datetime import UTC, datetime
 
 import pytest
+from fastapi import FastAPI, Request
 from starlette.types import Receive, Scope, Send
 
 from app.config import Settings
@@ -15,10 +17,12 @@ from app.request_order import (
     AWAITED_WRITE,
     BACKGROUND_WRITE,
     SCORE_CHECK,
+    WAITED_SECONDS,
     RequestOrder,
     default_at_once,
     rank_of,
 )
+from app.routes.api import request_time
 
 
 @pytest.mark.parametrize(
@@ -57,11 +61,13 @@ class HeldApp:
 
     def __init__(self) -> None:
         self.entered: list[str] = []
+        self.waited: dict[str, float | None] = {}
         self.release: dict[str, asyncio.Event] = {}
 
     async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
         name = f"{scope['method']} {scope['path']}"
         self.entered.append(name)
+        self.waited[name] = scope.get("state", {}).get(WAITED_SECONDS)
         await self.release.setdefault(name, asyncio.Event()).wait()
 
     def let_go(self, name: str) -> None:
@@ -125,8 +131,23 @@ def test_while_one_runs_the_waiting_go_in_by_rank_then_by_arrival() -> None:
             "PUT /api/participants/me/draft",
         ]
         assert order.running == 0
+        # Each is stamped as of its arrival: the first went in at once, the others waited.
+        assert app.waited.pop("GET /api/participants/me") is None
+        assert all(seconds is not None and seconds > 0 for seconds in app.waited.values())
 
     asyncio.run(scenario())
+
+
+def test_the_participant_api_stamps_a_request_that_waited_with_its_arrival() -> None:
+    app = FastAPI()
+    app.state.clock = lambda: datetime(2026, 12, 16, 12, 0, tzinfo=UTC)
+
+    def now_of(state: dict[str, float]) -> datetime:
+        request = Request({"type": "http", "app": app, "state": state, "headers": []})
+        return asyncio.run(request_time(request))
+
+    assert now_of({}) == datetime(2026, 12, 16, 12, 0, tzinfo=UTC)
+    assert now_of({WAITED_SECONDS: 2.5}) == datetime(2026, 12, 16, 11, 59, 57, 500000, tzinfo=UTC)
 
 
 def test_pages_and_the_experimenter_are_never_held() -> None:
