@@ -125,11 +125,24 @@ class Theta(BaseModel):
 
 class SubmissionDetail(BaseModel):
     phase: int
+    trial: int = Field(description="The trial of the phase (1 where a phase has one).")
+    session: int = Field(description="The visit the trial was made in (1: the first).")
     skill: str
     guided: bool
+    demonstration: Literal["states", "actions"] = Field(
+        description="states: via points the learner was taught with the teacher's noise; "
+        "actions: the participant's actions at the phase's given states."
+    )
     points: list[dict[str, float]] = Field(
         description="The via points by the robot's coordinate names: the pendulum's q, qd; "
-        "the arm's px, py, pxd, pyd."
+        "the arm's px, py, pxd, pyd (in an actions trial, the given states)."
+    )
+    actions: list[float] | list[dict[str, float]] | None = Field(
+        description="In an actions trial, the action set at each given state, as the "
+        "participant API takes them (the pendulum's torque; the arm's fx, fy); else null."
+    )
+    action_bound: float | None = Field(
+        description="The bound |action| <= action_bound of an actions trial; else null."
     )
     noise: list[float] | list[list[float]] | None = Field(
         description="The teacher's noise eps_i: one per point (pendulum), or one row of "

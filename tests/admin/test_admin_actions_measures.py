@@ -86,3 +86,29 @@ def test_the_per_phase_table_writes_n_a_for_det_phibar_of_an_actions_phase() -> 
     assert by_row[("P2", "target")][3] == "n/a"
     assert by_row[("P1", "target")][3].startswith("0.300")
     assert "n/a: |det Phibar| scores the states a participant chose" in table.note
+
+
+def test_a_participants_record_gives_each_trials_actions_at_its_given_states(
+    client: TestClient, db: sessionmaker[Session], bearer: dict[str, str]
+) -> None:
+    who = enrol_in_group(client, db, "target")
+    submit(client, who, 1, ORDINARY)
+    response = client.post(SUBMIT, json={"phase": 2, "actions": [3.5, -4.25]}, headers=who.headers)
+    assert response.status_code == 201, response.text
+
+    path = f"/api/admin/participants/{who.participant_id}"
+    states, actions = client.get(path, headers=bearer).json()["submissions"]
+    assert (states["demonstration"], states["actions"], states["action_bound"]) == (
+        "states",
+        None,
+        None,
+    )
+    assert [(s["trial"], s["session"]) for s in (states, actions)] == [(1, 1), (1, 1)]
+    assert actions["demonstration"] == "actions"
+    assert actions["points"] == [{"q": 0.5, "qd": -1.0}, {"q": -1.0, "qd": 2.0}]
+    assert actions["actions"] == [3.5, -4.25]
+    assert actions["action_bound"] == 20.0
+    # The experimenter's page shows each given state with the torque set there.
+    page = client.get(f"/admin/participants/{who.participant_id}", headers=bearer).text
+    assert "(28.6°, -1.00 rad/s) → 3.50 N·m" in page
+    assert "(-57.3°, 2.00 rad/s) → -4.25 N·m" in page

@@ -212,6 +212,14 @@ def test_the_arm_takes_forces_and_refuses_one_beyond_f_max(
     with db() as session:
         row = session.scalars(select(Submission).where(Submission.phase == 2)).one()
     assert row.actions == [[f["fx"], f["fy"]] for f in forces] and row.robot == "arm"
+    # The experimenter's record gives the forces as the participant sent them.
+    token = client.app.state.settings.admin_token.get_secret_value()  # type: ignore[attr-defined]
+    record = client.get(
+        f"/api/admin/participants/{target.participant_id}",
+        headers={"Authorization": f"Bearer {token}"},
+    ).json()
+    assert record["submissions"][1]["actions"] == forces
+    assert record["submissions"][1]["action_bound"] == 15.0
 
     # Bots over HTTP give the arm's forces too, the target group's confirming each.
     bots = asyncio.run(_drive_bots(client.app, design))  # type: ignore[arg-type]

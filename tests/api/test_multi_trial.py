@@ -267,6 +267,26 @@ def test_the_export_and_the_analysis_have_each_trial(
     assert (comparison.later, comparison.later_trial) == (2, 3)
 
 
+def test_the_experimenters_record_of_a_participant_names_each_trial(
+    client: TestClient, db: sessionmaker[Session], settings: Settings
+) -> None:
+    target = enrol_in_group(client, db, "target")
+    _walk(client, target)
+    assert settings.admin_token is not None
+    bearer = {"Authorization": f"Bearer {settings.admin_token.get_secret_value()}"}
+    path = f"/participants/{target.participant_id}"
+    submissions = client.get(f"/api/admin{path}", headers=bearer).json()["submissions"]
+    assert [(s["phase"], s["trial"]) for s in submissions] == [
+        (1, 1),
+        (2, 1),
+        (2, 2),
+        (2, 3),
+        (3, 1),
+    ]
+    page = client.get(f"/admin{path}", headers=bearer).text
+    assert [f"P2, trial {trial}" in page for trial in (1, 2, 3)] == [True, True, True]
+
+
 def test_the_trial_page_says_which_trial_and_moves_on(
     client: TestClient,
     db: sessionmaker[Session],
