@@ -238,7 +238,7 @@ class HttpSession:
             "phase": trial.phase,
             "trial": trial.trial,
             "index": index,
-            "action": self._action_json(trial, action),
+            "action": trial.skill.robot_model.named_action(action),
         }
         response = await self._send("POST", "/api/participants/me/optimal-action", json=body)
         optimal = checked(response, 200).json()["optimal"]
@@ -250,16 +250,9 @@ class HttpSession:
         body = {
             "phase": trial.phase,
             "trial": trial.trial,
-            "actions": [self._action_json(trial, action) for action in actions],
+            "actions": [trial.skill.robot_model.named_action(action) for action in actions],
         }
         checked(await self._send("POST", "/api/participants/me/demonstrations", json=body), 201)
-
-    @staticmethod
-    def _action_json(trial: ActionTrial, action: ArrayLike) -> float | dict[str, float]:
-        """An action as the API takes it: the torque u, or the arm's ``{"fx", "fy"}``."""
-        values = [float(value) for value in np.ravel(action)]
-        names = trial.skill.robot_model.action_names
-        return values[0] if len(names) == 1 else dict(zip(names, values, strict=True))
 
     async def _come_back(self, step: dict[str, Any]) -> None:
         """Come back a quarter into the next session's window (a shortened window leaves the

@@ -281,14 +281,6 @@ def _action_rows(actions: list[Any] | None) -> list[list[float] | None] | None:
     return [None if action is None else _action_row(action) for action in actions]
 
 
-def _api_action(row: list[float], design: StudyDesign) -> float | dict[str, float]:
-    """A row of the robot's outputs as the API gives an action."""
-    names = design.robot_model.action_names
-    if len(names) == 1:
-        return row[0]
-    return dict(zip(names, row, strict=True))
-
-
 def json_answer(answer: BaseModel, status_code: int = status.HTTP_200_OK) -> Response:
     """``answer`` as the JSON body of a route that declares its type as ``response_model``.
 
@@ -344,7 +336,9 @@ def participant_state(
         feedback=list(feedback_now(participant, design)),
         draft_actions=None
         if draft_actions is None
-        else [None if row is None else _api_action(row, design) for row in draft_actions],
+        else [
+            None if row is None else design.robot_model.named_action(row) for row in draft_actions
+        ],
     )
 
 
@@ -769,8 +763,8 @@ def _optimal_action_route(
         return answer_type.model_validate(
             {
                 "index": reveal.index,
-                "action": _api_action(reveal.action, design),
-                "optimal": _api_action(reveal.optimal, design),
+                "action": design.robot_model.named_action(reveal.action),
+                "optimal": design.robot_model.named_action(reveal.optimal),
             }
         )
 

@@ -470,9 +470,7 @@ def _submission(s: Submission) -> dict[str, Any]:
         "guided": s.guided,
         "demonstration": s.demonstration,
         "points": [dict(zip(robot.coordinate_names, point, strict=True)) for point in s.points],
-        "actions": None
-        if s.actions is None
-        else [_action(robot.action_names, row) for row in s.actions],
+        "actions": None if s.actions is None else [robot.named_action(row) for row in s.actions],
         "action_bound": s.action_bound,
         "noise": s.noise,
         "abs_det_phibar": s.abs_det_phibar,
@@ -488,8 +486,3 @@ def _submission(s: Submission) -> dict[str, Any]:
         "seconds_from_display": s.seconds_from_display,
         "seconds_from_first_move": s.seconds_from_first_move,
     }
-
-
-def _action(names: tuple[str, ...], row: list[float]) -> float | dict[str, float]:
-    """A stored action (a row of the robot's outputs) as the participant API takes it."""
-    return row[0] if len(names) == 1 else dict(zip(names, row, strict=True))

@@ -182,7 +182,7 @@ def test_the_optimal_action_leaks_nowhere_it_is_not_given(
 
 @pytest.mark.parametrize("web_app", [ARM_STUDY], indirect=True)
 def test_the_arm_takes_forces_and_refuses_one_beyond_f_max(
-    client: TestClient, db: sessionmaker[Session], engine: Engine
+    client: TestClient, db: sessionmaker[Session], engine: Engine, settings: Settings
 ) -> None:
     design = load_design(ARM_STUDY)
     target = enrol_in_group(client, db, "target")
@@ -213,7 +213,8 @@ def test_the_arm_takes_forces_and_refuses_one_beyond_f_max(
         row = session.scalars(select(Submission).where(Submission.phase == 2)).one()
     assert row.actions == [[f["fx"], f["fy"]] for f in forces] and row.robot == "arm"
     # The experimenter's record gives the forces as the participant sent them.
-    token = client.app.state.settings.admin_token.get_secret_value()  # type: ignore[attr-defined]
+    assert settings.admin_token is not None
+    token = settings.admin_token.get_secret_value()
     record = client.get(
         f"/api/admin/participants/{target.participant_id}",
         headers={"Authorization": f"Bearer {token}"},

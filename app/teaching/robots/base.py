@@ -127,6 +127,14 @@ class Robot(ABC):
     def theta_shape(self) -> tuple[int, int]:
         return (self.n_outputs, self.n_features)
 
+    def named_action(self, values: ArrayLike) -> float | dict[str, float]:
+        """An action (one value per output) as the API gives and takes it: the pendulum's
+        torque as one number, the arm's force as ``{"fx": ..., "fy": ...}``."""
+        components = [float(value) for value in np.ravel(values)]
+        if len(self.action_names) == 1:
+            return components[0]
+        return dict(zip(self.action_names, components, strict=True))
+
     # --- the domain of a via point -------------------------------------------------------
 
     @abstractmethod
