@@ -84,7 +84,10 @@ class RidgeLearner:
         features = np.asarray(F, dtype=float)
         if features.ndim != 2 or features.shape[1] != self.coef_.shape[-1]:
             raise ValueError(f"F must have shape (N, {self.coef_.shape[-1]}), got {features.shape}")
-        return features @ self.coef_.T
+        # np.asarray(F, dtype=float) is typed as an array of any dtype (numpy 2.x's stubs),
+        # so its product with coef_ is too: the annotation states what it is.
+        learnt: NDArray[np.float64] = features @ self.coef_.T
+        return learnt
 
 
 def ridge_stack(F: NDArray[np.float64], U: NDArray[np.float64], lam: float) -> NDArray[np.float64]:
