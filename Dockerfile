@@ -9,18 +9,26 @@
 # migrates the database at every start, then serves on port 8000.
 
 FROM python:3.11-slim AS build
-ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1
-RUN python -m venv /opt/venv
+# uv.lock fixes every package at the version that passed the suite, each file hash-checked:
+# uv, itself at the lock's version and hashes, installs them into /opt/venv.
+ENV PIP_NO_CACHE_DIR=1 PIP_DISABLE_PIP_VERSION_CHECK=1 \
+    UV_PROJECT_ENVIRONMENT=/opt/venv UV_PYTHON_DOWNLOADS=never UV_LINK_MODE=copy UV_NO_CACHE=1
 # The source folder is the app's home: static/, templates/ and migrations/ are found beside
 # app/ as in a checkout, so the project is installed in place (editable) from here.
 WORKDIR /srv/teachlab
-COPY pyproject.toml README.md alembic.ini ./
+COPY pyproject.toml uv.lock README.md alembic.ini ./
+COPY scripts/locked_requirement.py ./scripts/
+RUN python scripts/locked_requirement.py uv > /tmp/uv-requirement.txt \
+    && pip install --no-cache-dir --require-hashes -r /tmp/uv-requirement.txt
+RUN python -m venv /opt/venv
+# The dependencies first, in a layer of their own that a change of the code leaves as it is.
+RUN uv sync --locked --no-install-project --extra postgres
 COPY app ./app
 COPY static ./static
 COPY templates ./templates
 COPY migrations ./migrations
 COPY studies ./studies
-RUN /opt/venv/bin/pip install --no-cache-dir -e ".[postgres]"
+RUN uv sync --locked --extra postgres
 
 FROM python:3.11-slim
 # Only the virtualenv and the source folder come over: no compiler, no pip cache.

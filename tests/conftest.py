@@ -11,6 +11,7 @@ either, so it runs once.
 from __future__ import annotations
 
 import os
+import subprocess
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -29,6 +30,33 @@ from app.db import Base, create_db_engine, reading
 
 POSTGRES_URL = os.environ.get("TEACHLAB_TEST_POSTGRES_URL")
 BACKENDS = ["sqlite", "postgresql"] if POSTGRES_URL else ["sqlite"]
+# scripts/test --quick: the tests that need no browser and no second process, in the
+# pytest workers alone (see pytest_configure).
+QUICK_TIER = os.environ.get("TEACHLAB_QUICK_TIER") == "1"
+
+
+@pytest.hookimpl(wrapper=True)
+def pytest_runtest_protocol(item: pytest.Item) -> Iterator[object]:
+    """In the quick tier no test may start a process: one that does (a server, the CLI, a
+    tool), or whose fixtures do, must be marked ``process`` so that only the full run runs
+    it. The mark is kept true by refusing every new process while a test runs, so a test
+    that lacks it fails at once and says which mark it needs, instead of making the quick
+    tier slow unnoticed."""
+    if not QUICK_TIER:
+        return (yield)
+    original = subprocess.Popen.__init__
+
+    def refuse(self: subprocess.Popen[bytes], args: object, *rest: object, **kw: object) -> None:
+        raise RuntimeError(
+            f"the quick tier starts no process, and {item.nodeid} starts {args!r}: "
+            "mark it @pytest.mark.process (or its module, with pytestmark)"
+        )
+
+    subprocess.Popen.__init__ = refuse  # type: ignore[assignment,method-assign]
+    try:
+        return (yield)
+    finally:
+        subprocess.Popen.__init__ = original  # type: ignore[method-assign]
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:

@@ -2,10 +2,12 @@
 
 The Dockerfile is parsed, and its steps are replayed on this machine with the image's
 folders mapped into a temporary directory: the COPY lines (minus .dockerignore), the
-virtualenv and the install of the project, then the CMD with the image's environment on
-an empty data folder, and the HEALTHCHECK command against the running server. To stay
-fast the install reuses the dependencies of the main install (which proves the
-dependency install of the same pyproject), so only the project itself is installed.
+virtualenv and the locked install (`uv sync --locked`, for real, from uv's cache that the
+main install filled, so it takes seconds and no download), then the CMD with the image's
+environment on an empty data folder, and the HEALTHCHECK command against the running
+server. The one step not replayed is pip's install of uv itself into the build image's
+Python: the test's own venv has the same locked uv (scripts/sync-venv installs it with
+the same line), and the step's line is checked instead.
 """
 
 from __future__ import annotations
@@ -17,7 +19,6 @@ import shlex
 import shutil
 import subprocess
 import sys
-import sysconfig
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -88,6 +89,12 @@ def test_a_small_image_run_by_a_non_root_user_with_the_data_on_a_volume() -> Non
     # Build tools stay in the build stage: the final one installs nothing.
     assert not any("pip install" in run or "apt-get" in run for run in _all(FINAL, "RUN"))
     assert all("--no-cache-dir" in run for run in _all(BUILD, "RUN") if "pip install" in run)
+    # Everything comes from the lock: pip installs only the locked, hash-checked uv.
+    installs = [run for run in _all(BUILD, "RUN") if "pip install" in run or "uv " in run]
+    assert all("--require-hashes" in run for run in installs if "pip install" in run)
+    assert [run for run in installs if "uv sync" in run] and all(
+        "--locked" in run for run in installs if "uv sync" in run
+    )
     user = _one(FINAL, "USER")
     assert user not in {"root", "0"} and "useradd" in " ".join(_all(FINAL, "RUN"))
     assert [i.keyword for i in FINAL].index("USER") < [i.keyword for i in FINAL].index("CMD")
@@ -118,10 +125,11 @@ def _ignored_patterns() -> list[str]:
 
 
 def _replay_build(image: ImageRoot) -> Path:
-    """COPY and RUN of the build stage; returns the WORKDIR (the installed source)."""
+    """COPY, ENV and RUN of the build stage; returns the WORKDIR (the installed source)."""
     workdir = image.path(_one(BUILD, "WORKDIR"))
     workdir.mkdir(parents=True)
     ignore = shutil.ignore_patterns(*_ignored_patterns())
+    env = dict(os.environ)
     for instruction in BUILD:
         if instruction.keyword == "COPY":
             *sources, destination = shlex.split(instruction.argument)
@@ -130,24 +138,46 @@ def _replay_build(image: ImageRoot) -> Path:
                 if (REPO / source).is_dir():
                     shutil.copytree(REPO / source, target, ignore=ignore)
                 else:
-                    target.mkdir(parents=True, exist_ok=True)
-                    shutil.copy2(REPO / source, target / source)
+                    (target / Path(source).name).parent.mkdir(parents=True, exist_ok=True)
+                    shutil.copy2(REPO / source, target / Path(source).name)
+        elif instruction.keyword == "ENV":
+            for pair in shlex.split(instruction.argument):
+                name, _, value = pair.partition("=")
+                env[name] = image.rewrite(value)
         elif instruction.keyword == "RUN":
-            command = image.rewrite(instruction.argument)
-            if command.startswith("python -m venv"):
-                subprocess.run(
-                    [sys.executable, "-m", "venv", *shlex.split(command)[3:]], check=True
-                )
-                _reuse_installed_dependencies(image.path("/opt/venv"))
-            else:
-                # The dependencies are those of the main install; only the project is new.
-                subprocess.run(f"{command} --no-deps --quiet", shell=True, cwd=workdir, check=True)
+            _replay_run(image.rewrite(instruction.argument), workdir, env)
     return workdir
 
 
-def _reuse_installed_dependencies(venv: Path) -> None:
-    (site,) = venv.glob("lib/python*/site-packages")
-    (site / "main-install-dependencies.pth").write_text(sysconfig.get_paths()["purelib"] + "\n")
+def _replay_run(command: str, workdir: Path, env: dict[str, str]) -> None:
+    """One RUN of the build stage, on this machine."""
+    if "pip install" in command:
+        # uv into the build image's own Python: here the test's venv has it already, from
+        # the same hash-checked line (scripts/sync-venv), which must name the locked uv.
+        wanted, _, _ = command.partition(" > ")
+        line = subprocess.run(
+            shlex.split(wanted), cwd=workdir, capture_output=True, text=True, check=True
+        ).stdout
+        installed = subprocess.run(
+            [str(Path(sys.executable).with_name("uv")), "--version"],
+            capture_output=True,
+            text=True,
+            check=True,
+        ).stdout.split()[1]
+        assert line.startswith(f"uv=={installed} --hash=sha256:"), line
+        return
+    if command.startswith("python -m venv"):
+        subprocess.run([sys.executable, "-m", "venv", *shlex.split(command)[3:]], check=True)
+        return
+    assert command.startswith("uv sync"), command
+    # From the cache the main install filled, linked rather than copied: the same files,
+    # in seconds and with no download (the image copies them, having no cache to link to).
+    replay_env = {k: v for k, v in env.items() if k not in {"UV_NO_CACHE", "UV_LINK_MODE"}}
+    replay_env["UV_OFFLINE"] = "1"
+    uv = str(Path(sys.executable).with_name("uv"))
+    subprocess.run(
+        [uv, *shlex.split(command)[1:], "--quiet"], cwd=workdir, env=replay_env, check=True
+    )
 
 
 def _final_environment(image: ImageRoot, port: int) -> dict[str, str]:
@@ -159,6 +189,7 @@ def _final_environment(image: ImageRoot, port: int) -> dict[str, str]:
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_the_dockerfile_installs_and_serves_the_study(tmp_path: Path) -> None:
     image = ImageRoot(tmp_path / "image")
     workdir = _replay_build(image)

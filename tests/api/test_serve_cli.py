@@ -82,6 +82,7 @@ def _free_port() -> int:
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_serve_migrates_then_answers_on_the_port(tmp_path: Path) -> None:
     port = _free_port()
     env = {**os.environ, "TEACHLAB_DATABASE_URL": f"sqlite:///{tmp_path / 'live.db'}"}

@@ -15,10 +15,10 @@ find an untranslated string whichever way it slipped through:
 
 from __future__ import annotations
 
+import contextlib
+import io
 import json
 import re
-import subprocess
-import sys
 from collections.abc import Iterator
 from dataclasses import dataclass
 from html.parser import HTMLParser
@@ -26,6 +26,7 @@ from pathlib import Path
 
 import pytest
 from babel.messages.catalog import Catalog
+from babel.messages.frontend import CommandLineInterface
 from babel.messages.pofile import read_po
 from fastapi.testclient import TestClient
 from sqlalchemy import Engine
@@ -46,12 +47,9 @@ EXTRACT = ["extract", "-F", "babel.cfg", "-k", "N_", "-c", "TRANSLATORS:", "--no
 
 
 def pybabel(*arguments: str) -> None:
-    subprocess.run(
-        [sys.executable, "-m", "babel.messages.frontend", *arguments],
-        cwd=REPO_ROOT,
-        check=True,
-        capture_output=True,
-    )
+    """The ``pybabel`` command, run by Babel's own command line in this process."""
+    with contextlib.chdir(REPO_ROOT), contextlib.redirect_stdout(io.StringIO()):
+        CommandLineInterface().run(["pybabel", "-q", *arguments])
 
 
 def read_catalog(path: Path, locale: str | None = None) -> Catalog:

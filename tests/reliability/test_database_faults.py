@@ -194,6 +194,7 @@ def lock_holder(sqlite_url: str) -> Iterator[Callable[[], subprocess.Popen[str]]
             holder.wait()
 
 
+@pytest.mark.process
 def test_a_file_locked_by_another_process_answers_503_then_recovers(
     server: TestClient,
     lock_holder: Callable[[], subprocess.Popen[str]],
@@ -245,6 +246,7 @@ def test_a_file_locked_by_another_process_answers_503_then_recovers(
         engine.dispose()
 
 
+@pytest.mark.process
 def test_the_dashboard_reads_while_the_write_lock_is_held(
     server: TestClient, lock_holder: Callable[[], subprocess.Popen[str]]
 ) -> None:

@@ -26,7 +26,7 @@ from app.models import Event, Participant, Submission
 from app.services.integrity import verify_database
 
 # What the database does is tested here: on PostgreSQL too (tests/conftest.py).
-pytestmark = pytest.mark.every_backend
+pytestmark = [pytest.mark.every_backend, pytest.mark.process]
 
 PARTICIPANTS = 12
 PHASES = 6

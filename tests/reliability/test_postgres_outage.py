@@ -33,10 +33,13 @@ from app.db import create_db_engine
 from app.models import Event, Participant, Submission
 from app.services.integrity import verify_database
 
-pytestmark = pytest.mark.skipif(
-    os.environ.get("TEACHLAB_TEST_POSTGRES_URL") is None,
-    reason="the suite runs on SQLite only here (scripts/test found no PostgreSQL)",
-)
+pytestmark = [
+    pytest.mark.skipif(
+        os.environ.get("TEACHLAB_TEST_POSTGRES_URL") is None,
+        reason="the suite runs on SQLite only here (scripts/test found no PostgreSQL)",
+    ),
+    pytest.mark.process,
+]
 
 PARTICIPANTS = 4
 PHASES = 6

@@ -75,6 +75,7 @@ def _exported(client: TestClient, admin_token: str) -> set[tuple[str, int]]:
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_the_restore_drill_brings_back_every_acknowledged_submission(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

@@ -22,7 +22,7 @@ from serving import ServerRun, clean_environment, free_port, running_server
 
 from app.routes.api import PARTICIPANT_COOKIE
 
-pytestmark = pytest.mark.slow
+pytestmark = [pytest.mark.slow, pytest.mark.process]
 
 SIGN_IN_LINK = re.compile(r"https?://\S+/admin/login\?token=(\S+)")
 POINTS = [{"q": 1.0, "qd": 2.0}, {"q": -0.5, "qd": 1.0}]
