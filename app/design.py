@@ -27,6 +27,7 @@ from pydantic import (
 )
 
 from app.comparison_design import ComparisonDesign, ComparisonProblem, PhaseShape, check_comparisons
+from app.consent_design import ConsentDesign
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.phase_design import (
     FeedbackKind,
@@ -257,6 +258,7 @@ class StudyDesign(BaseModel):
         "'^[0-9a-f]{24}$' for Prolific's ids; another id is refused.",
     )
     completion: CompletionLinks = Field(default_factory=CompletionLinks)
+    consent: ConsentDesign = Field(default_factory=ConsentDesign)
     instruction_video: InstructionVideo | None = None
     questionnaires: tuple[QuestionnaireDesign, ...] = Field(
         default=(),
@@ -555,6 +557,11 @@ class StudyDesign(BaseModel):
 
     def completion_link(self, completion_code: str) -> str | None:
         return self.outcome_link("completed", completion_code)
+
+    @property
+    def contact(self) -> str | None:
+        """Who participants can contact about the study (``[consent] contact``), if anyone."""
+        return self.consent.contact
 
 
 def _require_catalog(language: str) -> None:
