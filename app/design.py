@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 import re
 import tomllib
+from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated, Any, Literal
 
@@ -107,6 +108,15 @@ def _outcome_link(value: Any) -> Any:
 OutcomeLink = Annotated[str | RecruiterCode, BeforeValidator(_outcome_link)]
 
 
+@dataclass(frozen=True)
+class SessionEnd:
+    """The recruiter's outcome of a session that another follows: its code, when it is
+    one (the participant enters it), and the link that confirms it."""
+
+    code: str | None
+    link: str
+
+
 class CompletionLinks(BaseModel):
     """The ``[completion]`` table: where the participant goes at each outcome.
 
@@ -122,6 +132,9 @@ class CompletionLinks(BaseModel):
     completed: OutcomeLink | None = None
     declined: OutcomeLink | None = None
     closed: OutcomeLink | None = None
+    # The end of session 1, 2, ... before the last (whose end is ``completed``): a
+    # recruiter that runs each visit as a study of its own needs a code for each.
+    sessions: dict[int, OutcomeLink] = Field(default_factory=dict)
 
     @field_validator("url")
     @classmethod
@@ -140,7 +153,21 @@ class CompletionLinks(BaseModel):
                 f"a participant who declines consent has no {PARTICIPANT_CODE_FIELD}: "
                 "use the recruiter's code for that outcome",
             )
+        for number, link in self.sessions.items():
+            if isinstance(link, str) and PARTICIPANT_CODE_FIELD in link:
+                raise _InvalidAt(
+                    ("completion", "sessions", str(number)),
+                    f"the end of a session gives no {PARTICIPANT_CODE_FIELD} (the participant's "
+                    "own code comes at the end of the study): use the recruiter's code",
+                )
         return self
+
+    def session_end(self, session: int) -> SessionEnd | None:
+        """What ends ``session`` (not the last) at the recruiter's, if the study says."""
+        link = self.sessions.get(session)
+        if isinstance(link, RecruiterCode):
+            return SessionEnd(code=link.code, link=self.url.replace("{code}", link.code))
+        return None if link is None else SessionEnd(code=None, link=link)
 
     def template(self, outcome: Outcome) -> str | None:
         """The outcome's link, ``{completion_code}`` still in it; None when it has none."""
@@ -400,6 +427,12 @@ class StudyDesign(BaseModel):
             raise _InvalidAt(("comparisons", exc.index, *exc.key), str(exc)) from None
         if problem := session_problem(self.sessions, self.phases_total):
             raise _InvalidAt(*problem)
+        for number in self.completion.sessions:
+            if not 1 <= number <= len(self.sessions):
+                raise _InvalidAt(
+                    ("completion", "sessions", str(number)),
+                    _session_end_problem(number, len(self.sessions) + 1),
+                )
         return self._check_questionnaires()
 
     def _check_questionnaires(self) -> StudyDesign:
@@ -555,6 +588,10 @@ class StudyDesign(BaseModel):
             return template
         return template.replace(PARTICIPANT_CODE_FIELD, completion_code)
 
+    def session_end(self, session: int) -> SessionEnd | None:
+        """The recruiter's code and link for the end of ``session``, one another follows."""
+        return self.completion.session_end(session)
+
     def completion_link(self, completion_code: str) -> str | None:
         return self.outcome_link("completed", completion_code)
 
@@ -562,6 +599,15 @@ class StudyDesign(BaseModel):
     def contact(self) -> str | None:
         """Who participants can contact about the study (``[consent] contact``), if anyone."""
         return self.consent.contact
+
+
+def _session_end_problem(number: int, sessions_total: int) -> str:
+    if sessions_total == 1:
+        return "the study runs in one sitting (no [[sessions]]): its end is [completion] completed"
+    return (
+        f"must name a session that another follows (1..{sessions_total - 1}), got {number}; "
+        f"the end of the last session, {sessions_total}, is [completion] completed"
+    )
 
 
 def _require_catalog(language: str) -> None:

@@ -7,7 +7,9 @@ and ``window_days`` (how long it stays open); both are days and may be fractions
 pilot can use minutes. ``late`` says what happens to a participant who comes back after
 the window: ``"allowed"`` (the default) lets them go on and records the visit as late,
 ``"closed"`` ends their part with the ``closed`` completion outcome. Session 1 holds the
-phases before the first ``[[sessions]]`` table's.
+phases before the first ``[[sessions]]`` table's. ``refresher`` is a reminder of the task
+that the page welcoming the participant back shows (paragraphs apart by a blank line), for
+someone who last saw the task a week ago.
 
 Questionnaires keep their places: one after the last phase of a session is asked before
 the break, so ``after_phase = 4`` ends a first session of phases 1 to 4.
@@ -15,11 +17,12 @@ the break, so ``after_phase = 4`` ends a first session of phases 1 to 4.
 
 from __future__ import annotations
 
+import re
 from dataclasses import dataclass
 from datetime import datetime, timedelta
 from typing import TYPE_CHECKING, Annotated, Literal
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, field_validator
 
 if TYPE_CHECKING:
     from app.design import StudyDesign
@@ -27,6 +30,7 @@ if TYPE_CHECKING:
 Days = Annotated[float, Field(gt=0.0, le=3650.0, allow_inf_nan=False)]
 LateRule = Literal["allowed", "closed"]
 SECONDS_PER_DAY = 86400.0
+REFRESHER_MAX_LENGTH = 4000
 
 
 class SessionDesign(BaseModel):
@@ -38,6 +42,22 @@ class SessionDesign(BaseModel):
     after_days: Days
     window_days: Days
     late: LateRule = "allowed"
+    refresher: str | None = Field(default=None, min_length=1, max_length=REFRESHER_MAX_LENGTH)
+
+    @field_validator("refresher")
+    @classmethod
+    def _says_something(cls, refresher: str | None) -> str | None:
+        if refresher is not None and not refresher.strip():
+            raise ValueError("must remind the participant of the task, got only spaces")
+        return refresher
+
+    @property
+    def refresher_paragraphs(self) -> tuple[str, ...]:
+        """The refresher's paragraphs: its text cut at blank lines, each on one line."""
+        if self.refresher is None:
+            return ()
+        blocks = re.split(r"\n\s*\n", self.refresher.strip())
+        return tuple(" ".join(block.split()) for block in blocks)
 
     def opens_after(self, finished_at: datetime) -> tuple[datetime, datetime]:
         """When the visit opens and closes for a participant whose previous session ended
@@ -93,6 +113,9 @@ class SessionPlan:
     def session_of(self, phase: int) -> int:
         """The 1-based session that holds ``phase``."""
         return sum(1 for first in self.first_phases if first <= phase)
+
+    def first_phase_of(self, session: int) -> int:
+        return self.first_phases[session - 1]
 
     def last_phase_of(self, session: int) -> int:
         if session == self.sessions_total:

@@ -149,3 +149,51 @@ def test_a_bad_video_is_refused_at_load_with_key_and_line(
     line = _line_of(text, line_needle)
     assert message.startswith(f"{study_file}, line {line}: instruction_video.{key}: "), message
     assert reason in message
+
+
+SESSIONS = (
+    '[[phases]]\nskill = "S1"\n\n[[phases]]\nskill = "S2"\n\n[[phases]]\nskill = "S1"\n\n'
+    "[[sessions]]\nphases = [2]\nafter_days = 7\nwindow_days = 7\n\n"
+    "[[sessions]]\nphases = [3]\nafter_days = 7\nwindow_days = 7\n\n"
+)
+
+
+def test_each_session_before_the_last_may_end_with_a_recruiters_code_of_its_own() -> None:
+    design = parse_design(
+        SESSIONS + '[completion]\ncompleted = {code = "DONE2027"}\n\n'
+        '[completion.sessions]\n1 = {code = "P1DONE01"}\n2 = "https://panel.example/part-2"\n'
+    )
+    first, second = design.session_end(1), design.session_end(2)
+    assert first is not None and second is not None
+    assert first.code == "P1DONE01"
+    assert first.link == "https://app.prolific.com/submissions/complete?cc=P1DONE01"
+    assert (second.code, second.link) == (None, "https://panel.example/part-2")
+    assert design.session_end(3) is None  # the last session's end is completed
+    assert default_design().session_end(1) is None
+
+
+@pytest.mark.parametrize(
+    ("text", "line_needle", "reason"),
+    [
+        (
+            SESSIONS + '[completion.sessions]\n3 = {code = "P3DONE01"}\n',
+            "3 = ",
+            r"completion.sessions.3: must name a session that another follows \(1..2\)",
+        ),
+        (
+            SESSIONS + '[completion.sessions]\n1 = "https://panel.example/?c={completion_code}"\n',
+            "1 = ",
+            "completion.sessions.1: the end of a session gives no {completion_code}",
+        ),
+        (
+            'sigma = 0.1\n\n[completion.sessions]\n1 = {code = "P1DONE01"}\n',
+            "1 = ",
+            "completion.sessions.1: the study runs in one sitting",
+        ),
+    ],
+)
+def test_a_wrong_session_outcome_is_refused_with_its_key_and_line(
+    text: str, line_needle: str, reason: str
+) -> None:
+    with pytest.raises(DesignError, match=f"line {_line_of(text, line_needle)}: {reason}"):
+        parse_design(text)

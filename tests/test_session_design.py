@@ -104,3 +104,21 @@ def test_a_bad_session_is_refused_with_its_key_and_line(
     with pytest.raises(DesignError) as refused:
         parse_design(_sessions(*tables), source="lab.toml")
     assert str(refused.value) == f"lab.toml, line {line}: {message}"
+
+
+def test_a_session_may_remind_the_participant_of_the_task() -> None:
+    design = parse_design(
+        _sessions(
+            'phases = [3, 4]\nafter_days = 7\nwindow_days = 7\nrefresher = """\n'
+            "Watch the movement first.\n  Then choose the via points.\n\nSubmit them once.\n"
+            '"""'
+        )
+    )
+    (visit,) = design.sessions
+    assert visit.refresher_paragraphs == (
+        "Watch the movement first. Then choose the via points.",
+        "Submit them once.",
+    )
+    assert SessionPlan.of(design).first_phase_of(2) == 3
+    with pytest.raises(DesignError, match=r"line 17: sessions\[0\].refresher: must remind"):
+        parse_design(_sessions('phases = [3, 4]\nafter_days = 7\nwindow_days = 7\nrefresher = " "'))
