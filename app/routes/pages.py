@@ -38,7 +38,7 @@ from fastapi.templating import Jinja2Templates
 from sqlalchemy.orm import Session
 
 from app.db import SessionDep, begin_reading
-from app.design import StudyDesign
+from app.design import Outcome, StudyDesign
 from app.i18n import decimal_formatter, html_language, negotiate_language, translations
 from app.routes.action_inputs import (
     ActionInputs,
@@ -68,6 +68,8 @@ from app.services.actions import reveals_of_trial
 from app.services.errors import NotAuthenticated, NotFound
 from app.services.participants import authenticate, return_with_key
 from app.services.previews import PreviewView, jump_preview, preview_view
+from app.services.sessions import FinishedPart, finished_by_return_key
+from app.session_design import SessionPlan
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
 TEMPLATES_DIR = REPO_ROOT / "templates"
@@ -204,8 +206,9 @@ def _redirect(request: Request, page: str) -> RedirectResponse:
     return RedirectResponse(request.url_for(page), status_code=303, headers=NO_STORE)
 
 
-def _where_is(state: ParticipantState) -> str:
-    """The page of where the participant is: a newcomer has not started phase 1 yet."""
+def _where_is(state: ParticipantState, design: StudyDesign) -> str:
+    """The page of where the participant is: a newcomer has not started phase 1 yet, and
+    one who has come back for a session has not started its first trial."""
     if isinstance(state.step, ReplayStep):  # before the next trial, and before the end
         return "replay_page"
     if state.completed or isinstance(state.step, ClosedStep):
@@ -214,8 +217,14 @@ def _where_is(state: ParticipantState) -> str:
         return "questionnaire_page"
     if isinstance(state.step, WaitStep):
         return "wait_page"
-    if state.phase == 1 and state.trial == 1 and state.draft is None:
+    untouched = state.trial == 1 and state.draft is None and state.draft_actions is None
+    if state.phase == 1 and untouched:
         return "instructions_page"
+    first_of_session = state.session > 1 and (
+        state.phase == SessionPlan.of(design).first_phase_of(state.session)
+    )
+    if first_of_session and untouched:
+        return "welcome_page"
     return "study_page"
 
 
@@ -262,6 +271,9 @@ def _render(
         **context,
         "html_lang": html_language(language),
         "preview": preview,
+        # Who to ask, for the pages that name it (templates/contact.html).
+        "contact": design.contact,
+        "contact_email": design.consent.contact_email,
         "script_messages": script_messages(scripts, translations(language)),
     }
     return templates_in(language).TemplateResponse(request, template, context, headers=headers)
@@ -271,7 +283,7 @@ def _render(
 def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
     """The study link: what the study is and records, and the consent checkbox."""
     if state is not None:
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     params = dict(request.query_params)
     id_param = next((name for name in RECRUITER_ID_PARAMS if params.get(name)), None)
     external_id = params.pop(id_param) if id_param else None
@@ -306,7 +318,7 @@ def instructions_page(
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, TrialStep):
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     return _render(
         request,
         design,
@@ -336,7 +348,7 @@ def study_page(
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, TrialStep):
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     if state.demonstration == "actions":
         return _actions_page(request, state, design, preview, token, session)
     scripts = ["study", *(["guidance"] if state.guided else []), *_robot_scripts(design)]
@@ -415,7 +427,7 @@ def replay_page(
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, ReplayStep):
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     phase = design.phase(state.step.phase)
     return _render(
         request,
@@ -434,6 +446,38 @@ def replay_page(
     )
 
 
+@router.get("/welcome", name="welcome_page")
+def welcome_page(
+    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+) -> Response:
+    """Back for a session: which session this is, what it holds, a reminder of the task."""
+    if state is None:
+        return _redirect(request, "consent_page")
+    if _where_is(state, design) != "welcome_page":
+        return _redirect(request, _where_is(state, design))
+    plan = SessionPlan.of(design)
+    first, last = plan.first_phase_of(state.session), plan.last_phase_of(state.session)
+    questionnaires = [
+        questionnaire
+        for phase in range(first, last + 1)
+        for questionnaire in design.questionnaires_after(phase)
+    ]
+    return _render(
+        request,
+        design,
+        "welcome.html",
+        [],
+        preview,
+        session=state.session,
+        sessions_total=state.sessions_total,
+        first_phase=first,
+        last_phase=last,
+        phases_total=design.phases_total,
+        questionnaires=len(questionnaires),
+        refresher=plan.visit(state.session).refresher_paragraphs,
+    )
+
+
 @router.get("/questionnaire", name="questionnaire_page")
 def questionnaire_page(
     request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
@@ -442,7 +486,7 @@ def questionnaire_page(
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, QuestionnaireStep):
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     return _render(
         request, design, "questionnaire.html", ["questionnaire"], preview, step=state.step
     )
@@ -455,10 +499,10 @@ def done_page(
     """The completion code, or the recruiter's completion link with the code in it."""
     if state is None:
         return _redirect(request, "consent_page")
-    if _where_is(state) != "done_page":
+    if _where_is(state, design) != "done_page":
         # Back to the trial (not to the instructions) while a trial comes now.
         trial = isinstance(state.step, TrialStep)
-        return _redirect(request, "study_page" if trial else _where_is(state))
+        return _redirect(request, "study_page" if trial else _where_is(state, design))
     if state.completion_url is not None:
         return RedirectResponse(state.completion_url, status_code=303, headers=NO_STORE)
     return _render(
@@ -495,16 +539,36 @@ def wait_page(request: Request, state: MaybeStateDep, design: DesignDep, now: No
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, WaitStep):
-        return _redirect(request, _where_is(state))
+        return _redirect(request, _where_is(state, design))
     return _render(
         request,
         design,
         "wait.html",
-        [],
+        ["done"],  # the Copy button's words, for the code of the session just finished
         step=state.step,
         sessions_total=state.sessions_total,
+        session_end=design.session_end(state.step.session - 1),
         early=now < state.step.opens_at and _came_back(request),
         return_link=str(request.base_url).rstrip("/") + state.step.return_path,
+    )
+
+
+def _finished_page(request: Request, design: StudyDesign, finished: FinishedPart) -> Response:
+    """The return link of someone whose part is over: that it is, their code, and the
+    recruiter's link of their outcome (followed, not forced: they may have been there)."""
+    visit = finished.closed
+    closed = None if visit is None else ClosedStep(session=visit.session, closes_at=visit.closes_at)
+    outcome: Outcome = "completed" if closed is None else "closed"
+    return _render(
+        request,
+        design,
+        "done.html",
+        ["done"],
+        completion_code=finished.completion_code,
+        phases_total=design.phases_total,
+        closed=closed,
+        finished_before=True,
+        recruiter_link=design.outcome_link(outcome, finished.completion_code),
     )
 
 
@@ -521,6 +585,11 @@ def return_page(
     try:
         enrolment = return_with_key(session, design, key, now)
     except NotFound:
+        session.rollback()
+        finished = finished_by_return_key(session, design, key)
+        session.commit()
+        if finished is not None:
+            return _finished_page(request, design, finished)
         page = _render(request, design, "return_refused.html", [])
         page.status_code = 404
         return page

@@ -188,6 +188,40 @@ def participant_by_return_key(session: Session, design: StudyDesign, key: str) -
     return participant
 
 
+@dataclass(frozen=True)
+class FinishedPart:
+    """A participant whose part in the study is over, as their return link finds them."""
+
+    completion_code: str | None
+    closed: ReturnVisit | None  # the visit that closed to their late return, if it did
+
+
+def finished_by_return_key(session: Session, design: StudyDesign, key: str) -> FinishedPart | None:
+    """The participant whose return link (or recruiter id) is ``key`` if their part is over:
+    the study completed, or closed to a late return; None for anyone else, or no one.
+
+    Their link is kept after the last session so that it can say they finished, and give
+    the code they may need again, rather than call itself mistyped.
+    """
+    if not design.sessions:
+        return None
+    visit = session.scalar(select(ReturnVisit).where(ReturnVisit.return_key == key))
+    if visit is not None:
+        participant = session.get(Participant, visit.participant_id)
+    else:
+        participant = session.scalar(select(Participant).where(Participant.external_id == key))
+    if participant is None:
+        return None
+    closed = session.scalar(
+        select(ReturnVisit).where(
+            ReturnVisit.participant_id == participant.id, ReturnVisit.closed_at.is_not(None)
+        )
+    )
+    if participant.completed_at is None and closed is None:
+        return None
+    return FinishedPart(completion_code=participant.completion_code, closed=closed)
+
+
 def latest_return_key(session: Session, participant: Participant) -> str | None:
     """The key of the participant's latest return link, if they have one."""
     return session.scalar(

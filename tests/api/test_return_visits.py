@@ -184,6 +184,12 @@ def test_a_late_return_to_a_closing_study_ends_with_the_closed_outcome(
         .endswith("/done")
     )
     assert client.post("/api/participants/return", json={"key": "prolific-0001"}).status_code == 404
+    # The link's page says that the study is over for them, with their code, signing no one in.
+    with TestClient(client.app, base_url=BASE_URL) as other_browser:
+        over = other_browser.get("/return/prolific-0001", follow_redirects=False)
+        assert over.status_code == 200 and "Session 2 closed on" in over.text
+        assert state["completion_code"] in over.text
+        assert not other_browser.cookies.get("teachlab_participant")
 
 
 def test_the_return_link_and_the_recruiter_id_sign_in_from_another_browser(
@@ -198,7 +204,9 @@ def test_the_return_link_and_the_recruiter_id_sign_in_from_another_browser(
         assert page.status_code == 303
         assert other_browser.cookies.get("teachlab_participant")
         followed = other_browser.get(page.headers["location"])
-        assert followed.url.path == "/study"
+        # Welcomed back before the session's first trial (which the welcome page links).
+        assert followed.url.path == "/welcome"
+        assert "This is session 2 of 2" in followed.text
     # The key gave a new token: the old one is gone.
     assert client.get(ME, headers=who.headers).status_code == 401
     by_id = client.post("/api/participants/return", json={"key": "prolific-0001"})

@@ -90,6 +90,8 @@ def test_the_wait_page_the_calendar_an_early_return_and_the_return(
 
     clock.advance(days=7, minutes=1)  # in the window
     returning.reload()
+    returning.wait_for_url(server.url("/welcome"))  # welcomed back, then on to the trial
+    returning.get_by_role("link", name="Continue with phase 2").click()
     returning.wait_for_url(server.url("/study"))
     expect(returning.get_by_role("button", name="Submit my via points")).to_be_visible()
     try:
