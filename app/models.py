@@ -141,9 +141,12 @@ class Submission(Base):
     # Phi and Phibar in the paper's layout, s x N.
     phi: Mapped[list[list[float]]] = mapped_column(JSON)
     phibar: Mapped[list[list[float]]] = mapped_column(JSON)
+    # sqrt(det G), G = (s/N) Phibar Phibar^T: |det Phibar| for N = s, the raw volume the
+    # index is made of (stored beside it).
     abs_det_phibar: Mapped[float] = mapped_column(Float)
-    # 100 |det Phibar| (the index for another robot); null in an actions trial, where the
-    # study chose the states and no score rates them.
+    # The index: 100 |det Phibar| for the pendulum, 100 (det G / det G*)^(1/s) for another
+    # robot (SPEC section 6); null in an actions trial, where the study chose the states and
+    # no score rates them.
     score: Mapped[float | None] = mapped_column(Float)
     # Theta~ row by row, shape (outputs, s): [[k, d]] for the pendulum, 2 x 5 for the arm.
     theta: Mapped[list[list[float]]] = mapped_column(JSON)

@@ -262,7 +262,11 @@ class RobotDescription(BaseModel):
 
 
 class ScoreResponse(BaseModel):
-    score: float = Field(description="100 |det Phibar| of the points, in [0, 100].")
+    score: float = Field(
+        description="The index of the points, in [0, 100]: 100 |det Phibar| for the paper's "
+        "pendulum; for another robot 100 (det G / det G*)^(1/s), G = (s/N) Phibar Phibar^T "
+        "relative to the machine teacher's optimum G* (SPEC section 6)."
+    )
 
 
 class DemonstrationOutcome(BaseModel):

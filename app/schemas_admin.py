@@ -150,8 +150,8 @@ class SubmissionDetail(BaseModel):
     )
     abs_det_phibar: float
     score: float | None = Field(
-        description="100 |det Phibar| (the arm's relative to the optimum); null in an actions "
-        "trial, which has no score."
+        description="The index: 100 |det Phibar| (the arm's 100 (det G / det G*)^(1/s), "
+        "relative to the optimum); null in an actions trial, which has no score."
     )
     theta: Theta | list[list[float]] = Field(
         description="The learnt parameters theta~: (k, d) for the pendulum, Theta~ row by "

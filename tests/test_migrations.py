@@ -448,3 +448,72 @@ def test_submissions_before_actions_are_of_states_and_reveals_are_one_per_state(
             assert "actions" not in names and "demonstration" not in names
     finally:
         engine.dispose()
+
+
+def test_stored_arm_scores_become_the_d_efficiency_and_the_pendulums_stay(
+    database_url: str,
+) -> None:
+    """0012: an arm score stored as 100 sqrt(det G / det G*) becomes 100 (det G /
+    det G*)^(1/s) with s = 5 (its Phibar's rows); a pendulum score (s = 2) is untouched;
+    the downgrade gives the stored scores back."""
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0011")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, trial, session, skill, target, robot, guided, points, noise, "
+        "sigma, v_max, domain, lam, phi, phibar, abs_det_phibar, score, theta, theta_k, "
+        "theta_d, e_rmse, e_l2, diverged, submitted_at"
+    )
+    arm_phibar = json.dumps([[0.1] * 5] * 5)
+    rows = [
+        # phase, robot, phibar (s x N), score
+        (1, "pendulum", json.dumps([[0.5, 0.1], [0.2, 0.4]]), 18.0),
+        (2, "arm", arm_phibar, 10.25),
+        (3, "arm", arm_phibar, 100.0),
+        (4, "arm", arm_phibar, 0.0),
+    ]
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at, is_preview) VALUES ('t', '{}', 'target', :now, 7, 2, :now, "
+                    ":now, :now, false)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            for phase, robot, phibar, score in rows:
+                connection.execute(
+                    text(
+                        f"INSERT INTO submission ({columns}) VALUES (1, :phase, 1, 1, 'A1', "
+                        "'{}', :robot, true, '[]', '[]', 0.1, 1.5, '{}', 1e-6, '[]', :phibar, "
+                        "0.1, :score, '[]', null, null, 0.2, 0.3, false, :now)"
+                    ),
+                    {
+                        "phase": phase,
+                        "robot": robot,
+                        "phibar": phibar,
+                        "score": score,
+                        "now": "2026-12-01 10:05:00",
+                    },
+                )
+        select_scores = text("SELECT score FROM submission ORDER BY phase")
+        migrate_to_head(database_url)
+        with engine.connect() as connection:
+            scores = connection.execute(select_scores).scalars().all()
+        assert scores == pytest.approx([18.0, 100 * 0.1025 ** (2 / 5), 100.0, 0.0], rel=1e-12)
+        assert 40 < scores[1] < 41
+        command.downgrade(config, "0011")
+        with engine.connect() as connection:
+            scores = connection.execute(select_scores).scalars().all()
+        assert scores == pytest.approx([18.0, 10.25, 100.0, 0.0], rel=1e-12)
+    finally:
+        engine.dispose()

@@ -47,7 +47,7 @@ from app.questionnaire_design import (
 from app.services.dashboard import participant_status
 from app.services.previews import real_participants
 from app.services.replay import study_has_replay
-from app.teaching import PendulumFeatures
+from app.teaching import PendulumFeatures, machine_teacher_optimum
 
 #: The key of a snapshot's moment in its ``Session.info`` (see :func:`read_snapshot`).
 AS_OF = "teachlab_as_of"
@@ -424,14 +424,14 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
             "abs_det_phibar",
             "number",
             "dimensionless, [0, 1]",
-            "sqrt(det((s/N) Phibar Phibar^T)) of the via points.",
+            "The raw |det Phibar| of the via points: sqrt(det G), G = (s/N) Phibar Phibar^T "
+            "(s x s; for N = s exactly |det Phibar|).",
         ),
         Column(
             "score",
             "number",
             "dimensionless, [0, 100]",
-            "The index: 100 sqrt(det((s/N) Phibar Phibar^T)) over the same of the machine "
-            "teacher's optimal N points in the domain (SPEC section 6).",
+            _robot_score_meaning(design),
         ),
         *noise,
         Column("theta_shape", "text", "", f"The shape of Theta~, rows x columns ({features})."),
@@ -472,6 +472,19 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         *domain,
         Column("lam", "number", "", "The ridge parameter lambda of the learner."),
         *phi,
+    )
+
+
+def _robot_score_meaning(design: StudyDesign) -> str:
+    """The codebook's words for the index of another robot, with the optimum's volume, so
+    that the score can be recomputed from abs_det_phibar alone."""
+    s, n = design.robot_model.n_features, design.points_per_trial
+    optimum = machine_teacher_optimum(design.robot, design.via_domain, n).volume
+    return (
+        "The index, the D-efficiency 100 (det G / det G*)^(1/s) = 100 (abs_det_phibar / "
+        f"{optimum:.6g})^(2/{s}), at most 100, where {optimum:.6g} is sqrt(det G*) of the "
+        f"machine teacher's optimal {n} points in the domain (SPEC section 6): 100 is as "
+        "informative as the optimum. Empty in an actions trial."
     )
 
 

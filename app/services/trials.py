@@ -95,7 +95,8 @@ def validate_points(points: Points, design: StudyDesign) -> None:
 
 def points_score(points: Points, design: StudyDesign) -> float:
     """The score a guided participant sees: 100 |det Phibar| for the paper's pendulum, the
-    index relative to the machine teacher's optimum (SPEC section 6) for another robot."""
+    index 100 (det G / det G*)^(1/s) relative to the machine teacher's optimum (SPEC
+    section 6) for another robot."""
     states = np.asarray(points, dtype=float)
     if design.robot == "pendulum":
         return teaching_score(states, v_max=design.v_max)
@@ -110,7 +111,8 @@ def score_points(
     now: datetime,
     trial: int | None = None,
 ) -> float:
-    """100 |det Phibar| of ``points``, only in a guided trial; every request is logged.
+    """The index of ``points`` (:func:`points_score`), only in a guided trial; every
+    request is logged.
 
     ``trial`` is the trial the page scores (required where the current phase has several:
     a page left open on an earlier trial gets a 409, not another trial's score).

@@ -111,9 +111,10 @@ class DemonstrationResult:
         The shape of Theta~: (2,) for the pendulum (as ``theta`` has always been), (2, 5)
         for the arm.
 
-    For a robot other than the pendulum, ``abs_det_phibar`` is sqrt(det((s/N) Phibar
-    Phibar^T)) and ``score`` the index relative to the machine teacher's optimum (SPEC
-    section 6).
+    For a robot other than the pendulum, ``abs_det_phibar`` is sqrt(det G), G = (s/N)
+    Phibar Phibar^T (the raw |det Phibar| for N = s), and ``score`` the index relative to
+    the machine teacher's optimum, 100 (det G / det G*)^(1/s) (SPEC section 6,
+    :func:`~app.teaching.quality.d_efficiency`).
     """
 
     phi: list[list[float]]

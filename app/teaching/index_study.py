@@ -25,7 +25,7 @@ from numpy.typing import NDArray
 
 from app.teaching.learner import ridge_stack
 from app.teaching.pendulum import target_rollout
-from app.teaching.quality import _log_abs_det, machine_teacher_optimum
+from app.teaching.quality import _log_abs_det, d_efficiency, machine_teacher_optimum
 from app.teaching.robots.base import Domain, Robot
 from app.teaching.skills import A1, A2, Skill
 from app.teaching.study import cell_rng
@@ -148,7 +148,7 @@ def set_indices(config: IndexStudyConfig, points: NDArray[np.float64]) -> NDArra
     phibar = robot.normalised_features(points.reshape(-1, points.shape[-1]), domain)
     log_volume = _log_abs_det(phibar.reshape(points.shape[0], points.shape[1], -1))
     optimum = machine_teacher_optimum(robot.name, domain, config.n_points)
-    return np.minimum(100.0, 100.0 * np.exp(log_volume) / optimum.volume)
+    return d_efficiency(np.exp(log_volume), optimum.volume, robot.n_features)
 
 
 def _teach(

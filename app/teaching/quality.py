@@ -252,7 +252,8 @@ class MachineTeacherOptimum:
     points : ndarray, shape (N, n), read-only
         Via-point states, rows in the robot's coordinates.
     volume : float
-        sqrt(det((s/N) Phibar* Phibar*^T)) of these points, in (0, 1]; the index divides by it.
+        sqrt(det G*) = sqrt(det((s/N) Phibar* Phibar*^T)) of these points, in (0, 1]; the
+        index compares with it (:func:`d_efficiency`).
     """
 
     robot: str
@@ -327,14 +328,52 @@ def machine_teacher_optimum(
     return MachineTeacherOptimum(robot.name, domain, points, min(1.0, volume))
 
 
+def d_efficiency(
+    volume: ArrayLike, optimum_volume: float, n_features: int
+) -> NDArray[np.float64]:
+    """The index for any robot (SPEC section 6): the D-efficiency of a demonstration.
+
+    With N >= s via points, G = (s/N) Phibar Phibar^T (s x s) and G* the same of the
+    machine teacher's optimal N points in the study's domain,
+
+        score = 100 (det G / det G*)^(1/s) = 100 (sqrt(det G) / sqrt(det G*))^(2/s),
+
+    the D-efficiency of optimum experimental design (Atkinson, Donev and Tobias, Optimum
+    Experimental Designs, ch. 11): the determinant ratio per parameter, so that 100 means
+    "as informative as the best demonstration" for every robot, s, N and domain. For s = 2
+    the exponent 2/s is 1: the pendulum's score is 100 |det Phibar| / |det Phibar*|, and
+    at the paper's box and N = 2 (|det Phibar*| = 1) the paper's 100 |det Phibar|. A
+    monotone map of sqrt(det G), so every ordering of sets (Spearman's rho) is kept.
+
+    Parameters
+    ----------
+    volume : array_like
+        sqrt(det G) of one set or of many, each >= 0 (:func:`volume_of_phibar`; for N = s
+        the raw |det Phibar|).
+    optimum_volume : float
+        sqrt(det G*) > 0 of the machine teacher's optimum
+        (:attr:`MachineTeacherOptimum.volume`).
+    n_features : int
+        s, the number of features.
+
+    Returns
+    -------
+    ndarray of float, the shape of ``volume``
+        In [0, 100]; a set better than the numeric search's optimum is capped at 100.
+    """
+    ratio = np.asarray(volume, dtype=float) / optimum_volume
+    index: NDArray[np.float64] = np.minimum(100.0, 100.0 * ratio ** (2.0 / n_features))
+    return index
+
+
 def teaching_index(robot: Robot, points: ArrayLike, domain: Domain) -> float:
     """The index for any robot and N >= s (SPEC section 6), in [0, 100]:
 
-    100 sqrt(det((s/N) Phibar Phibar^T)) / sqrt(det((s/N) Phibar* Phibar*^T))
+    100 (det G / det G*)^(1/s), G = (s/N) Phibar Phibar^T
 
-    with Phibar* the machine teacher's optimum of N points in ``domain``. For the
-    pendulum's default box and N = 2 the optimum's value is 1, so this is the paper's
-    score. A set the numeric search did not find, if better, is capped at 100.
+    with G* that of the machine teacher's optimum of N points in ``domain``
+    (:func:`d_efficiency`). For the pendulum's default box and N = 2, det G* = 1 and
+    s = 2, so this is the paper's score 100 |det Phibar|.
 
     Raises
     ------
@@ -353,10 +392,11 @@ class DemonstrationQuality:
     phibar : ndarray, shape (N, s)
         The normalised feature rows phibar(x_i).
     volume : float
-        sqrt(det((s/N) Phibar Phibar^T)), in [0, 1] (:func:`phibar_volume`).
+        sqrt(det((s/N) Phibar Phibar^T)), in [0, 1] (:func:`phibar_volume`): the raw
+        |det Phibar| for N = s, stored and exported beside the index.
     index : float
         The index relative to the machine teacher's optimum, in [0, 100]
-        (:func:`teaching_index`).
+        (:func:`teaching_index`, :func:`d_efficiency`).
     """
 
     phibar: NDArray[np.float64]
@@ -397,7 +437,8 @@ def demonstration_quality(
     optimum = machine_teacher_optimum(robot.name, domain, states.shape[0])
     phibar = robot.normalised_features(states, domain)
     volume = volume_of_phibar(phibar)
-    return DemonstrationQuality(phibar, volume, min(100.0, 100.0 * volume / optimum.volume))
+    index = float(d_efficiency(volume, optimum.volume, robot.n_features))
+    return DemonstrationQuality(phibar, volume, index)
 
 
 def _multistart_optimum(robot: Robot, domain: Domain, n_points: int) -> NDArray[np.float64]:

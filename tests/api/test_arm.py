@@ -9,6 +9,7 @@ from __future__ import annotations
 import csv
 import io
 import math
+import re
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -167,10 +168,12 @@ def test_the_target_group_gets_the_index_in_p3(
     assert answer.status_code == 200, answer.text
     score = answer.json()["score"]
     phibar = _phibar(ARM_ORDINARY)
-    volume = math.sqrt(np.linalg.det(phibar.T @ phibar))
-    # score = 100 volume / volume*, with volume* the machine teacher's optimum (SPEC: 0.1727).
+    det_g = np.linalg.det(phibar.T @ phibar)  # G = (s/N) Phibar Phibar^T with N = s = 5
+    # score = 100 (det G / det G*)^(1/s), the D-efficiency, with G* of the machine teacher's
+    # optimum (SPEC: sqrt(det G*) = |det Phibar*| about 0.1727), so det G* = det G / r^s.
     assert 0 < score < 100
-    assert 100 * volume / score == pytest.approx(OPTIMUM_VOLUME, abs=1e-4)
+    det_g_star = det_g / (score / 100) ** 5
+    assert math.sqrt(det_g_star) == pytest.approx(OPTIMUM_VOLUME, abs=1e-4)
     with db() as session:
         [logged] = session.scalars(select(Event).where(Event.kind == "score_check")).all()
     assert logged.payload["score"] == score
@@ -262,6 +265,51 @@ def test_a_finished_arm_participant_exports_verifies_and_shows(
     assert "the arm, velocities ±1.5 m/s" in arm_client.get("/admin").text
     analysis = arm_client.get("/admin/analysis")
     assert analysis.status_code == 200 and "P1 -&gt; P3 (A1)" in analysis.text
+
+
+@pytest.mark.every_backend
+def test_the_export_gives_the_raw_determinant_beside_the_index_and_verify_checks_both(
+    arm_client: TestClient, arm_app: FastAPI, db: sessionmaker[Session], engine: Engine
+) -> None:
+    """SPEC section 6: the score is the D-efficiency 100 (det G / det G*)^(1/s), stored and
+    exported beside the raw |det Phibar|; the codebook gives |det Phibar*|, so the score
+    recomputes from the export, and teachlab verify recomputes both from the points."""
+    participant = enrol_in_group(arm_client, db, "target")
+    for phase in (1, 2, 3):
+        submit(arm_client, participant, phase, ARM_ORDINARY)
+    design = arm_app.state.design
+    rows = list(
+        csv.DictReader(io.StringIO("".join(iter_table(engine, "submissions", "csv", design))))
+    )
+    phibar = _phibar(ARM_ORDINARY)
+    volume = math.sqrt(np.linalg.det(phibar.T @ phibar))
+    match = re.search(
+        r"100 \(abs_det_phibar / ([0-9.]+)\)\^\(2/5\)", codebook_markdown(design)
+    )
+    assert match is not None
+    optimum = float(match.group(1))
+    assert optimum == pytest.approx(OPTIMUM_VOLUME, abs=1e-4)
+    for row in rows:
+        assert float(row["abs_det_phibar"]) == pytest.approx(volume, rel=1e-9)
+        assert float(row["score"]) == pytest.approx(100 * (volume / optimum) ** 0.4, rel=1e-5)
+    # An ordinary set of moderate speeds: about 16 (the square root of the ratio gave 1.0).
+    assert 10 < float(rows[2]["score"]) < 25
+
+    assert verify_database(engine).findings == ()
+    with engine.begin() as connection:
+        connection.execute(
+            text("UPDATE submission SET abs_det_phibar = abs_det_phibar * 1.01 WHERE phase = 2")
+        )
+        # The score as the square root of the determinant ratio gave it, before the revision.
+        connection.execute(
+            text("UPDATE submission SET score = :old WHERE phase = 3"),
+            {"old": 100 * volume / optimum},
+        )
+    findings = verify_database(engine).findings
+    assert [(f.table, f.problem.split()[0]) for f in findings] == [
+        ("submission", "abs_det_phibar"),
+        ("submission", "score"),
+    ]
 
 
 def test_the_optimum_is_searched_before_the_first_request(

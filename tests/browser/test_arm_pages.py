@@ -7,8 +7,9 @@ of the arm, which holds the point on it. The other uses only the keyboard on a p
 through consent, the walk-through and the six phases with five via points each; checked on
 the way: the drag and the keyboard set the same inputs the drafts save (a reload keeps
 them), no point lies beyond the reach, the score in the target group's P3 is the server's
-for the points shown, the confirmation lists the points, and the database holds exactly the
-points the inputs showed. Screenshots go to test-artifacts/arm-<group>/.
+for the points shown and SPEC section 6's D-efficiency of them, the confirmation lists the
+points, and the database holds exactly the points the inputs showed. Screenshots go to
+test-artifacts/arm-<group>/.
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import httpx
+import numpy as np
 import pytest
 from live_site import LiveServer, serving
 from playwright.sync_api import Page, ViewportSize, expect
@@ -156,7 +158,7 @@ DRAG_TOLERANCE = {"px": 0.015, "py": 0.015, "pxd": 0.06, "pyd": 0.06}
 
 
 # Five via points spread over the workspace with velocities at the box's corners, so that
-# the guided score is well above 0 (about 11): (px, py, pxd, pyd). Points 5 and 4, dragged
+# the guided score is well above 0 (about 41): (px, py, pxd, pyd). Points 5 and 4, dragged
 # first off the stack at the start, land far from it.
 SPREAD = (
     (0.1, 0.6, 1.5, -1.5),
@@ -268,8 +270,24 @@ def wait_for_saved_draft(page: Page, server: LiveServer, participant_id: int, po
     pytest.fail(f"the inputs {wanted} were not saved; the server holds {saved}")
 
 
+def d_efficiency(points: list[Point]) -> float:
+    """SPEC section 6's index of five points: 100 (det G / det G*)^(1/s), G = (s/N) Phibar
+    Phibar^T with phibar = (px / 2, py / 2, pxd / V, pyd / V, 1) / sqrt 5 and N = s = 5, G*
+    that of the machine teacher's five points."""
+    from app.teaching import get_robot, machine_teacher_optimum
+
+    def det_g(rows: list[list[float]]) -> float:
+        phibar = np.array([(px / 2, py / 2, pxd / 1.5, pyd / 1.5, 1) for px, py, pxd, pyd in rows])
+        phibar = phibar.T / math.sqrt(5)
+        return float(np.linalg.det(phibar @ phibar.T))
+
+    optimum = machine_teacher_optimum("arm", get_robot("arm").domain(), POINTS).points
+    return 100 * (det_g([[p[n] for n in COORDINATES] for p in points]) / det_g(optimum)) ** 0.2
+
+
 def check_the_score(page: Page, server: LiveServer, folder: Path) -> None:
-    """The score shown is the server's for the points the inputs show."""
+    """The score shown is the server's for the points the inputs show, the D-efficiency of
+    SPEC section 6: for points spread at full speed well on the way to 100, not near 0."""
     token = next(c["value"] for c in page.context.cookies() if c["name"] == PARTICIPANT_COOKIE)
     points = shown_points(page)
     answer = httpx.post(
@@ -279,7 +297,8 @@ def check_the_score(page: Page, server: LiveServer, folder: Path) -> None:
     )
     assert answer.status_code == 200, answer.text
     expected = answer.json()["score"]
-    assert 5 < expected <= 100  # five points apart: far from a singular Phi
+    assert expected == pytest.approx(d_efficiency(points), rel=1e-9)
+    assert 30 < expected < 60  # spread at full speed: the square root of the ratio gave 11
     page.get_by_role("button", name="Check score").click()
     expect(page.locator("#score-value")).to_have_text(f"{expected:.1f}")
     shoot(page, folder, "13-guided-score")

@@ -88,8 +88,56 @@ def test_the_arm_index_lies_in_0_100(u: np.ndarray) -> None:
     index = teaching_index(ARM, points, ARM_DOMAIN)
     assert 0.0 <= index <= 100.0
     optimum = machine_teacher_optimum("arm", ARM_DOMAIN, 5)
-    expected = 100 * phibar_volume(ARM, points, ARM_DOMAIN) / optimum.volume
-    assert index == pytest.approx(min(100.0, expected))
+    ratio = phibar_volume(ARM, points, ARM_DOMAIN) / optimum.volume
+    assert index == pytest.approx(min(100.0, 100 * ratio ** (2 / 5)))
+
+
+def _hand_phibar(points: list[list[float]]) -> np.ndarray:
+    """Phibar (s x N) of SPEC section 6: (px / 2, py / 2, pxd / V, pyd / V, 1) / sqrt 5."""
+    rows = [(px / 2, py / 2, pxd / 1.5, pyd / 1.5, 1.0) for px, py, pxd, pyd in points]
+    return np.array(rows).T / math.sqrt(5)
+
+
+def test_the_arm_index_is_the_d_efficiency_of_spec_section_6() -> None:
+    """score = 100 (det G / det G*)^(1/s), G = (s/N) Phibar Phibar^T, computed here from
+    the formula for a spread set at full speed: about 40, where the square root of the
+    determinant ratio gave about 10."""
+    points = [
+        [0.2, 0.3, 1.5, 1.5],
+        [1.8, 0.2, -1.5, 1.5],
+        [0.3, 1.8, 1.5, -1.5],
+        [1.2, 1.2, -1.5, -1.5],
+        [0.6, 0.6, 1.5, -1.5],
+    ]
+    optimum = machine_teacher_optimum("arm", ARM_DOMAIN, 5)
+    phibar, phibar_star = _hand_phibar(points), _hand_phibar(optimum.points.tolist())
+    s, n = 5, 5
+    det_g = np.linalg.det((s / n) * phibar @ phibar.T)
+    det_g_star = np.linalg.det((s / n) * phibar_star @ phibar_star.T)
+    expected = 100 * (det_g / det_g_star) ** (1 / s)
+
+    assert teaching_index(ARM, points, ARM_DOMAIN) == pytest.approx(expected, rel=1e-9)
+    assert 35 < expected < 45
+    # The raw |det Phibar| beside it is unchanged: sqrt(det G) for N = s.
+    assert phibar_volume(ARM, points, ARM_DOMAIN) == pytest.approx(math.sqrt(det_g), rel=1e-9)
+    # Seven points: G = (5/7) Phibar Phibar^T, against the optimum of seven.
+    seven = [*points, [1.0, 0.5, 0.5, -0.5], [0.4, 1.4, -1.0, 0.0]]
+    optimum_7 = machine_teacher_optimum("arm", ARM_DOMAIN, 7)
+    phibar_7, star_7 = _hand_phibar(seven), _hand_phibar(optimum_7.points.tolist())
+    ratio = np.linalg.det(5 / 7 * phibar_7 @ phibar_7.T) / np.linalg.det(5 / 7 * star_7 @ star_7.T)
+    assert teaching_index(ARM, seven, ARM_DOMAIN) == pytest.approx(100 * ratio ** (1 / 5))
+
+
+@settings(max_examples=30, deadline=None)
+@given(arrays(np.float64, (2, 5, 4), elements=st.floats(0.0, 1.0)))
+def test_the_arm_index_orders_sets_as_their_determinants(u: np.ndarray) -> None:
+    """A monotone map of det G: the better of two sets by |det Phibar| scores higher (so
+    Spearman's rho of the index against anything is what it was)."""
+    first, second = (ARM.from_unit_cube(one, ARM_DOMAIN) for one in u)
+    volumes = [phibar_volume(ARM, points, ARM_DOMAIN) for points in (first, second)]
+    indices = [teaching_index(ARM, points, ARM_DOMAIN) for points in (first, second)]
+    if volumes[0] != volumes[1] and max(indices) < 100:
+        assert (volumes[0] < volumes[1]) == (indices[0] < indices[1])
 
 
 @settings(max_examples=60, deadline=None)
