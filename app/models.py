@@ -110,6 +110,10 @@ class Submission(Base):
     # The learner robot taught: "pendulum" (every row before the arm) or "arm".
     robot: Mapped[str] = mapped_column(String(32), default="pendulum", server_default="pendulum")
     guided: Mapped[bool] = mapped_column(Boolean)
+    # Every kind of feedback the trial gave the participant, in FEEDBACK_KINDS' order
+    # ("score", "optimal_action", "replay"; [] for none), as the server enforced it then.
+    # Null for a submission stored before it was recorded.
+    feedback: Mapped[list[str] | None] = mapped_column(JSON)
     # What the trial asked for: "states" (via points the participant chose; every row
     # before actions) or "actions" (set at the study's given states).
     demonstration: Mapped[str] = mapped_column(

@@ -517,3 +517,53 @@ def test_stored_arm_scores_become_the_d_efficiency_and_the_pendulums_stay(
         assert scores == pytest.approx([18.0, 10.25, 100.0, 0.0], rel=1e-12)
     finally:
         engine.dispose()
+
+
+def test_submissions_before_the_feedback_column_have_none_recorded(database_url: str) -> None:
+    """0013 adds submission.feedback, null for the rows before it (the export then reads
+    the study file's feedback); the downgrade drops it and keeps the rows."""
+    from alembic import command
+    from alembic.config import Config
+
+    from app.db import MIGRATIONS_DIR
+
+    config = Config()
+    config.set_main_option("script_location", str(MIGRATIONS_DIR))
+    config.set_main_option("sqlalchemy.url", database_url.replace("%", "%%"))
+    command.upgrade(config, "0012")
+    engine = create_db_engine(database_url)
+    columns = (
+        "participant_id, phase, trial, session, skill, target, robot, guided, points, noise, "
+        "sigma, v_max, domain, lam, phi, phibar, abs_det_phibar, score, theta, theta_k, "
+        "theta_d, e_rmse, e_l2, diverged, submitted_at"
+    )
+    try:
+        with engine.begin() as connection:
+            connection.execute(
+                text(
+                    'INSERT INTO participant (token_hash, recruiter_params, "group", '
+                    "assigned_at, noise_seed, current_phase, created_at, consented_at, "
+                    "last_seen_at, is_preview) VALUES ('t', '{}', 'target', :now, 7, 2, :now, "
+                    ":now, :now, false)"
+                ),
+                {"now": "2026-12-01 10:00:00"},
+            )
+            connection.execute(
+                text(
+                    f"INSERT INTO submission ({columns}) VALUES (1, 1, 1, 1, 'S1', '{{}}', "
+                    "'pendulum', true, '[]', '[0.1]', 0.1, 5.0, '{}', 1e-6, '[]', '[]', 0.5, "
+                    "50.0, '[]', 1.0, 0.1, 0.2, 0.3, false, :now)"
+                ),
+                {"now": "2026-12-01 10:05:00"},
+            )
+        migrate_to_head(database_url)
+        with engine.connect() as connection:
+            rows = connection.execute(text("SELECT guided, feedback FROM submission")).all()
+        assert [tuple(row) for row in rows] == [(True, None)]
+        command.downgrade(config, "0012")
+        with engine.connect() as connection:
+            names = {c["name"] for c in inspect(connection).get_columns("submission")}
+            assert "feedback" not in names
+            assert connection.execute(text("SELECT count(*) FROM submission")).scalar() == 1
+    finally:
+        engine.dispose()

@@ -212,6 +212,49 @@ def _feedback_values(design: StudyDesign, row: Any) -> Row:
     }
 
 
+def _records_feedback(design: StudyDesign) -> bool:
+    """Whether some trial gives feedback other than the score, so that ``guided`` (the
+    score) no longer says all a trial showed (the paper's study: it does)."""
+    return any(
+        set(kinds) - {"score"} for phase in design.phases for kinds in phase.feedback.values()
+    )
+
+
+def _guided_column(design: StudyDesign) -> Column:
+    meaning = "Whether the participant could ask for the score."
+    if _records_feedback(design):
+        meaning += " The score feedback only: feedback gives every kind the trial showed."
+    return Column("guided", "boolean", "", meaning)
+
+
+def _feedback_kind_column(design: StudyDesign) -> tuple[Column, ...]:
+    """A study with feedback beyond the score says which feedback each trial showed."""
+    if not _records_feedback(design):
+        return ()
+    return (
+        Column(
+            "feedback",
+            "JSON array",
+            "",
+            "Every kind of feedback the trial showed the participant, of score (the index on "
+            "request), optimal_action (the optimal action beside each confirmed one) and "
+            "replay (the learnt movement after the submission); [] for none. As the server "
+            "gave it; for a submission stored before teachlab recorded it, the study file's "
+            "feedback for the group and phase.",
+        ),
+    )
+
+
+def _feedback_kind_value(design: StudyDesign, row: Any) -> Row:
+    if not _records_feedback(design):
+        return {}
+    if row.feedback is not None:
+        return {"feedback": row.feedback}
+    # Stored before 0013: the study file's feedback is what the server enforced then.
+    known = 1 <= row.phase <= design.phases_total
+    return {"feedback": list(design.feedback(row.phase, row.group)) if known else None}
+
+
 def _exported_points(design: StudyDesign) -> int:
     """How many via points a row has room for: N, or the most given states of an actions
     phase where that is more (the paper's study: N)."""
@@ -320,7 +363,8 @@ def _submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         *_trial_column(design),
         *_session_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
-        Column("guided", "boolean", "", "Whether the participant could ask for the score."),
+        _guided_column(design),
+        *_feedback_kind_column(design),
         *points,
         Column(
             "abs_det_phibar",
@@ -417,7 +461,8 @@ def _robot_submission_columns(design: StudyDesign) -> tuple[Column, ...]:
         Column("phase", "integer", "", "Phase number, 1-based (see the study configuration)."),
         *_trial_column(design),
         Column("skill", "text", "", "The skill taught in the phase."),
-        Column("guided", "boolean", "", "Whether the participant could ask for the score."),
+        _guided_column(design),
+        *_feedback_kind_column(design),
         Column("robot", "text", "", "The learner robot taught (pendulum or arm)."),
         *points,
         Column(
@@ -781,6 +826,7 @@ def _submission_rows(
             **({"session": row.session} if design.sessions else {}),
             "skill": row.skill,
             "guided": row.guided,
+            **_feedback_kind_value(design, row),
             **_points(row.points, n, what),
             "abs_det_phibar": row.abs_det_phibar,
             "score": row.score,
@@ -826,6 +872,7 @@ def _robot_submission_rows(
             **_trial_value(design, row.trial),
             "skill": row.skill,
             "guided": row.guided,
+            **_feedback_kind_value(design, row),
             "robot": row.robot,
             "abs_det_phibar": row.abs_det_phibar,
             "score": row.score,

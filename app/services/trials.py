@@ -37,7 +37,7 @@ from app.services.events import append_event
 from app.services.protocol import (
     advance,
     current_phase_design,
-    is_guided_now,
+    feedback_now,
     mark_seen,
     mark_seen_after_reading,
     next_trial_after,
@@ -402,7 +402,7 @@ def submit_demonstration(
     if taught is not None:
         require_confirmed_actions(session, participant, design, phase, trial, taught)
     skill_name = current_phase_design(participant, design).skill
-    guided = is_guided_now(participant, design)
+    feedback = list(feedback_now(participant, design))
     visit = SessionPlan.of(design).session_of(phase)
     session.commit()
 
@@ -435,7 +435,8 @@ def submit_demonstration(
             "duration": skill.duration,
         },
         robot=skill.robot,
-        guided=guided,
+        guided="score" in feedback,
+        feedback=feedback,
         points=[[float(value) for value in point] for point in states],
         sigma=design.sigma,
         v_max=design.v_max,

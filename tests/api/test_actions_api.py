@@ -11,13 +11,14 @@ import io
 import json
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import numpy as np
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
-from sqlalchemy import Engine, func, select
+from sqlalchemy import Engine, func, select, text
 from sqlalchemy.orm import Session, sessionmaker
 from study_client import ORDINARY, Enrolled, app_on, enrol_in_group
 
@@ -25,9 +26,9 @@ from app.analysis import parse_submissions_csv
 from app.bots.pilot import drive_bots
 from app.bots.teachers import teacher_factory
 from app.config import Settings
-from app.design import StudyDesign, load_design
+from app.design import StudyDesign, default_design, load_design
 from app.models import Event, OptimalActionReveal, Participant, Submission
-from app.services.export import codebook_markdown
+from app.services.export import codebook_markdown, table_columns
 from app.services.integrity import verify_database
 from app.teaching import get_skill, optimal_actions
 
@@ -178,6 +179,61 @@ def test_the_optimal_action_leaks_nowhere_it_is_not_given(
     assert [r.action_error is None for r in records] == [True, False, False, False]
     codebook = codebook_markdown(client.app.state.design)  # type: ignore[attr-defined]
     assert "| action_error | number |" in codebook and "| optimal_u_3 | number |" in codebook
+
+
+def test_the_submissions_export_says_which_feedback_each_trial_showed(
+    client: TestClient, db: sessionmaker[Session], engine: Engine
+) -> None:
+    """`guided` is the score only; `feedback` gives every kind a trial showed: the target
+    group's P2 the optimal action and the replay, the control group's the replay."""
+    target = _to_actions_block(client, db, "target")
+    for index, torque in enumerate(TORQUES):
+        body = {"phase": 2, "trial": 1, "index": index, "action": torque}
+        assert _post(client, target, REVEAL, body).status_code == 200
+    control = _to_actions_block(client, db, "control")
+    for who in (target, control):
+        body = {"phase": 2, "trial": 1, "actions": TORQUES}
+        assert _post(client, who, SUBMIT, body).status_code == 201
+
+    admin = {"Authorization": "Bearer test-admin-token-0123456789abcdef"}
+
+    def exported() -> list[tuple[str, str, str, str, Any]]:
+        answer = client.get("/api/admin/export/submissions.csv", headers=admin)
+        assert answer.status_code == 200, answer.text
+        return [
+            (row["group"], row["phase"], row["trial"], row["guided"], json.loads(row["feedback"]))
+            for row in csv.DictReader(io.StringIO(answer.text))
+        ]
+
+    expected = [
+        ("target", "1", "1", "false", []),
+        ("target", "2", "1", "false", ["optimal_action", "replay"]),
+        ("control", "1", "1", "false", []),
+        ("control", "2", "1", "false", ["replay"]),
+    ]
+    assert exported() == expected
+    rows = client.get("/api/admin/export/submissions.json", headers=admin).json()
+    assert [row["feedback"] for row in rows] == [e[4] for e in expected]
+    with db() as session:
+        order = (Submission.participant_id, Submission.phase, Submission.trial)
+        stored = session.scalars(select(Submission).order_by(*order)).all()
+    assert [row.feedback for row in stored] == [e[4] for e in expected]
+    codebook = codebook_markdown(client.app.state.design)  # type: ignore[attr-defined]
+    assert "| feedback | JSON array |" in codebook and "optimal_action (the optimal" in codebook
+    assert "feedback gives every kind the trial showed" in codebook
+
+    # A submission stored before the column: the study file's feedback for its group.
+    with engine.begin() as connection:
+        connection.execute(text("UPDATE submission SET feedback = NULL"))
+    assert exported() == expected
+    assert verify_database(engine).findings == ()
+
+
+def test_the_papers_submissions_have_no_feedback_column() -> None:
+    """The paper's study gives only the score, which `guided` says: its export is as it was."""
+    design = default_design()
+    names = [column.name for column in table_columns("submissions", design)]
+    assert "guided" in names and "feedback" not in names
 
 
 @pytest.mark.parametrize("web_app", [ARM_STUDY], indirect=True)
