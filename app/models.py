@@ -110,6 +110,10 @@ class Submission(Base):
     # The learner robot taught: "pendulum" (every row before the arm) or "arm".
     robot: Mapped[str] = mapped_column(String(32), default="pendulum", server_default="pendulum")
     guided: Mapped[bool] = mapped_column(Boolean)
+    # Every kind of feedback the trial gave the participant, in FEEDBACK_KINDS' order
+    # ("score", "optimal_action", "replay"; [] for none), as the server enforced it then.
+    # Null for a submission stored before it was recorded.
+    feedback: Mapped[list[str] | None] = mapped_column(JSON)
     # What the trial asked for: "states" (via points the participant chose; every row
     # before actions) or "actions" (set at the study's given states).
     demonstration: Mapped[str] = mapped_column(
@@ -141,9 +145,12 @@ class Submission(Base):
     # Phi and Phibar in the paper's layout, s x N.
     phi: Mapped[list[list[float]]] = mapped_column(JSON)
     phibar: Mapped[list[list[float]]] = mapped_column(JSON)
+    # sqrt(det G), G = (s/N) Phibar Phibar^T: |det Phibar| for N = s, the raw volume the
+    # index is made of (stored beside it).
     abs_det_phibar: Mapped[float] = mapped_column(Float)
-    # 100 |det Phibar| (the index for another robot); null in an actions trial, where the
-    # study chose the states and no score rates them.
+    # The index: 100 |det Phibar| for the pendulum, 100 (det G / det G*)^(1/s) for another
+    # robot (SPEC section 6); null in an actions trial, where the study chose the states and
+    # no score rates them.
     score: Mapped[float | None] = mapped_column(Float)
     # Theta~ row by row, shape (outputs, s): [[k, d]] for the pendulum, 2 x 5 for the arm.
     theta: Mapped[list[list[float]]] = mapped_column(JSON)
