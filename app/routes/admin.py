@@ -37,7 +37,7 @@ from app.rate_limit import ClientRateLimit
 from app.routes.api import DesignDep, set_participant_cookie
 from app.schemas import ErrorMessage
 from app.schemas_admin import Analysis, ParticipantDetail, Progress, Results
-from app.services import dashboard
+from app.services import dashboard, dashboard_notes
 from app.services.admin_auth import (
     ADMIN_COOKIE,
     SESSION_MAX_AGE_SECONDS,
@@ -329,6 +329,10 @@ def dashboard_page(request: Request, design: DesignDep, session: SessionDep) -> 
         "dashboard.html",
         {
             "design": design,
+            "design_note": dashboard_notes.design_note(design),
+            "index_not_reported": dashboard_notes.index_not_reported(design),
+            "index_empty_text": dashboard_notes.index_chart_empty_text(design),
+            "index_caption": dashboard_notes.index_chart_caption(design),
             "links": study_links(request),
             "refresh_seconds": DASHBOARD_REFRESH_SECONDS,
             "return_visits": returns,

@@ -89,6 +89,7 @@ function showTip(tip, text, x, y) {
  *   values: { target: [{ center, low, high, detail } | null, ...], ... },
  *   mode: "bar" | "point", scale: "linear" | "log", yLabel: "...",
  *   annotations: ["**", "", ...]   (optional, one per category, drawn above it)
+ *   emptyText: "..."                (optional: what it says with nothing to draw)
  *   width, height: the drawing's size in px before scaling to the page (default 640 x 300)
  * }
  */

@@ -115,6 +115,9 @@ function showResults(results) {
   // "P3.2 S1" for trial 2 of a phase of several trials (the API gives no trial otherwise).
   const categories = results.phases.map((p) => `P${p.phase}${p.trial ? `.${p.trial}` : ""} ${p.skill}`);
   for (const [measure, label] of Object.entries(results.measures)) {
+    // A study of actions only has no |det Φ̄| chart: the page says why in its place.
+    const svg = document.getElementById(`chart-${measure}`);
+    if (!svg) continue;
     const values = {};
     for (const group of results.groups) {
       values[group] = results.phases.map((phase) => {
@@ -130,8 +133,9 @@ function showResults(results) {
         };
       });
     }
-    drawIntervalChart(document.getElementById(`chart-${measure}`), {
+    drawIntervalChart(svg, {
       categories,
+      emptyText: svg.dataset.emptyText,
       series: results.groups.map((g) => ({ key: g, label: g })),
       values,
       mode: "point",

@@ -1,11 +1,14 @@
 """|det Phibar| is not a measure of an actions trial (SPEC section 7): its states are the
 study's, not the participant's, so the same number stands for every participant. The
 dashboard's results give it no mean there, and the analysis's per-phase table writes n/a,
-while a states trial of the same study keeps it."""
+while a states trial of the same study keeps it; the dashboard says which phases have none
+and describes each kind of phase."""
 
 from __future__ import annotations
 
+import re
 from collections.abc import Iterator
+from html import unescape
 from pathlib import Path
 
 import pytest
@@ -64,6 +67,32 @@ def test_the_dashboard_gives_an_actions_trial_no_mean_of_det_phibar(
     # E_RMSE is the learnt movement's, which an actions trial has.
     target_actions = next(c for c in actions["measures"]["e_rmse"] if c["group"] == "target")
     assert target_actions["n"] == 2 and target_actions["mean"] > 0
+
+
+def _text(html: str) -> str:
+    """A page's text, tags dropped and white space collapsed."""
+    return " ".join(unescape(re.sub(r"<[^>]+>", " ", html)).split())
+
+
+def test_the_dashboard_describes_each_kind_of_phase_and_which_have_no_det_phibar(
+    client: TestClient, settings: Settings, engine: Engine, bearer: dict[str, str]
+) -> None:
+    page = _text(client.get("/admin", headers=bearer).text)
+    assert (
+        "P1: 2 via points per trial chosen by the participant, noise σ = 0.1 on the teacher's "
+        "actions, velocity box ±5.0 rad/s; P2: actions set by the participant at 2 given "
+        "states per trial, |u| ≤ 20 N m, no noise (the learner gets the actions as set) · "
+        "1 trial per phase · blocks of 4"
+    ) in page
+    assert "P2: actions at the study's given states, so no |det Φ̄|" in page
+    paper = app_on(settings, engine)  # the paper's footnote as it has always read
+    with TestClient(paper) as paper_client:
+        paper_page = _text(paper_client.get("/admin", headers=bearer).text)
+    paper.state.engine.dispose()
+    assert "Noise σ = 0.1 · 2 via points per trial · velocity box ±5.0 rad/s · blocks of 4" in (
+        paper_page
+    )
+    assert "given states" not in paper_page and "so no |det" not in paper_page
 
 
 def test_the_per_phase_table_writes_n_a_for_det_phibar_of_an_actions_phase() -> None:
