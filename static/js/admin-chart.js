@@ -80,6 +80,21 @@ function showTip(tip, text, x, y) {
   tip.style.top = `${Math.max(y - rect.height - 12, 8)}px`;
 }
 
+// Labels of a row too close to be read apart: keep every k-th, the smallest k at which no
+// two kept ones overlap (each mark's tooltip and accessible name still name its category).
+function thinOut(labels) {
+  const boxes = labels.map((label) => label.getBBox());
+  const GAP = 4;
+  for (let k = 1; k < labels.length; k += 1) {
+    const kept = boxes.filter((_, i) => i % k === 0);
+    if (kept.every((box, i) => i === 0 || kept[i - 1].x + kept[i - 1].width + GAP <= box.x)) {
+      labels.forEach((label, i) => { if (i % k) label.remove(); });
+      return;
+    }
+  }
+  labels.forEach((label, i) => { if (i) label.remove(); });
+}
+
 /**
  * Draw a grouped interval chart into `svg` (an <svg> element), replacing its content.
  *
@@ -89,6 +104,9 @@ function showTip(tip, text, x, y) {
  *   values: { target: [{ center, low, high, detail } | null, ...], ... },
  *   mode: "bar" | "point", scale: "linear" | "log", yLabel: "...",
  *   annotations: ["**", "", ...]   (optional, one per category, drawn above it)
+ *   tickLabels: ["1", "2", ...]     (optional, one per category: the axis's text in its place)
+ *   spans: [{ first, last, label }] (optional: a second row, each label under categories
+ *                                    first..last, bracketed when they are several)
  *   emptyText: "..."                (optional: what it says with nothing to draw)
  *   width, height: the drawing's size in px before scaling to the page (default 640 x 300)
  * }
@@ -127,9 +145,23 @@ export function drawIntervalChart(svg, spec) {
     transform: `rotate(-90 14 ${(MARGIN.top + height - MARGIN.bottom) / 2})` }, svg);
   yLabel.textContent = spec.yLabel || "";
 
+  const tickLabels = (spec.tickLabels || spec.categories).map((text, c) => {
+    const label = el("text", { x: plotLeft + band * (c + 0.5), y: height - MARGIN.bottom + 20, "text-anchor": "middle", class: "category" }, svg);
+    label.textContent = text;
+    return label;
+  });
+  thinOut(tickLabels);
+  const spanLabels = (spec.spans || []).map((span) => {
+    const left = plotLeft + band * span.first + 4;
+    const right = plotLeft + band * (span.last + 1) - 4;
+    const top = height - MARGIN.bottom + 25;
+    if (span.last > span.first) el("path", { d: `M${left},${top}v4H${right}v-4`, class: "span" }, svg);
+    const label = el("text", { x: (left + right) / 2, y: height - MARGIN.bottom + 40, "text-anchor": "middle", class: "category-span" }, svg);
+    label.textContent = span.label;
+    return label;
+  });
+  thinOut(spanLabels);
   spec.categories.forEach((category, c) => {
-    const label = el("text", { x: plotLeft + band * (c + 0.5), y: height - MARGIN.bottom + 20, "text-anchor": "middle" }, svg);
-    label.textContent = category;
     const note = spec.annotations && spec.annotations[c];
     if (note) {
       const top = Math.min(...marks.filter((m) => m.c === c).map((m) => y(Math.max(m.high, m.center))));

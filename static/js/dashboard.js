@@ -111,9 +111,23 @@ function showProgress(progress) {
   );
 }
 
+// The axis of a study with a phase of several trials: a trial's number (or a phase's "P1")
+// under each mark and, a row below, each phase's skill under its marks (so "P3 S1 · trials"
+// under the block's eight numbers), since twelve "P3.2 S1" side by side do not fit.
+function trialAxis(phases) {
+  const spans = [];
+  phases.forEach((p, c) => {
+    const last = spans[spans.length - 1];
+    if (last && last.phase === p.phase) last.last = c;
+    else spans.push({ phase: p.phase, first: c, last: c, label: p.trial ? `P${p.phase} ${p.skill} · trials` : p.skill });
+  });
+  return { tickLabels: phases.map((p) => (p.trial ? String(p.trial) : `P${p.phase}`)), spans };
+}
+
 function showResults(results) {
   // "P3.2 S1" for trial 2 of a phase of several trials (the API gives no trial otherwise).
   const categories = results.phases.map((p) => `P${p.phase}${p.trial ? `.${p.trial}` : ""} ${p.skill}`);
+  const axis = results.phases.some((p) => p.trial) ? trialAxis(results.phases) : {};
   for (const [measure, label] of Object.entries(results.measures)) {
     // A study of actions only has no |det Φ̄| chart: the page says why in its place.
     const svg = document.getElementById(`chart-${measure}`);
@@ -135,6 +149,7 @@ function showResults(results) {
     }
     drawIntervalChart(svg, {
       categories,
+      ...axis,
       emptyText: svg.dataset.emptyText,
       series: results.groups.map((g) => ({ key: g, label: g })),
       values,

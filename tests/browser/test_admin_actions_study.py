@@ -3,8 +3,8 @@
 Simulated teachers (the pilot's bots, over HTTP) take part first, so the dashboard has a
 training block of eight trials to show. Its results must show data or a true sentence
 (|det Phibar| is not a measure of actions at the study's own states: the page says so rather
-than "No submissions yet"), and the footnote under the protocol must describe this study's
-design. Screenshots go to test-artifacts/admin-actions/.
+than "No submissions yet"), no two texts of a chart may overlap, and the footnote under the
+protocol must describe this study's design. Screenshots go to test-artifacts/admin-actions/.
 """
 
 from __future__ import annotations
@@ -28,6 +28,20 @@ TRIALS = 12  # the follow-up's trials per participant
 LAPTOP: ViewportSize = {"width": 1366, "height": 900}
 # A busy machine: allow for slow answers rather than fail on a busy moment.
 LIVE_UPDATE_MS = 30_000
+
+
+# Pairs of a chart's texts whose boxes (in CSS px, as drawn) intersect.
+OVERLAPPING_TEXTS = """(svg) => {
+  const texts = [...svg.querySelectorAll("text")];
+  const boxes = texts.map((t) => [t.textContent, t.getBoundingClientRect()]);
+  const pairs = [];
+  boxes.forEach(([a, p], i) => boxes.slice(i + 1).forEach(([b, q]) => {
+    const apart = p.right <= q.left + 0.5 || q.right <= p.left + 0.5
+      || p.bottom <= q.top + 0.5 || q.bottom <= p.top + 0.5;
+    if (!apart) pairs.push(`${a} / ${b}`);
+  }));
+  return pairs;
+}"""
 
 
 @pytest.fixture(scope="module")
@@ -71,6 +85,16 @@ def test_no_chart_of_an_actions_study_claims_there_is_nothing_to_show(
     shots = artifacts_dir / "admin-actions"
     shots.mkdir(exist_ok=True)
     page.screenshot(path=shots / "dashboard-laptop.jpg", full_page=True)
+
+
+def test_the_twelve_trials_on_the_axis_do_not_overlap(
+    visitors: Callable[..., Page], server: LiveServer
+) -> None:
+    page = _dashboard(visitors, server, LAPTOP)
+    chart = page.locator("#chart-e_rmse")
+    assert chart.evaluate(OVERLAPPING_TEXTS) == []
+    # The block is still named, under its trials' numbers.
+    expect(chart).to_contain_text("P3 S1")
 
 
 def test_the_footnote_describes_the_studys_own_design(
