@@ -4,7 +4,8 @@ Simulated teachers (the pilot's bots, over HTTP) take part first, so the dashboa
 training block of eight trials to show. Its results must show data or a true sentence
 (|det Phibar| is not a measure of actions at the study's own states: the page says so rather
 than "No submissions yet"), no two texts of a chart may overlap, and the footnote under the
-protocol must describe this study's design. Screenshots go to test-artifacts/admin-actions/.
+protocol must describe this study's design. On a phone no table may widen the page: each
+scrolls in its own box. Screenshots go to test-artifacts/admin-actions/.
 """
 
 from __future__ import annotations
@@ -26,9 +27,9 @@ FOLLOWUP = Path(__file__).resolve().parents[2] / "studies" / "followup.toml"
 BOTS = 4  # one permuted block: two of each group
 TRIALS = 12  # the follow-up's trials per participant
 LAPTOP: ViewportSize = {"width": 1366, "height": 900}
+PHONE: ViewportSize = {"width": 390, "height": 844}
 # A busy machine: allow for slow answers rather than fail on a busy moment.
 LIVE_UPDATE_MS = 30_000
-
 
 # Pairs of a chart's texts whose boxes (in CSS px, as drawn) intersect.
 OVERLAPPING_TEXTS = """(svg) => {
@@ -107,3 +108,27 @@ def test_the_footnote_describes_the_studys_own_design(
     expect(note).to_contain_text("|u| ≤ 20 N m, no noise")
     expect(note).to_contain_text("1 trial per phase, 8 in P3")
     expect(note).not_to_contain_text("via points")
+
+
+def _fits_the_phone(page: Page, path: str) -> None:
+    page.wait_for_load_state("networkidle")
+    width = page.evaluate("document.documentElement.scrollWidth")
+    assert width <= PHONE["width"], f"{path} is {width} px wide on a {PHONE['width']} px phone"
+    # A table wider than the screen scrolls in its own box, inside the screen.
+    for box in page.locator(".table-scroll").all():
+        bounds = box.bounding_box()
+        assert bounds is not None and bounds["x"] + bounds["width"] <= PHONE["width"], path
+
+
+def test_on_a_phone_the_experimenters_pages_are_no_wider_than_the_screen(
+    visitors: Callable[..., Page], server: LiveServer, artifacts_dir: Path
+) -> None:
+    page = _dashboard(visitors, server, PHONE)
+    _fits_the_phone(page, "/admin")
+    shots = artifacts_dir / "admin-actions"
+    shots.mkdir(exist_ok=True)
+    page.screenshot(path=shots / "dashboard-phone.jpg", full_page=True)
+    (someone,) = server.query("SELECT id FROM participant ORDER BY id LIMIT 1")
+    path = f"/admin/participants/{someone['id']}"
+    page.goto(server.url(path), timeout=LIVE_UPDATE_MS)
+    _fits_the_phone(page, path)
