@@ -131,13 +131,16 @@ class _AdmittedEnrolments:
 class EnrolmentRateLimit(ClientRateLimit):
     """At most ``settings.enrolments_per_minute`` enrolments a minute per client address.
 
-    A consent request sent again with the same ``enrolment_key`` after the limit let the
-    first one through (its answer was lost on the way) makes no new participant: it is not
-    counted again, so that a browser in a busy lab room is not refused the participant it
-    already has. Those repeats have their own small allowance per key
-    (:data:`ENROLMENT_REPEATS_PER_MINUTE`), so a key cannot be replayed without bound. The
-    admitted keys are remembered in the process for :data:`ENROLMENT_REPEAT_WINDOW` (by
-    their digest); after a restart, or on another worker, a repeat counts as an enrolment.
+    A consent request sent again with the same ``enrolment_key`` after its enrolment was
+    stored (its answer was lost on the way) makes no new participant: it is not counted
+    again, so that a browser in a busy lab room is not refused the participant it already
+    has. Those repeats have their own small allowance per key
+    (:data:`ENROLMENT_REPEATS_PER_MINUTE`), so a key cannot be replayed without bound. A key
+    counts as admitted only once the route reports its enrolment stored (:meth:`stored`):
+    the tries a database outage answered 503 stored nothing, so the page's retries of them
+    are first tries, however many the outage takes. The admitted keys are remembered in the
+    process for :data:`ENROLMENT_REPEAT_WINDOW` (by their digest); after a restart, or on
+    another worker, a repeat counts as an enrolment.
     """
 
     def __init__(self) -> None:
@@ -152,19 +155,33 @@ class EnrolmentRateLimit(ClientRateLimit):
         admitted: _AdmittedEnrolments = state.admitted_enrolments
         return admitted
 
+    @staticmethod
+    def _digest(enrolment_key: str) -> str:
+        return hashlib.sha256(enrolment_key.encode()).hexdigest()
+
     def check(self, request: Request, enrolment_key: str | None) -> None:
-        """Count an enrolment from ``request``'s address unless it repeats a key admitted
-        lately; 429 beyond the allowance (of the address, or of the key's repeats)."""
+        """Count an enrolment from ``request``'s address unless it repeats a key whose
+        enrolment was stored lately; 429 beyond the allowance (of the address, or of the
+        key's repeats)."""
         if enrolment_key is None:
             self(request)
             return
-        digest = hashlib.sha256(enrolment_key.encode()).hexdigest()
+        digest = self._digest(enrolment_key)
         admitted = self._admitted(request)
-        now = time.monotonic()
-        if admitted.admitted_lately(digest, now):
+        if admitted.admitted_lately(digest, time.monotonic()):
             retry_after = admitted.repeats.hit(digest)
             if retry_after is not None:
                 raise too_many("repeats of this consent", ENROLMENT_REPEATS_PER_MINUTE, retry_after)
             return
         self(request)
-        admitted.admit(digest, now)
+
+    def stored(self, request: Request, enrolment_key: str | None) -> None:
+        """Admit ``enrolment_key``: its enrolment is stored, so a copy of the request from now
+        on repeats it (a repeat already admitted keeps the time of its first admission)."""
+        if enrolment_key is None:
+            return
+        digest = self._digest(enrolment_key)
+        admitted = self._admitted(request)
+        now = time.monotonic()
+        if not admitted.admitted_lately(digest, now):
+            admitted.admit(digest, now)

@@ -477,6 +477,7 @@ def _build_participant_router(design: StudyDesign) -> APIRouter:
             recruiter_params=consent.recruiter_params,
             now=now,
         )
+        limit_enrolments.stored(request, consent.enrolment_key)
         created = ParticipantCreated(
             token=enrolment.token,
             phase=enrolment.participant.current_phase,

@@ -8,6 +8,7 @@ and once when it ends, store nothing half, and leave a server that goes on as be
 from __future__ import annotations
 
 import logging
+import secrets
 import subprocess
 import sys
 import time
@@ -25,7 +26,8 @@ from study_client import BASE_URL, ORDINARY
 from app.config import Settings
 from app.db import Base, create_db_engine
 from app.main import create_app
-from app.models import Event, Submission
+from app.models import Event, Participant, Submission
+from app.rate_limit import ENROLMENT_REPEATS_PER_MINUTE
 from app.services.integrity import verify_database
 from app.teaching import evaluate_demonstration, get_skill
 
@@ -244,6 +246,37 @@ def test_a_file_locked_by_another_process_answers_503_then_recovers(
         assert verify_database(engine).intact
     finally:
         engine.dispose()
+
+
+@pytest.mark.process
+def test_a_consent_retried_through_an_outage_enrols_once_the_database_is_back(
+    server: TestClient, lock_holder: Callable[[], subprocess.Popen[str]], sqlite_url: str
+) -> None:
+    """The consent page sends its consent again after each 503, with the same key, for as
+    long as the outage lasts: none of those tries stored anything, so none is a repeat of an
+    admitted consent, and the participant is not refused as replaying it."""
+    key = secrets.token_urlsafe(16)
+    consent = {"consent": True, "external_id": None, "enrolment_key": key}
+    holder = lock_holder()
+    for _ in range(ENROLMENT_REPEATS_PER_MINUTE + 2):
+        _assert_unavailable(server.post("/api/participants", json=consent), "locked")
+    holder.communicate("", timeout=10)
+
+    enrolled = server.post("/api/participants", json=consent)
+    assert enrolled.status_code == 201, enrolled.text
+    server.cookies.clear()  # its answer lost: the same consent once more
+    again = server.post("/api/participants", json=consent)
+    assert again.status_code == 200, again.text
+    engine = create_db_engine(sqlite_url)
+    try:
+        with Session(engine) as session:
+            assert session.scalar(select(func.count()).select_from(Participant)) == 1
+    finally:
+        engine.dispose()
+    me = server.get(
+        "/api/participants/me", headers={"Authorization": f"Bearer {again.json()['token']}"}
+    )
+    assert me.status_code == 200 and me.json()["phase"] == 1
 
 
 @pytest.mark.process
