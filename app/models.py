@@ -304,3 +304,21 @@ class ReturnVisit(Base):
     returned_at: Mapped[datetime | None]
     late: Mapped[bool | None] = mapped_column(Boolean)
     closed_at: Mapped[datetime | None]
+
+
+class RetiredToken(Base):
+    """A participant token that a newer one replaced (the SHA-256, as the participant's).
+
+    A return link opened in another browser gives the participant a new token there; the
+    browser that held the old one is no longer signed in, but it is still the browser of
+    someone in the study. Kept so that its pages can say the study continues elsewhere, and
+    its consent page cannot enrol the same person a second time.
+    """
+
+    __tablename__ = "retired_token"
+
+    token_hash: Mapped[str] = mapped_column(String(SHA256_HEX_LENGTH), primary_key=True)
+    participant_id: Mapped[int] = mapped_column(
+        ForeignKey("participant.id", ondelete="CASCADE"), index=True
+    )
+    retired_at: Mapped[datetime]

@@ -30,6 +30,7 @@ TABLES = {
     "questionnaire_draft",
     "return_visit",
     "optimal_action_reveal",
+    "retired_token",
     "alembic_version",
 }
 

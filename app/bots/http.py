@@ -153,6 +153,10 @@ class HttpSession:
             ),
             201,
         )
+        # The bots of a pilot share ``client`` and each signs in with its Bearer token. The
+        # cookie the consent set would make the next bot's consent one from a browser that
+        # takes part already, which the server refuses (409).
+        client.cookies.clear()
         return cls(client, response.json()["token"], playbacks, answer_rng, skills)
 
     async def next_trial(self) -> Trial | ActionTrial | None:

@@ -452,7 +452,10 @@ def _build_participant_router(design: StudyDesign) -> APIRouter:
                 "answer was lost: the same participant, with a new token",
                 "links": _ENROLMENT_LINKS,
             },
-            409: _refusal("this recruiter id has already started"),
+            409: _refusal(
+                "this recruiter id has already started, or this browser takes part already "
+                "(its cookie), or did until a return link signed its participant in elsewhere"
+            ),
             **RATE_LIMITED,
         },
     )
@@ -474,6 +477,7 @@ def _build_participant_router(design: StudyDesign) -> APIRouter:
             assignment_seed=request.app.state.settings.assignment_seed,
             external_id=consent.external_id,
             enrolment_key=consent.enrolment_key,
+            held_token=_token_from(request),
             recruiter_params=consent.recruiter_params,
             now=now,
         )

@@ -66,9 +66,14 @@ from app.schemas import (
 from app.script_messages import script_messages
 from app.services.actions import reveals_of_trial
 from app.services.errors import NotAuthenticated, NotFound
-from app.services.participants import authenticate, return_with_key
+from app.services.participants import (
+    AlreadyInStudy,
+    already_in_study,
+    authenticate,
+    return_with_key,
+)
 from app.services.previews import PreviewView, jump_preview, preview_view
-from app.services.sessions import FinishedPart, finished_by_return_key
+from app.services.sessions import FinishedPart, finished_by_return_key, participant_by_return_key
 from app.session_design import SessionPlan
 
 REPO_ROOT = Path(__file__).resolve().parents[2]
@@ -96,6 +101,7 @@ def _state_or_none(
     try:
         return read_participant_state(session, token, design, now)
     except NotAuthenticated:
+        session.rollback()  # the reading transaction the look-up began
         return None
 
 
@@ -280,13 +286,25 @@ def _render(
 
 
 @router.get("/", name="consent_page")
-def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> Response:
-    """The study link: what the study is and records, and the consent checkbox."""
+def consent_page(
+    request: Request,
+    state: MaybeStateDep,
+    design: DesignDep,
+    token: MaybeTokenDep,
+    session: SessionDep,
+) -> Response:
+    """The study link: what the study is and records, and the consent checkbox; for
+    someone in the study already, where they go on instead."""
     if state is not None:
         return _redirect(request, _where_is(state, design))
     params = dict(request.query_params)
     id_param = next((name for name in RECRUITER_ID_PARAMS if params.get(name)), None)
     external_id = params.pop(id_param) if id_param else None
+    begin_reading(session)
+    already = already_in_study(session, token, external_id)
+    if already is not None:
+        return _already_in_study_page(request, session, design, already)
+    session.commit()
     return _render(
         request,
         design,
@@ -299,6 +317,35 @@ def consent_page(request: Request, state: MaybeStateDep, design: DesignDep) -> R
         points_per_trial=design.points_per_trial,
         can_decline=design.outcome_link("declined") is not None,
     )
+
+
+def _already_in_study_page(
+    request: Request, session: Session, design: StudyDesign, already: AlreadyInStudy
+) -> Response:
+    """409: no consent for someone in the study; what they do instead. A recruiter's
+    participant whose id opens their next session (their return link's key too) is offered
+    it; reads in the transaction the caller began and ends it."""
+    external_id = already.participant.external_id
+    return_url = None
+    if not already.elsewhere and not already.finished and external_id is not None:
+        try:
+            participant_by_return_key(session, design, external_id)
+            return_url = request.url_for("return_page", key=external_id)
+        except NotFound:
+            pass  # not between sessions: they go on in the browser they started in
+    session.commit()
+    page = _render(
+        request,
+        design,
+        "already_in_study.html",
+        [],
+        elsewhere=already.elsewhere,
+        finished=already.finished,
+        external_id=external_id,
+        return_url=return_url,
+    )
+    page.status_code = 409
+    return page
 
 
 @router.get("/declined", name="declined_page")

@@ -21,7 +21,7 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
 from app.design import StudyDesign
-from app.models import Draft, Participant
+from app.models import Draft, Participant, RetiredToken
 from app.services.actions import Action, checked_draft_actions, require_actions_trial
 from app.services.errors import Conflict, InvalidInput, NotAuthenticated
 from app.services.events import append_event, canonical_json
@@ -45,6 +45,64 @@ def hash_token(token: str) -> str:
     return hashlib.sha256(token.encode()).hexdigest()
 
 
+def _held_by_a_participant(session: Session, held_token: str) -> Conflict | None:
+    """The refusal of a consent from a browser that holds ``held_token``: a participant's
+    token, or one a return link in another browser replaced (None for neither)."""
+    token_hash = hash_token(held_token)
+    if session.scalar(select(Participant.id).where(Participant.token_hash == token_hash)):
+        return Conflict(
+            "this browser already takes part in the study; it cannot start it again "
+            "(GET /api/participants/me says where it is)"
+        )
+    if retired_token_holder(session, held_token) is not None:
+        return Conflict(
+            "this browser's participant continues the study in another browser, where their "
+            "return link signed them in; they cannot start it again (open the return link "
+            "here to continue in this browser)"
+        )
+    return None
+
+
+def retired_token_holder(session: Session, token: str) -> Participant | None:
+    """The participant whose ``token`` a newer one replaced (a return link opened in another
+    browser, or a repeated consent), if any: the browser that holds it is theirs, but no
+    longer signed in."""
+    return session.scalar(
+        select(Participant)
+        .join(RetiredToken, RetiredToken.participant_id == Participant.id)
+        .where(RetiredToken.token_hash == hash_token(token))
+    )
+
+
+@dataclass(frozen=True)
+class AlreadyInStudy:
+    """A visitor of the study link who is in the study already."""
+
+    participant: Participant
+    # True: their browser's token was replaced (a return link opened elsewhere), so the
+    # study goes on in another browser; False: their recruiter id has started.
+    elsewhere: bool
+
+    @property
+    def finished(self) -> bool:
+        """Their part is over: completed, or closed by a late return (both give a code)."""
+        return self.participant.completion_code is not None
+
+
+def already_in_study(
+    session: Session, token: str | None, external_id: str | None
+) -> AlreadyInStudy | None:
+    """Whether the browser holding ``token`` (not a valid one: that browser is sent on to
+    where it is), or the recruiter id ``external_id``, is someone in the study already."""
+    if token and (holder := retired_token_holder(session, token)) is not None:
+        return AlreadyInStudy(holder, elsewhere=True)
+    if external_id:
+        started = session.scalar(select(Participant).where(Participant.external_id == external_id))
+        if started is not None:
+            return AlreadyInStudy(started, elsewhere=False)
+    return None
+
+
 def _external_id_taken(external_id: str) -> Conflict:
     return Conflict(
         f"participant id {external_id!r} has already started this study; it cannot start "
@@ -66,6 +124,7 @@ def create_participant(
     assignment_seed: int,
     external_id: str | None,
     enrolment_key: str | None = None,
+    held_token: str | None = None,
     recruiter_params: dict[str, str],
     now: datetime,
 ) -> Enrolment:
@@ -76,6 +135,9 @@ def create_participant(
     the participant it made a new token instead of making a second participant, or, with
     a recruiter id, refusing them as already started. A recruiter id the study does not
     take (:meth:`StudyDesign.external_id_problem`) is refused before anything is stored.
+    A browser that holds a participant's token (``held_token``, its cookie), or one a
+    return link in another browser replaced, is someone in the study already: refused
+    (409), so that the same person is not enrolled twice.
     """
     if problem := design.external_id_problem(external_id):
         raise InvalidInput("external_id", problem)
@@ -83,6 +145,8 @@ def create_participant(
         repeat := _repeated_enrolment(session, enrolment_key, external_id, now)
     ):
         return repeat
+    if held_token and (refusal := _held_by_a_participant(session, held_token)):
+        raise refusal
     if external_id is not None and session.scalar(
         select(Participant.id).where(Participant.external_id == external_id)
     ):
@@ -172,6 +236,12 @@ def _renew_token(session: Session, participant: Participant, kind: str, now: dat
     """A new token for ``participant`` (the old one stops working), logged as ``kind``;
     commits."""
     token = secrets.token_urlsafe(TOKEN_BYTES)
+    # The browser holding the old one is still this participant's (a return link opened
+    # elsewhere): its pages can say so, and it cannot enrol them again.
+    retired = RetiredToken(
+        token_hash=participant.token_hash, participant_id=participant.id, retired_at=now
+    )
+    session.add(retired)
     participant.token_hash = hash_token(token)
     append_event(
         session, participant_id=participant.id, kind=kind, phase=None, payload=None, created_at=now

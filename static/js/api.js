@@ -211,6 +211,12 @@ async function deliver(event) {
   } catch {
     throw new ApiError(0);
   }
+  if (response.status === 401) {
+    // Signed out here (the return link was opened in another browser): the study link
+    // says where the study goes on, as soon as the participant is back on this page.
+    window.location.assign("/");
+    return;
+  }
   if (!response.ok && response.status >= 500) {
     throw new ApiError(response.status, null, retryAfterOf(response));
   }

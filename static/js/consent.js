@@ -24,10 +24,16 @@ function enrolmentKey() {
   return key;
 }
 
-// Why the server refused the consent, in the participant's words: the recruiter's id has
-// started already (409), or the link's parameters are malformed (422).
+// A consent refused as someone's who is in the study already (409) reloads the page: the
+// server then shows where they go on (the page this browser is at, or that the study goes on
+// in another browser, or that the recruiter's id has started). Only a refusal of the
+// enrolment key, which the server cannot see in a page request, brings the form back, with
+// this note and a fresh key.
+const REFUSED_ITEM = "teachlab-consent-refused";
+
+// Why the server refused the consent, in the participant's words: the link's parameters
+// are malformed (422), or what the server said.
 function refusal(error) {
-  if (error.status === 409) return t("consent.already_started");
   if (error.status === 422) return t("consent.invalid_link");
   return error.message;
 }
@@ -35,6 +41,11 @@ function refusal(error) {
 function showError(message) {
   errorBox.textContent = message;
   errorBox.hidden = false;
+}
+
+if (sessionStorage.getItem(REFUSED_ITEM)) {
+  sessionStorage.removeItem(REFUSED_ITEM);
+  showError(t("consent.already_started"));
 }
 
 checkbox.addEventListener("change", () => {
@@ -61,6 +72,12 @@ form.addEventListener("submit", (event) => {
       window.location.assign(form.dataset.next);
     },
     (error) => {
+      if (error.status === 409) {
+        sessionStorage.removeItem(ENROLMENT_KEY_ITEM);
+        sessionStorage.setItem(REFUSED_ITEM, "1");
+        window.location.reload();
+        return;
+      }
       showError(refusal(error));
       button.disabled = false;
     },

@@ -220,6 +220,31 @@ def test_the_return_link_and_the_recruiter_id_sign_in_from_another_browser(
     assert client.get("/return/nobody").status_code == 404
 
 
+def test_a_browser_signed_out_by_a_return_link_elsewhere_cannot_enrol_again(
+    client: TestClient, db: sessionmaker[Session]
+) -> None:
+    who = _through_session_one(client, db)
+    path = _state(client, who)["step"]["return_path"]
+    with TestClient(client.app, base_url=BASE_URL) as other_browser:
+        assert other_browser.get(path, follow_redirects=False).status_code == 303
+    client.cookies.set("teachlab_participant", who.token)  # the first browser's cookie
+    # Its study link says where the study went, instead of offering a consent.
+    page = client.get("/")
+    assert page.status_code == 409
+    assert "The study continues in another browser" in page.text
+    assert 'id="consent-form"' not in page.text
+    consent = {"consent": True, "external_id": None}
+    refused = client.post("/api/participants", json=consent)
+    assert refused.status_code == 409 and "another browser" in refused.json()["detail"]
+    # Nor does a browser that holds a participant start a second one.
+    with TestClient(client.app, base_url=BASE_URL) as other_browser:
+        other_browser.get(path)
+        refused = other_browser.post("/api/participants", json=consent)
+        assert refused.status_code == 409 and "already takes part" in refused.json()["detail"]
+    with db() as session:
+        assert session.scalars(select(Participant.id)).all() == [who.participant_id]
+
+
 def test_a_participant_in_session_one_has_no_return_link(
     client: TestClient, db: sessionmaker[Session]
 ) -> None:
