@@ -5,7 +5,7 @@
 // whose feedback adds to this loads its own module too, which builds on `actionsTrial`
 // below: a second action drawn beside the participant's at a state, fixing that state.
 
-import { logEvent, logPageActivity, showStatus } from "./api.js";
+import { logEvent, logPageActivity, recheckStatus, showStatus } from "./api.js";
 import { actionView } from "./action-views.js";
 import { draftKeeper } from "./drafts.js";
 import { formatNumber, t } from "./messages.js";
@@ -113,6 +113,7 @@ const drafts = draftKeeper({
   body: () => withTrial({ phase, actions: [...actions] }),
   what: "action.save_actions",
   onConflict: goToCurrentStep,
+  near: submitButton,
   nextUrl: trial.dataset.nextUrl,
   doneUrl: trial.dataset.doneUrl,
 });
@@ -127,6 +128,7 @@ function changed(coordinate) {
   actions[shown] = view.value();
   draw();
   describe();
+  recheckStatus();
   drafts.changed();
 }
 
@@ -150,6 +152,7 @@ export const actionsTrial = {
     actions[index] = action;
     besideShown[index] = beside;
     if (index === shown) show(index);
+    recheckStatus();
   },
   // `words(action)` says the action beside, given in words (after the state's).
   set describeBeside(words) {
@@ -185,13 +188,21 @@ function zeroAction() {
   return trial.dataset.robot === "arm" ? { fx: 0, fy: 0 } : 0;
 }
 
-submitButton.addEventListener("click", () => {
+// Why the set cannot be submitted yet, in words, or null.
+function refusal() {
   for (const gate of submitGates) {
-    const refusal = gate();
-    if (refusal !== null) {
-      showStatus(refusal);
-      return;
-    }
+    const words = gate();
+    if (words !== null) return words;
+  }
+  return null;
+}
+
+submitButton.addEventListener("click", () => {
+  const words = refusal();
+  if (words !== null) {
+    // Kept true as the participant acts: rewritten as states are confirmed, gone after.
+    showStatus(words, { near: submitButton, recheck: refusal });
+    return;
   }
   summary.replaceChildren(
     ...submittedActions().map((action, index) => {

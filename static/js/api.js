@@ -101,13 +101,47 @@ export async function apiRequest(method, url, body, { keepalive = false } = {}) 
   return data;
 }
 
-// --- the status banner -------------------------------------------------------------------
+// --- the messages: the status banner and the "briefly unavailable" notice -------------------
+//
+// Both are in the page's flow, placed right under the control they are about (`near`, the
+// row of buttons it is in): a message fixed over the page covered the very button it asked
+// the participant to press. Each has a close button, and each stays true: the banner is
+// cleared when what it is about succeeds, and one whose words depend on the page
+// (`recheck`) is rewritten or cleared whenever the page calls recheckStatus(); the notice
+// shows only while something waits for the server.
+
+const main = document.getElementById("main");
+
+// Where a message about `near` goes: after the row of buttons it is in, else after it;
+// without one, at the end of the page's content.
+function place(element, near) {
+  const anchor = near ? near.closest(".actions") ?? near : null;
+  if (anchor) {
+    if (anchor.nextElementSibling !== element) anchor.after(element);
+  } else if (main && element.parentElement !== main) {
+    main.append(element);
+  }
+}
+
+// After a message is closed from its own button, focus goes back to the control it was
+// about (a moment later, once the page has given that control back), not to the page's top.
+function refocus(message, near) {
+  if (!message.contains(document.activeElement)) return;
+  window.setTimeout(() => {
+    if (near && near.isConnected && !near.disabled) near.focus();
+    else main?.focus?.();
+  }, 0);
+}
 
 const banner = document.getElementById("status");
 const bannerMessage = document.getElementById("status-message");
 const bannerRetry = document.getElementById("status-retry");
+const bannerClose = document.getElementById("status-close");
 let retryAction = null;
+let dismissAction = null;
+let recheckWords = null;
 let shownFor = null;
+let shownNear = null;
 
 bannerRetry.addEventListener("click", () => {
   const action = retryAction;
@@ -115,46 +149,95 @@ bannerRetry.addEventListener("click", () => {
   if (action) action();
 });
 
-// `what` names the action the message is about, so that its later success can clear it.
-export function showStatus(message, { retry = null, what = null } = {}) {
+bannerClose.addEventListener("click", () => {
+  const dismissed = dismissAction;
+  refocus(banner, shownNear);
+  hideStatus();
+  if (dismissed) dismissed();
+});
+
+// `what` names the action the message is about, so that its later success can clear it;
+// `near` is the control it is about; `retry` repeats the action ("Try again") and `dismiss`
+// gives it up when the message is closed; `recheck()` gives the message's words as the page
+// is now, or null once it no longer holds.
+export function showStatus(
+  message,
+  { retry = null, dismiss = null, what = null, near = null, recheck = null } = {},
+) {
   bannerMessage.textContent = message;
   retryAction = retry;
+  dismissAction = dismiss;
+  recheckWords = recheck;
   shownFor = what;
+  shownNear = near;
   bannerRetry.hidden = retry === null;
+  place(banner, near);
   banner.hidden = false;
 }
 
 export function hideStatus() {
   banner.hidden = true;
   retryAction = null;
+  dismissAction = null;
+  recheckWords = null;
   shownFor = null;
+  shownNear = null;
 }
 
-// --- the "briefly unavailable" notice (a polite live region) ------------------------------
+// The page changed in a way a message may be about: its words are brought up to date.
+export function recheckStatus() {
+  if (banner.hidden || recheckWords === null) return;
+  const words = recheckWords();
+  if (words === null) hideStatus();
+  else bannerMessage.textContent = words;
+}
+
+// The participant closed the message of a failed action: the action is given up, and the
+// page gives its controls back (and says nothing more of it).
+export class Dismissed extends Error {}
+
+// `error`'s message in the banner, unless the participant has already closed it.
+export function showError(error, options = {}) {
+  if (error instanceof Dismissed) return;
+  showStatus(error.message, options);
+}
 
 const notice = document.getElementById("retrying");
-// The actions waiting for the server to come back; the notice shows while there is one.
-const waiting = new Set();
+const noticeMessage = document.getElementById("retrying-message");
+const noticeClose = document.getElementById("retrying-close");
+// The actions waiting for the server to come back, each with the control it is about; the
+// notice shows while there is one, unless closed during this wait.
+const waiting = new Map();
+let noticeClosed = false;
 
-function noteWaiting(what, isWaiting) {
-  if (isWaiting) waiting.add(what);
+noticeClose?.addEventListener("click", () => {
+  refocus(notice, [...waiting.values()].at(-1));
+  noticeClosed = true;
+  notice.hidden = true;
+});
+
+function noteWaiting(what, isWaiting, near = null) {
+  if (isWaiting) waiting.set(what, near);
   else waiting.delete(what);
   if (!notice) return;
-  if (waiting.size > 0 && notice.hidden) {
+  if (waiting.size > 0 && notice.hidden && !noticeClosed) {
     // One stable sentence: a screen reader announces it once, not at every attempt.
-    notice.textContent = t("status.unavailable");
+    noticeMessage.textContent = t("status.unavailable");
+    place(notice, [...waiting.values()].at(-1));
     notice.hidden = false;
   } else if (waiting.size === 0) {
     notice.hidden = true;
+    noticeClosed = false;
   }
 }
 
 // Runs `request` until it gets an answer. While the server says it is unavailable (503)
 // it is sent again by itself, with backoff, under a calm notice; a lost connection or
 // another server error shows what failed (`what`, in the participant's words) with a
-// "Try again" button. Either way the participant's work stays on the page. Answers the
-// participant must act on (4xx) are passed to the caller.
-export function untilAnswered(request, what) {
+// "Try again" button, near the control `near`. Either way the participant's work stays on
+// the page. Answers the participant must act on (4xx) are passed to the caller, and so is
+// Dismissed when the participant closes the message of a failure instead of trying again.
+export function untilAnswered(request, what, { near = null } = {}) {
   return new Promise((resolve, reject) => {
     let unavailableAttempts = 0;
     const attempt = () => {
@@ -167,7 +250,7 @@ export function untilAnswered(request, what) {
         (error) => {
           if (error instanceof ApiError && error.unavailable) {
             if (shownFor === what) hideStatus();
-            noteWaiting(what, true);
+            noteWaiting(what, true, near);
             const delay = retryDelayMs(unavailableAttempts, error.retryAfterSeconds);
             unavailableAttempts += 1;
             window.setTimeout(attempt, delay);
@@ -176,7 +259,9 @@ export function untilAnswered(request, what) {
             unavailableAttempts = 0;
             showStatus(t("status.failed", { action: what, reason: error.message }), {
               retry: attempt,
+              dismiss: () => reject(new Dismissed(error.message)),
               what,
+              near,
             });
           } else {
             noteWaiting(what, false);

@@ -2,7 +2,7 @@
 // path, and the playback of a rollout at its true speed. Each robot's module (pendulum.js,
 // arm.js) draws its own body and scene with these.
 
-import { apiRequest, showStatus, trajectoryUrl, untilAnswered } from "./api.js";
+import { apiRequest, showError, trajectoryUrl, untilAnswered } from "./api.js";
 import { t } from "./messages.js";
 
 // The trail a playback leaves behind the moving part.
@@ -130,6 +130,7 @@ export function loadAndPlay(skill, replayButton, makePlayer) {
   return untilAnswered(
     () => apiRequest("GET", trajectoryUrl(skill)),
     t("action.load_movement"),
+    { near: replayButton },
   ).then(
     (trajectory) => {
       const player = makePlayer(trajectory);
@@ -138,7 +139,7 @@ export function loadAndPlay(skill, replayButton, makePlayer) {
       player.play();
     },
     (error) => {
-      showStatus(error.message);
+      showError(error, { what: t("action.load_movement"), near: replayButton });
       throw error;
     },
   );

@@ -1,7 +1,7 @@
 // The consent form: no ticked box, no participant. Agreeing creates the participant (the
 // server sets the session cookie) and moves on to the instructions.
 
-import { PARTICIPANTS_URL, apiRequest, untilAnswered } from "./api.js";
+import { Dismissed, PARTICIPANTS_URL, apiRequest, untilAnswered } from "./api.js";
 import { t } from "./messages.js";
 
 const form = document.getElementById("consent-form");
@@ -66,7 +66,8 @@ form.addEventListener("submit", (event) => {
     recruiter_params: JSON.parse(form.dataset.recruiter),
     consent: true,
   };
-  untilAnswered(() => apiRequest("POST", PARTICIPANTS_URL, body), t("action.start_study")).then(
+  const request = () => apiRequest("POST", PARTICIPANTS_URL, body);
+  untilAnswered(request, t("action.start_study"), { near: button }).then(
     () => {
       sessionStorage.removeItem(ENROLMENT_KEY_ITEM);
       window.location.assign(form.dataset.next);
@@ -78,7 +79,7 @@ form.addEventListener("submit", (event) => {
         window.location.reload();
         return;
       }
-      showError(refusal(error));
+      if (!(error instanceof Dismissed)) showError(refusal(error));
       button.disabled = false;
     },
   );

@@ -16,7 +16,7 @@ import {
   DEMONSTRATIONS_URL,
   DRAFT_URL,
   apiRequest,
-  showStatus,
+  showError,
   untilAnswered,
 } from "./api.js";
 import { t } from "./messages.js";
@@ -28,8 +28,9 @@ const DRAFT_DELAY_MS = 400;
 // `body()` gives the draft as the page shows it now, `what` is the message key that names
 // the save to the participant, `onConflict()` runs when the server answers that the trial
 // is no longer theirs to change (409: another tab moved on), and `nextUrl` and `doneUrl`
-// are where a submitted trial goes on to (the study's next step, or its end).
-export function draftKeeper({ body, what, onConflict, nextUrl, doneUrl }) {
+// are where a submitted trial goes on to (the study's next step, or its end); a message
+// about a save or the submission is shown under `near` (the page's Submit button).
+export function draftKeeper({ body, what, onConflict, near, nextUrl, doneUrl }) {
   let timer = null;
   let saving = false;
   let changedSince = false;
@@ -57,10 +58,10 @@ export function draftKeeper({ body, what, onConflict, nextUrl, doneUrl }) {
     saving = true;
     changedSince = false;
     // The retry reads the work again, so it saves what the page shows when it runs.
-    untilAnswered(send, t(what))
+    untilAnswered(send, t(what), { near })
       .catch((error) => {
         if (error instanceof ApiError && error.status === 409) onConflict();
-        else showStatus(error.message);
+        else showError(error, { what: t(what), near });
       })
       .finally(() => {
         saving = false;
@@ -92,7 +93,7 @@ export function draftKeeper({ body, what, onConflict, nextUrl, doneUrl }) {
       setBusy(true);
       const post = () => apiRequest("POST", DEMONSTRATIONS_URL, submission);
       onItsWay
-        .then(() => untilAnswered(post, t("action.submit")))
+        .then(() => untilAnswered(post, t("action.submit"), { near }))
         .then(
           (result) => window.location.assign(result.completed ? doneUrl : nextUrl),
           (error) => {
@@ -102,7 +103,7 @@ export function draftKeeper({ body, what, onConflict, nextUrl, doneUrl }) {
             }
             submitting = false;
             setBusy(false);
-            showStatus(error.message);
+            showError(error, { what: t("action.submit"), near });
           },
         );
     },

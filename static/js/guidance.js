@@ -1,7 +1,7 @@
 // Loaded only in a guided trial: "Check score" asks the server for 100 |det Phibar| of the
 // via points on the sliders and shows it as a number and a bar, as often as asked.
 
-import { apiRequest, showStatus, untilAnswered } from "./api.js";
+import { apiRequest, showError, untilAnswered } from "./api.js";
 import { formatNumber, t } from "./messages.js";
 import { controls, trialNumber } from "./trial.js";
 
@@ -35,6 +35,7 @@ button.addEventListener("click", () => {
           : { points: controls.points(), trial: trialNumber },
       ),
     t("action.check_score"),
+    { near: button },
   )
     .then(
       ({ score }) => {
@@ -43,7 +44,7 @@ button.addEventListener("click", () => {
         checked = true;
         markStale(false);
       },
-      (error) => showStatus(error.message),
+      (error) => showError(error, { what: t("action.check_score"), near: button }),
     )
     .finally(() => {
       button.disabled = false;

@@ -4,7 +4,7 @@
 // only, and the action can no longer be changed. The page's data carries the actions
 // confirmed before a reload, with theirs. Every state must be confirmed before submitting.
 
-import { ApiError, apiRequest, showStatus, untilAnswered } from "./api.js";
+import { ApiError, apiRequest, showError, untilAnswered } from "./api.js";
 import { t } from "./messages.js";
 import { actionsTrial } from "./actions.js";
 
@@ -46,6 +46,7 @@ button.addEventListener("click", () => {
         actionsTrial.withTrial({ phase: actionsTrial.phase, index, action }),
       ),
     t("action.confirm"),
+    { near: button },
   ).then(
     // The server's answer is what it recorded: the first confirmed action, on a repeat.
     (answer) => actionsTrial.fix(answer.index, answer.action, answer.optimal),
@@ -58,7 +59,7 @@ button.addEventListener("click", () => {
       }
       actionsTrial.setLocked(false);
       button.disabled = false;
-      showStatus(error.message);
+      showError(error, { what: t("action.confirm"), near: button });
     },
   );
 });

@@ -4,7 +4,7 @@
 // next. Loaded only by the replay page, which the server renders only where the study gives
 // the replay: no trial's page loads this script or fetches the learnt movement.
 
-import { ApiError, apiRequest, logPageActivity, showStatus, untilAnswered } from "./api.js";
+import { ApiError, apiRequest, logPageActivity, showError, untilAnswered } from "./api.js";
 import { formatNumber, t } from "./messages.js";
 import { robotView } from "./robots.js";
 
@@ -44,6 +44,7 @@ replayButton.disabled = true;
 untilAnswered(
   () => apiRequest("GET", `${trialPath}/learnt?fps=${PLAYBACK_FPS}`),
   t("action.load_learnt"),
+  { near: replayButton },
 ).then(
   (movement) => {
     const player = robot.pairPlayer(canvas, movement.learnt, movement.target, {
@@ -60,13 +61,14 @@ untilAnswered(
   (error) => {
     // 409: the replay is not this participant's step any more (another tab went on).
     if (error instanceof ApiError && error.status === 409) goOn();
-    else showStatus(error.message);
+    else showError(error, { what: t("action.load_learnt"), near: replayButton });
   },
 );
 
 continueButton.addEventListener("click", () => {
   continueButton.disabled = true;
-  untilAnswered(() => apiRequest("POST", `${trialPath}/continue`), t("action.continue")).then(
+  const near = { near: continueButton };
+  untilAnswered(() => apiRequest("POST", `${trialPath}/continue`), t("action.continue"), near).then(
     goOn,
     (error) => {
       if (error instanceof ApiError && error.status === 409) {
@@ -74,7 +76,7 @@ continueButton.addEventListener("click", () => {
         return;
       }
       continueButton.disabled = false;
-      showStatus(error.message);
+      showError(error, { what: t("action.continue"), ...near });
     },
   );
 });

@@ -59,6 +59,7 @@ const drafts = draftKeeper({
   body: draftBody,
   what: "action.save_sliders",
   onConflict: goToCurrentPhase,
+  near: submitButton,
   nextUrl: trial.dataset.nextUrl,
   doneUrl: trial.dataset.doneUrl,
 });
