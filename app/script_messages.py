@@ -132,6 +132,11 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
         "action.submit_answers": N_("Submitting your answers"),
         "answer.required": N_("Please answer this question."),
         "answer.invalid": N_("Please check this answer: it is not one the question accepts."),
+        # TRANSLATORS: above the list of every required question left unanswered.
+        "answers.missing": N_("Please answer these questions before you submit:"),
+        # TRANSLATORS: above the list of the questions unanswered or with an answer the
+        # question does not accept (a number out of its bounds).
+        "answers.to_check": N_("Please answer or check these questions before you submit:"),
     },
     "guidance": {
         "action.check_score": N_("Checking the score"),

@@ -2,8 +2,12 @@
 
 The study (tests/questionnaire_study.py) asks a questionnaire of every item kind before the
 first phase. The participant answers it with keys only, reloads half-way (the draft comes
-back), sends a bad answer (the server's message appears at its question) and goes on to the
+back), gives a bad answer (its message appears at its question) and goes on to the
 instructions. axe-core checks the page (WCAG 2 A and AA) before and after the refusal.
+
+Submitted with answers missing, the questionnaire names every one of them at once, at its
+question and in a list above the Submit button, focuses the first, and sends no request the
+server would refuse; each message goes as its question is answered.
 """
 
 from __future__ import annotations
@@ -50,7 +54,6 @@ def saved_draft(server: LiveServer, participant_id: int, expected: dict) -> None
 
 
 @pytest.mark.parametrize("viewport", [LAPTOP, PHONE], ids=["laptop", "phone"])
-@pytest.mark.expected_failure("POST", "/api/participants/me/questionnaires/about", 422)
 def test_a_questionnaire_is_answered_with_the_keyboard(
     visitors: Callable[..., Page], server: LiveServer, viewport: ViewportSize, artifacts_dir: Path
 ) -> None:
@@ -95,7 +98,7 @@ def test_a_questionnaire_is_answered_with_the_keyboard(
     age = page.get_by_label("How old are you?")
     age.focus()
     page.keyboard.type("17")
-    page.keyboard.press("Enter")  # submits the form: 17 is below the bounds
+    page.keyboard.press("Enter")  # 17 is below the bounds: the page says so, sends nothing
     error = page.locator("#item-age-error")
     expect(error).to_have_text("Please check this answer: it is not one the question accepts.")
     expect(age).to_be_focused()
@@ -117,3 +120,70 @@ def test_a_questionnaire_is_answered_with_the_keyboard(
         "robots": 3,
         "age": 42,
     }  # the optional remark left empty is no answer
+
+
+def _consent(page: Page, server: LiveServer, external_id: str) -> None:
+    page.goto(server.url(f"/?participant={external_id}"))
+    page.get_by_label("I have read the information above").check()
+    page.get_by_role("button", name="Start the study").click()
+    page.wait_for_url(server.url("/questionnaire"))
+
+
+@pytest.mark.parametrize("viewport", [LAPTOP, PHONE], ids=["laptop", "phone"])
+def test_every_missing_answer_is_named_at_once_and_the_first_focused(
+    visitors: Callable[..., Page], server: LiveServer, viewport: ViewportSize, artifacts_dir: Path
+) -> None:
+    page = visitors(viewport)
+    _consent(page, server, f"missing-{viewport['width']}")
+    submit = page.get_by_role("button", name="Submit the answers")
+    summary = page.locator("#form-error")
+    required = ["hand", "languages", "robots", "age"]  # the remark is optional
+    texts = [
+        "Which hand do you write with?",
+        "Which programming languages have you used?",
+        "How much experience do you have with robots?",
+        "How old are you?",
+    ]
+
+    submit.click()  # nothing answered: no request, every missing answer named
+    expect(summary).to_be_visible()
+    expect(summary.locator("p")).to_have_text("Please answer these questions before you submit:")
+    expect(summary.get_by_role("link")).to_have_text(texts)
+    for item in required:
+        expect(page.locator(f"#item-{item}-error")).to_have_text("Please answer this question.")
+    expect(page.locator("#item-remark-error")).to_be_hidden()
+    expect(page.get_by_role("radio", name="Right")).to_be_focused()
+    expect(page.get_by_role("radio", name="Right")).to_have_attribute("aria-invalid", "true")
+    assert_no_violation(page)
+    page.screenshot(
+        path=artifacts_dir / f"questionnaire-missing-{viewport['width']}.jpg", full_page=True
+    )
+
+    # Answered, a question's message goes, and it leaves the list; the others stay.
+    page.get_by_role("radio", name="Left").check()
+    expect(page.locator("#item-hand-error")).to_be_hidden()
+    expect(summary.get_by_role("link")).to_have_text(texts[1:])
+    summary.get_by_role("link", name=texts[3]).click()  # a link leads to its question
+    expect(page.get_by_label("How old are you?")).to_be_focused()
+    page.keyboard.type("17")
+    page.get_by_role("checkbox", name="Python").check()
+    expect(summary.get_by_role("link")).to_have_text([texts[2], texts[3]])
+
+    submit.click()  # one missing, one out of bounds: both named, the first focused
+    expect(summary.locator("p")).to_have_text(
+        "Please answer or check these questions before you submit:"
+    )
+    expect(summary.get_by_role("link")).to_have_text([texts[2], texts[3]])
+    expect(page.locator("#item-age-error")).to_have_text(
+        "Please check this answer: it is not one the question accepts."
+    )
+    robots = page.get_by_role("group", name="How much experience do you have with robots?")
+    expect(robots.get_by_role("radio", name="None")).to_be_focused()
+
+    robots.get_by_role("radio", name="4").check()
+    age = page.get_by_label("How old are you?")
+    age.fill("42")
+    expect(summary).to_be_hidden()  # nothing is left to say
+    submit.click()
+    page.wait_for_url(server.url("/instructions"))
+
