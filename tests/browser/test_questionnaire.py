@@ -8,10 +8,14 @@ instructions. axe-core checks the page (WCAG 2 A and AA) before and after the re
 Submitted with answers missing, the questionnaire names every one of them at once, at its
 question and in a list above the Submit button, focuses the first, and sends no request the
 server would refuse; each message goes as its question is answered.
+
+A likert of more than five points (NASA-TLX's 21, a 7-point scale; a study of this module's own)
+is one row of ticks with its end labels under its two ends, on a laptop and on a phone.
 """
 
 from __future__ import annotations
 
+import itertools
 import json
 import time
 from collections.abc import Callable, Iterator
@@ -19,7 +23,7 @@ from pathlib import Path
 
 import pytest
 from axe_check import assert_no_violation
-from live_site import LiveServer, serving
+from live_site import LiveServer, serving, serving_study_in_thread
 from playwright.sync_api import Page, ViewportSize, expect
 from questionnaire_study import write_study
 
@@ -187,3 +191,112 @@ def test_every_missing_answer_is_named_at_once_and_the_first_focused(
     submit.click()
     page.wait_for_url(server.url("/instructions"))
 
+
+WORKLOAD_STUDY = """
+skills = ["S1"]
+points_per_trial = 2
+
+[[phases]]
+skill = "S1"
+
+[[questionnaires]]
+name = "workload"
+title = "How was it?"
+at = "start"
+
+[[questionnaires.items]]
+name = "mental"
+kind = "likert"
+text = "Mental Demand: How mentally demanding was the task?"
+points = 21
+min = 0
+max = 100
+low_label = "Very Low"
+high_label = "Very High"
+
+[[questionnaires.items]]
+name = "performance"
+kind = "likert"
+text = "Performance: How successful were you in accomplishing what you were asked to do?"
+points = 21
+min = 0
+max = 100
+low_label = "Perfect"
+high_label = "Failure"
+
+[[questionnaires.items]]
+name = "agree"
+kind = "likert"
+text = "The task was clear."
+points = 7
+low_label = "Strongly disagree"
+high_label = "Strongly agree"
+"""
+
+# Each likert's points, and where its end labels are: the boxes of its radio buttons, of
+# its points' labels, of its two end labels and of its question, in the page's pixels.
+LIKERT_BOXES = """
+(fieldset) => {
+  const box = (element) => {
+    const r = element.getBoundingClientRect();
+    return { left: r.left, right: r.right, top: r.top, bottom: r.bottom };
+  };
+  const ends = [...fieldset.querySelectorAll(".likert-end")];
+  return {
+    radios: [...fieldset.querySelectorAll("input")].map(box),
+    points: [...fieldset.querySelectorAll(".likert-point")].map(box),
+    low: box(ends[0]),
+    high: box(ends[1]),
+    question: box(fieldset),
+    pageOverflow: document.documentElement.scrollWidth - window.innerWidth,
+  };
+}
+"""
+
+
+@pytest.fixture(scope="module")
+def workload_server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[LiveServer]:
+    folder = tmp_path_factory.mktemp("workload-site")
+    study = folder / "workload.toml"
+    study.write_text(WORKLOAD_STUDY, encoding="utf-8")
+    with serving_study_in_thread(study, folder) as live:
+        yield live
+
+
+@pytest.mark.parametrize("viewport", [LAPTOP, PHONE], ids=["laptop", "phone"])
+def test_a_likert_of_many_points_is_one_row_with_its_labels_at_its_ends(
+    visitors: Callable[..., Page],
+    workload_server: LiveServer,
+    viewport: ViewportSize,
+    artifacts_dir: Path,
+) -> None:
+    page = visitors(viewport)
+    _consent(page, workload_server, f"workload-{viewport['width']}")
+    for item, points in (("mental", 21), ("performance", 21), ("agree", 7)):
+        boxes = page.locator(f"#item-{item}").evaluate(LIKERT_BOXES)
+        radios, low, high = boxes["radios"], boxes["low"], boxes["high"]
+        assert len(radios) == points
+        centres = [(r["top"] + r["bottom"]) / 2 for r in radios]
+        assert max(centres) - min(centres) < 1, f"{item}: the points are not in one row"
+        for left, right in itertools.pairwise(radios):
+            assert left["right"] <= right["left"], f"{item}: two points overlap"
+        question = boxes["question"]
+        assert question["left"] <= radios[0]["left"] and radios[-1]["right"] <= question["right"]
+        assert boxes["pageOverflow"] <= 0, "the page is wider than the screen"
+        # The end labels at the scale's ends, not beside it on a line of their own.
+        first, last = boxes["points"][0], boxes["points"][-1]
+        assert abs(low["left"] - first["left"]) < 2, f"{item}: the low label is off its end"
+        assert abs(high["right"] - last["right"]) < 2, f"{item}: the high label is off its end"
+        assert low["top"] >= radios[0]["bottom"] and high["top"] >= radios[-1]["bottom"]
+    # Each point keeps its number as its name, the end points their labels too.
+    mental = page.get_by_role("group", name="Mental Demand")
+    expect(mental.get_by_role("radio", name="Very Low")).to_have_value("0")
+    expect(page.get_by_role("radio", name="Failure")).to_have_value("100")
+    mental.get_by_role("radio", name="65").click()  # a tick is a target of its own
+    expect(mental.get_by_role("radio", name="65")).to_be_checked()
+    mental.get_by_role("radio", name="65").press("ArrowRight")
+    expect(mental.get_by_role("radio", name="70")).to_be_checked()
+    assert_no_violation(page)
+    page.screenshot(
+        path=artifacts_dir / f"questionnaire-likert-{viewport['width']}.jpg", full_page=True
+    )
