@@ -28,7 +28,7 @@ from pydantic import (
 )
 
 from app.comparison_design import ComparisonDesign, ComparisonProblem, PhaseShape, check_comparisons
-from app.consent_design import ConsentDesign
+from app.consent_design import ConsentDesign, consent_problem
 from app.i18n import SOURCE_LANGUAGE, available_languages, locale_of, translations
 from app.phase_design import (
     FeedbackKind,
@@ -285,7 +285,12 @@ class StudyDesign(BaseModel):
         "'^[0-9a-f]{24}$' for Prolific's ids; another id is refused.",
     )
     completion: CompletionLinks = Field(default_factory=CompletionLinks)
-    consent: ConsentDesign = Field(default_factory=ConsentDesign)
+    consent: ConsentDesign = Field(
+        default_factory=ConsentDesign,
+        description="The consent page and who to contact: the lab's own text, or the "
+        "default's contact, duration, ethics reference and data-handling lines "
+        "(app.consent_design).",
+    )
     instruction_video: InstructionVideo | None = None
     questionnaires: tuple[QuestionnaireDesign, ...] = Field(
         default=(),
@@ -433,6 +438,9 @@ class StudyDesign(BaseModel):
                     ("completion", "sessions", str(number)),
                     _session_end_problem(number, len(self.sessions) + 1),
                 )
+        sessions_total = 1 + len(self.sessions)
+        if problem := consent_problem(self.consent, self.language, self.languages, sessions_total):
+            raise _InvalidAt(*problem)
         return self._check_questionnaires()
 
     def _check_questionnaires(self) -> StudyDesign:
