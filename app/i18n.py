@@ -20,6 +20,7 @@ from functools import cache
 from pathlib import Path
 
 from babel.core import Locale, UnknownLocaleError
+from babel.lists import format_list
 from babel.messages.mofile import write_mo
 from babel.messages.pofile import read_po
 from babel.numbers import format_decimal
@@ -135,3 +136,14 @@ def locale_of(language: str) -> Locale:
         return Locale.parse(language)
     except (UnknownLocaleError, ValueError) as exc:
         raise ValueError(f"Babel knows no locale {language!r}: {exc}") from None
+
+
+def numbers_formatter(language: str) -> Callable[[Sequence[int]], str]:
+    """A Jinja filter ``numbers|numbers``: whole numbers as a list in ``language``'s words
+    (``1, 2 and 4``; ``1, 2 und 4``)."""
+    locale = locale_of(language)
+
+    def numbers(values: Sequence[int]) -> str:
+        return format_list([str(value) for value in values], locale=locale)
+
+    return numbers

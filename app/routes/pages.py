@@ -39,7 +39,13 @@ from sqlalchemy.orm import Session
 
 from app.db import SessionDep, begin_reading
 from app.design import Outcome, StudyDesign
-from app.i18n import decimal_formatter, html_language, negotiate_language, translations
+from app.i18n import (
+    decimal_formatter,
+    html_language,
+    negotiate_language,
+    numbers_formatter,
+    translations,
+)
 from app.routes.action_inputs import (
     ActionInputs,
     ConfirmedAction,
@@ -55,6 +61,7 @@ from app.routes.api import (
     set_participant_cookie,
 )
 from app.routes.arm_inputs import ArmInputPosition, ArmInputs
+from app.routes.study_outline import StudyOutline
 from app.schemas import (
     ClosedStep,
     ParticipantState,
@@ -248,6 +255,7 @@ def templates_in(language: str) -> Jinja2Templates:
         translations(language), newstyle=True
     )
     environment.filters["decimal"] = decimal_formatter(language)
+    environment.filters["numbers"] = numbers_formatter(language)
     return Jinja2Templates(env=environment)
 
 
@@ -305,6 +313,7 @@ def consent_page(
     if already is not None:
         return _already_in_study_page(request, session, design, already)
     session.commit()
+    language = page_language(request, design)
     return _render(
         request,
         design,
@@ -313,8 +322,10 @@ def consent_page(
         robot=design.robot,
         external_id=external_id,
         recruiter=params,
-        phases_total=design.phases_total,
-        points_per_trial=design.points_per_trial,
+        outline=StudyOutline.of(design),
+        consent=design.consent,
+        lab_text=design.consent.text_in(language),
+        language=language,
         can_decline=design.outcome_link("declined") is not None,
     )
 
@@ -359,27 +370,61 @@ def declined_page(request: Request, design: DesignDep) -> Response:
 
 @router.get("/instructions", name="instructions_page")
 def instructions_page(
-    request: Request, state: MaybeStateDep, design: DesignDep, preview: PreviewDep
+    request: Request,
+    state: MaybeStateDep,
+    design: DesignDep,
+    preview: PreviewDep,
+    token: MaybeTokenDep,
+    session: SessionDep,
 ) -> Response:
-    """The interactive walk-through: the robot, a via point to set, the task."""
+    """The interactive walk-through: the robot, a via point (or an action) to set, the task
+    as the study file has it, with the participant's own group's feedback."""
     if state is None:
         return _redirect(request, "consent_page")
     if not isinstance(state.step, TrialStep):
         return _redirect(request, _where_is(state, design))
+    begin_reading(session)
+    group = authenticate(session, token).group
+    session.commit()
+    outline = StudyOutline.of(design, group)
+    robot = _robot_context(design, None, 1)
+    practice = _action_practice(design) if outline.actions_phases else {}
     return _render(
         request,
         design,
         "instructions.html",
-        ["instructions", *_robot_scripts(design)],
+        ["instructions", *(["actions"] if practice else []), *_robot_scripts(design)],
         preview,
         skill=design.phase(1).skill,
         v_max=design.v_max,
-        **_robot_context(design, None, 1),
+        **robot,
+        **practice,
+        outline=outline,
         phase=state.phase,
         phases_total=design.phases_total,
         points_per_trial=design.points_per_trial,
         video=design.instruction_video,
     )
+
+
+# The practice action's task: a quarter of the bound, which the bound leaves room to pass.
+PRACTICE_ACTION_SHARE = 0.25
+
+
+def _action_practice(design: StudyDesign) -> dict[str, object]:
+    """The walk-through's action to practise: the inputs of the study's first actions phase,
+    at the robot at rest (the via point practice's start, not a given state of the study,
+    so that the practice suggests no answer), and the task's least action."""
+    bound = next(p.action_bound for p in design.phases if p.action_bound is not None)
+    if design.robot == PENDULUM:
+        state: dict[str, float] = {"q": 0.0, "qd": 0.0}
+    else:
+        state = dict(zip(design.coordinate_names, design.robot_model.default_x0, strict=True))
+    return {
+        "action_inputs": ActionInputs(bound=bound),
+        "practice_state": state,
+        "action_target": round(bound * PRACTICE_ACTION_SHARE, 1),
+    }
 
 
 @router.get("/study", name="study_page")

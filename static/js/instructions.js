@@ -1,7 +1,9 @@
 // The walk-through: the study's video if it has one, the robot moving, then a via point set
-// by the participant (the step is done when the sliders show what it asks), then the task of
-// each phase.
+// by the participant (the step is done when the sliders show what it asks) or, in a study of
+// actions, an action set at a state of the robot (done when it is strong enough), then the
+// task of each phase.
 
+import { actionView } from "./action-views.js";
 import { logEvent, logPageActivity } from "./api.js";
 import { t } from "./messages.js";
 import { robotView } from "./robots.js";
@@ -38,7 +40,8 @@ function showStep(index) {
   title.tabIndex = -1;
   title.focus();
   // A canvas in a hidden step has no size, so a step draws itself when it is shown.
-  if (steps[index].contains(practiceCanvas)) drawPractice();
+  if (practiceCanvas && steps[index].contains(practiceCanvas)) drawPractice();
+  if (actionCanvas && steps[index].contains(actionCanvas)) drawAction();
   if (steps[index].contains(introCanvas)) startIntro();
 }
 
@@ -96,20 +99,7 @@ function startIntro() {
 
 if (!introCanvas.closest("[data-step]").hidden) startIntro();
 
-// --- a via point ----------------------------------------------------------------------------
-
-const practiceCanvas = document.getElementById("practice-canvas");
-const controls = robot.controls(document.getElementById("practice-points"));
-const drawing = robot.drawing(practiceCanvas, controls);
-const tasks = TASKS[root.dataset.robot ?? "pendulum"].map(([id, done]) => [
-  document.getElementById(id),
-  done,
-]);
-const practiceNext = practiceCanvas.closest("[data-step]").querySelector("[data-next]");
-
-function drawPractice() {
-  drawing.draw();
-}
+// --- the practice tasks ---------------------------------------------------------------------
 
 // The tick is drawn by the style sheet; screen readers hear the same news.
 function showTask(task, done) {
@@ -117,20 +107,74 @@ function showTask(task, done) {
   task.querySelector("[data-task-state]").textContent = done ? t("task.done") : "";
 }
 
-function checkTasks() {
-  const [point] = controls.points();
+// Ticks each of `tasks` ([element, done(value)]) that `value` fulfils; the step's Next
+// waits for all of them.
+function checkTasks(tasks, value, next) {
   let allDone = true;
   for (const [task, done] of tasks) {
-    const isDone = done(point);
+    const isDone = done(value);
     showTask(task, isDone);
     allDone &&= isDone;
   }
-  practiceNext.disabled = !allDone;
+  next.disabled = !allDone;
 }
 
-controls.onInput(() => {
-  drawPractice();
-  checkTasks();
-});
-window.addEventListener("resize", drawPractice);
-checkTasks();
+// --- a via point ----------------------------------------------------------------------------
+
+const practiceCanvas = document.getElementById("practice-canvas");
+const practicePoints = document.getElementById("practice-points");
+let drawPractice = () => {};
+
+if (practicePoints) {
+  const controls = robot.controls(practicePoints);
+  const drawing = robot.drawing(practiceCanvas, controls);
+  const tasks = TASKS[root.dataset.robot ?? "pendulum"].map(([id, done]) => [
+    document.getElementById(id),
+    done,
+  ]);
+  const next = practiceCanvas.closest("[data-step]").querySelector("[data-next]");
+  const check = () => checkTasks(tasks, controls.points()[0], next);
+  drawPractice = () => drawing.draw();
+  controls.onInput(() => {
+    drawPractice();
+    check();
+  });
+  window.addEventListener("resize", drawPractice);
+  check();
+}
+
+// --- an action ------------------------------------------------------------------------------
+
+// The practice action's task for each robot: the pendulum's torque anticlockwise, the arm's
+// force upwards, at least the task's `data-at-least`.
+const ACTION_TASKS = {
+  pendulum: (action, least) => action >= least,
+  arm: (action, least) => action.fy >= least,
+};
+
+const actionCanvas = document.getElementById("practice-action-canvas");
+const practiceAction = document.getElementById("practice-action");
+let drawAction = () => {};
+
+if (practiceAction) {
+  const view = actionView(root, practiceAction, { bound: Number(root.dataset.actionBound) });
+  const state = JSON.parse(root.dataset.practiceState);
+  const task = document.getElementById("task-action");
+  const least = Number(task.dataset.atLeast);
+  const done = ACTION_TASKS[root.dataset.robot ?? "pendulum"];
+  const tasks = [[task, (action) => done(action, least)]];
+  const next = actionCanvas.closest("[data-step]").querySelector("[data-next]");
+  const check = () => checkTasks(tasks, view.value(), next);
+  view.set(null);
+  drawAction = () => view.draw(actionCanvas, state, view.value(), null);
+  view.onInput(() => {
+    drawAction();
+    check();
+  });
+  view.enableDrag(actionCanvas, () => state, () => {
+    drawAction();
+    check();
+  });
+  window.addEventListener("resize", drawAction);
+  check();
+}

@@ -343,14 +343,22 @@ def test_the_participant_pages_pass_the_wcag_rules(
     expect(step.get_by_role("button", name="Replay")).to_be_enabled()
     checker.check(page, "02-instructions-robot")
     step.get_by_role("button", name="Next").click()
-    if site.design.robot == "arm":
-        _set_slider(page, "#px-1", 1.6)
-        _set_slider(page, "#pyd-1", 1.2)
+    if site.design.has_actions_phase:  # a study of actions practises an action
+        if site.design.robot == "arm":
+            page.fill("#action-fy", "4")
+        else:
+            _set_slider(page, "#action-u", 8)
+        expect(page.locator("#task-action")).to_have_class("task is-done")  # Next is enabled
+        checker.check(page, "03-instructions-action")
     else:
-        _set_slider(page, "#q-1", 90)
-        _set_slider(page, "#qd-1", -2)
-    expect(page.locator("#task-velocity")).to_have_class("task is-done")  # Next is enabled
-    checker.check(page, "03-instructions-via-point")
+        if site.design.robot == "arm":
+            _set_slider(page, "#px-1", 1.6)
+            _set_slider(page, "#pyd-1", 1.2)
+        else:
+            _set_slider(page, "#q-1", 90)
+            _set_slider(page, "#qd-1", -2)
+        expect(page.locator("#task-velocity")).to_have_class("task is-done")  # Next is enabled
+        checker.check(page, "03-instructions-via-point")
     step.get_by_role("button", name="Next").click()
     checker.check(page, "04-instructions-task")
 

@@ -69,12 +69,11 @@ def enrol_into(group: str, visitors: Callable[..., Page], server: LiveServer) ->
 
 
 def walk_through(page: Page, server: LiveServer) -> None:
-    """The instructions' three steps: the robot, a via point to set, the task."""
+    """The instructions' three steps: the robot, a torque to set, the task."""
     step = page.locator("[data-step]:not([hidden])")
     step.get_by_role("button", name="Next").click()
-    page.fill("#q-1", "90")
-    page.fill("#qd-1", "-2")
-    expect(page.locator("#task-velocity")).to_have_class("task is-done")
+    page.fill("#action-u", "6")
+    expect(page.locator("#task-action")).to_have_class("task is-done")
     step.get_by_role("button", name="Next").click()
     step.get_by_role("link", name="Start phase 1").click()
     page.wait_for_url(server.url("/study"))
