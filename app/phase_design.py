@@ -8,9 +8,14 @@ One ``[[phases]]`` table (SPEC section 7)::
     demonstration = "actions"               # or "states" (the paper's, the default)
     given_states = [{q = 0.5, qd = -1.0}, {q = -1.0, qd = 2.0}]   # actions only
     u_max = 20.0                            # the pendulum's torque bound; F_max for the arm
+    replay_measure = "e_rmse"               # or "summary", or "none" (the default)
     [phases.feedback]
     target = ["optimal_action", "replay"]
     control = ["replay"]
+
+``replay_measure`` is what the replay of the phase's trials says of the learnt movement
+besides showing it: nothing, its E_RMSE, or a summary in words (:data:`REPLAY_MEASURES`);
+only a phase whose feedback gives some group the replay may set it.
 
 ``guided_groups = ["target"]`` stays the paper's shorthand for ``score`` feedback. A table
 gives one or the other, not both (two places saying who sees the score could disagree):
@@ -48,6 +53,10 @@ FEEDBACK_DEMONSTRATIONS: dict[FeedbackKind, frozenset[Demonstration]] = {
 #: The key of the action's bound in an actions phase, by robot: the pendulum's torque u, the
 #: arm's force F.
 ACTION_BOUND_KEYS: dict[str, str] = {"pendulum": "u_max", "arm": "F_max"}
+#: What the replay says of the learnt movement: nothing (the default), the trial's E_RMSE,
+#: or a summary in words of how close it comes (app/services/replay.py).
+ReplayMeasure = Literal["none", "e_rmse", "summary"]
+REPLAY_MEASURES: tuple[ReplayMeasure, ...] = get_args(ReplayMeasure)
 MAX_TRIALS = 100
 
 
@@ -72,6 +81,7 @@ class PhaseDesign(BaseModel):
     F_max: float | None = Field(default=None, gt=0.0, allow_inf_nan=False)
     guided_groups: tuple[GroupName, ...] = ()
     feedback: dict[GroupName, tuple[FeedbackKind, ...]] = Field(default_factory=dict)
+    replay_measure: ReplayMeasure = "none"
 
     @model_validator(mode="before")
     @classmethod
@@ -146,6 +156,15 @@ class PhaseDesign(BaseModel):
                         f"feedback {kind!r} needs demonstration = {needs!r}; this phase's is "
                         f"{self.demonstration!r}",
                     )
+        if self.replay_measure != "none" and not any(
+            "replay" in kinds for kinds in self.feedback.values()
+        ):
+            raise PhaseInvalid(
+                ("replay_measure",),
+                "replay_measure sets what the replay says of the learnt movement, but no group "
+                'gets the replay in this phase: add "replay" to [phases.feedback] or leave '
+                "replay_measure out",
+            )
         return self
 
     @property

@@ -332,6 +332,20 @@ def trajectory_model(design: StudyDesign) -> type[BaseModel]:
     return create_model(f"{robot.name.capitalize()}Trajectory", __base__=TrajectoryFields, **series)
 
 
+class ReplayMeasureBody(BaseModel):
+    """What the replay says of the learnt movement besides showing it."""
+
+    kind: Literal["e_rmse", "summary"]
+    e_rmse: float | None = Field(
+        default=None, description='The submission\'s E_RMSE, for kind "e_rmse".'
+    )
+    verdict: Literal["close", "partly", "far"] | None = Field(
+        default=None,
+        description='For kind "summary": E_RMSE up to a third of that of a robot staying at '
+        'the start ("close"), below it ("partly"), or not ("far", also when diverged).',
+    )
+
+
 def learnt_movement_model(design: StudyDesign) -> type[BaseModel]:
     """The replay's body: the learnt and the target movement of one submitted trial, each
     with the fields of the trajectory endpoint for the study's robot."""
@@ -345,6 +359,13 @@ def learnt_movement_model(design: StudyDesign) -> type[BaseModel]:
         diverged=(
             bool,
             Field(description="The learnt rollout left the divergence bound and was held."),
+        ),
+        measure=(
+            ReplayMeasureBody | None,
+            Field(
+                description="What the replay says of the learnt movement, as the phase's "
+                "replay_measure chose; null for nothing (the default).",
+            ),
         ),
         learnt=(
             movement,

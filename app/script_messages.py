@@ -126,6 +126,29 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
             "The learned movement became unstable: the robot could not learn a steady "
             "movement from these via points."
         ),
+        "replay.leaves_range": N_(
+            "The learned movement goes outside the range of the movement to teach."
+        ),
+        # TRANSLATORS: the pendulum's learnt movement spins; %(turns)s is a whole number.
+        "replay.turns": N_(
+            "The learned movement goes outside the range of the movement to teach: the "
+            "pendulum swings over the top and keeps going round (full turns: %(turns)s)."
+        ),
+        # TRANSLATORS: where the study shows it; E_RMSE is the measure's name in the study.
+        "replay.e_rmse": N_(
+            "Error of the learned movement (E_RMSE, its mean distance from the movement to "
+            "teach; 0 would be perfect): %(value)s"
+        ),
+        "replay.summary.close": N_(
+            "In short: the learned movement stays close to the movement to teach."
+        ),
+        "replay.summary.partly": N_(
+            "In short: the learned movement follows the movement to teach only in part."
+        ),
+        "replay.summary.far": N_(
+            "In short: the learned movement is no closer to the movement to teach than a "
+            "robot that stayed where it started."
+        ),
     },
     "questionnaire": {
         "action.save_answers": N_("Saving your answers"),

@@ -198,6 +198,22 @@ def test_feedback_with_score_is_the_same_as_guided_groups() -> None:
         ),
         (
             PENDULUM_ACTIONS,
+            "u_max = 20.0\n",
+            'u_max = 20.0\nreplay_measure = "rmse"\n',
+            "phases[1].replay_measure",
+            'replay_measure = "rmse"',
+            "'none', 'e_rmse' or 'summary'",
+        ),
+        (
+            PENDULUM_ACTIONS,
+            '[[phases]]\nskill = "S1"\n\n',
+            '[[phases]]\nskill = "S1"\nreplay_measure = "e_rmse"\n\n',
+            "phases[0].replay_measure",
+            'replay_measure = "e_rmse"',
+            "no group gets the replay in this phase",
+        ),
+        (
+            PENDULUM_ACTIONS,
             "later = {phase = 2, trial = 8}",
             "later = {phase = 2, trial = 9}",
             "comparisons[0].later.trial",
@@ -224,6 +240,16 @@ def test_a_mistake_is_refused_with_its_key_and_line(
     message = str(raised.value)
     assert f"lab.toml, line {_line_of(bad, line_needle)}: {key}: " in message
     assert says in message
+
+
+def test_the_replay_says_nothing_of_the_learnt_movement_unless_the_phase_chooses() -> None:
+    assert all(phase.replay_measure == "none" for phase in default_design().phases)
+    assert parse_design(PENDULUM_ACTIONS).phase(2).replay_measure == "none"
+    for measure in ("e_rmse", "summary"):
+        text = PENDULUM_ACTIONS.replace(
+            "u_max = 20.0\n", f'u_max = 20.0\nreplay_measure = "{measure}"\n'
+        )
+        assert parse_design(text).phase(2).replay_measure == measure
 
 
 def test_guided_groups_in_an_actions_phase_is_refused() -> None:

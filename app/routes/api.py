@@ -958,6 +958,15 @@ def _movement_body(skill: Skill, rollout: Rollout, fps: int) -> dict[str, Any]:
     return body
 
 
+def _replay_measure(movement: LearntMovement) -> dict[str, Any] | None:
+    """What the replay says of the learnt movement, as the phase's replay_measure chose."""
+    if movement.measure == "e_rmse":
+        return {"kind": "e_rmse", "e_rmse": movement.e_rmse}
+    if movement.measure == "summary":
+        return {"kind": "summary", "verdict": movement.verdict}
+    return None
+
+
 def learnt_json(movement: LearntMovement, fps: int) -> bytes:
     """The replay's JSON: the learnt and the target movement on the same frames."""
     skill = movement.skill
@@ -967,6 +976,7 @@ def learnt_json(movement: LearntMovement, fps: int) -> bytes:
         "skill": skill.name,
         "fps": fps,
         "diverged": movement.diverged,
+        "measure": _replay_measure(movement),
         "learnt": _movement_body(skill, movement.learnt, fps),
         "target": _movement_body(skill, target_rollout(skill), fps),
     }

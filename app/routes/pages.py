@@ -487,6 +487,7 @@ def replay_page(
         trials_total=phase.trials,
         # What was submitted, in the page's words: via points, or actions at given states.
         by_actions=phase.demonstration == "actions",
+        replay_measure=phase.replay_measure,
         v_max=design.v_max,
         robot=design.robot,
         robot_description=None if design.robot == PENDULUM else robot_description(design),

@@ -10,7 +10,8 @@ client need not watch it), and its time then stays null.
 
 The learnt movement is given only after that trial's submission and only where the study
 gives that participant the replay in that trial: the server refuses it (409) everywhere
-else, whatever a page asks.
+else, whatever a page asks. With it comes what the phase's ``replay_measure`` says of it:
+nothing, the submission's E_RMSE, or a verdict for a summary in words (:func:`verdict`).
 """
 
 from __future__ import annotations
@@ -25,12 +26,18 @@ from sqlalchemy.orm import Session
 
 from app.design import StudyDesign
 from app.models import Participant, Submission
+from app.phase_design import ReplayMeasure
 from app.services.errors import Conflict, NotFound
 from app.services.events import append_event
 from app.services.protocol import mark_seen
-from app.teaching import Rollout, Skill
+from app.teaching import Rollout, Skill, target_rollout
 
 REPLAY = "replay"
+#: The summary's verdicts, by E_RMSE as a fraction of the baseline (:func:`baseline_rmse`,
+#: the E_RMSE of a robot that stays at the start): "close" up to the first, "partly" up to
+#: the second (no better than staying put), "far" beyond.
+CLOSE_FRACTION = 1 / 3
+PARTLY_FRACTION = 1.0
 
 # A learnt rollout at the robot's step (30 001 states of the pendulum, 10 001 of the arm:
 # some hundreds of kB) is kept for the few submissions being replayed at any moment, so
@@ -56,6 +63,9 @@ class LearntMovement:
     skill: Skill
     learnt: Rollout
     diverged: bool
+    measure: ReplayMeasure = "none"
+    e_rmse: float | None = None  # given only where the measure is "e_rmse"
+    verdict: str | None = None  # given only where the measure is "summary"
 
 
 @dataclass(frozen=True)
@@ -144,6 +154,27 @@ def learnt_rollout(skill: Skill, theta_rows: tuple[tuple[float, ...], ...]) -> R
     return rollout
 
 
+@lru_cache(maxsize=64)
+def baseline_rmse(skill: Skill) -> float:
+    """The E_RMSE (eq. rmse, mean over s = 1..S of ||x_s - x^_s||) of a learnt robot that
+    stays at the start: how far the target moves from it, on average."""
+    states = target_rollout(skill).states
+    return float(np.linalg.norm(states[1:] - states[0], axis=1).mean())
+
+
+def verdict(e_rmse: float, baseline: float, diverged: bool) -> str:
+    """The summary's word for a learnt movement: "close", "partly" or "far" (a diverged one,
+    or a target that does not move at all and is missed, is far)."""
+    if diverged or not np.isfinite(e_rmse):
+        return "far"
+    if baseline <= 0.0:
+        return "close" if e_rmse <= 0.0 else "far"
+    ratio = e_rmse / baseline
+    if ratio <= CLOSE_FRACTION:
+        return "close"
+    return "partly" if ratio < PARTLY_FRACTION else "far"
+
+
 def learnt_movement(
     session: Session, participant: Participant, design: StudyDesign, phase: int, trial: int
 ) -> LearntMovement:
@@ -155,12 +186,20 @@ def learnt_movement(
     submission = _replayed_submission(session, participant, design, phase, trial)
     skill = design.skill(submission.skill)
     theta = tuple(tuple(float(value) for value in row) for row in submission.theta)
+    measure = design.phase(phase).replay_measure
     return LearntMovement(
         phase=phase,
         trial=trial,
         skill=skill,
         learnt=learnt_rollout(skill, theta),
         diverged=submission.diverged,
+        measure=measure,
+        e_rmse=submission.e_rmse if measure == "e_rmse" else None,
+        verdict=(
+            verdict(submission.e_rmse, baseline_rmse(skill), submission.diverged)
+            if measure == "summary"
+            else None
+        ),
     )
 
 

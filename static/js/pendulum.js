@@ -134,9 +134,31 @@ export function playMovement(canvas, replayButton, { skill, vMax, onFrame = () =
   );
 }
 
+// The path of the bob through the angles `q`, along its circle: from one frame to the
+// next it turns the way q went, all the way round where q went a full turn or more. (A
+// straight line between the frames of a fast spin would cut across the circle.)
+function drawArcPath(geometry, q, colour) {
+  if (q.length < 2) return;
+  const { context: ctx, pivotX, pivotY, length } = geometry;
+  // The bob's canvas angle is pi/2 - q: a growing q turns it anticlockwise on screen.
+  const angle = (value) => Math.PI / 2 - value;
+  ctx.save();
+  ctx.strokeStyle = colour;
+  ctx.lineWidth = 3;
+  ctx.lineJoin = "round";
+  ctx.beginPath();
+  const start = bobPosition(geometry, q[0]);
+  ctx.moveTo(start.x, start.y);
+  for (let k = 1; k < q.length; k += 1) {
+    ctx.arc(pivotX, pivotY, length, angle(q[k - 1]), angle(q[k]), q[k] > q[k - 1]);
+  }
+  ctx.stroke();
+  ctx.restore();
+}
+
 // Plays two rollouts of one time grid over each other on `canvas`: `first` (a replay's
 // own movement) drawn in `colours.first` on top of `second` (the target) in
-// `colours.second`, each leaving its own path.
+// `colours.second`, each leaving its own path along the bob's circle.
 export function pendulumPairPlayer(canvas, first, second, { vMax, colours, onFrame = () => {} }) {
   return new Playback(
     first,
@@ -147,8 +169,7 @@ export function pendulumPairPlayer(canvas, first, second, { vMax, colours, onFra
         [second, colours.second],
         [first, colours.first],
       ]) {
-        const path = movement.q.slice(0, i + 1).map((angle) => bobPosition(geometry, angle));
-        drawPath(geometry.context, path, colours.trail(colour));
+        drawArcPath(geometry, movement.q.slice(0, i + 1), colours.trail(colour));
         drawPendulum(geometry, movement.q[i], colour);
         drawVelocityArrow(geometry, movement.q[i], movement.qd[i], vMax, colour);
       }

@@ -28,6 +28,8 @@ const replayButton = document.getElementById("replay-again");
 const continueButton = document.getElementById("continue");
 const clock = document.getElementById("replay-clock");
 const summary = document.getElementById("replay-summary");
+// Present where the phase's replay_measure gives one (templates/replay.html).
+const measure = document.getElementById("replay-measure");
 
 logPageActivity("replay", phase);
 
@@ -35,6 +37,49 @@ logPageActivity("replay", phase);
 window.addEventListener("pageshow", (event) => {
   if (event.persisted) window.location.reload();
 });
+
+// Whether the learnt movement goes outside the range of the target's, coordinate by
+// coordinate of `positions` (beyond a margin of a tenth of the target's span, at least
+// `least`).
+function leavesRange(learnt, target, positions, least) {
+  return positions.some((name) => {
+    const low = Math.min(...target[name]);
+    const high = Math.max(...target[name]);
+    const margin = Math.max(least, 0.1 * (high - low));
+    return learnt[name].some((value) => value < low - margin || value > high + margin);
+  });
+}
+
+// How far each robot's learnt movement strays: whether it leaves the target's range of
+// positions, and the pendulum's full turns (its angle is not wrapped: a spin keeps counting).
+const RANGES = {
+  pendulum: (learnt, target) => ({
+    leaves: leavesRange(learnt, target, ["q"], 0.1),
+    turns: Math.floor((Math.max(...learnt.q) - Math.min(...learnt.q)) / (2 * Math.PI)),
+  }),
+  arm: (learnt, target) => ({ leaves: leavesRange(learnt, target, ["px", "py"], 0.1), turns: 0 }),
+};
+
+// In words, what the drawing may not make plain: that the learnt movement became unstable,
+// or leaves the range of the movement to teach (and spins, where the robot can).
+function describeLearnt(movement) {
+  const sentences = [];
+  if (movement.diverged) sentences.push(t("replay.diverged"));
+  const range = RANGES[page.dataset.robot ?? "pendulum"](movement.learnt, movement.target);
+  if (range.turns > 0) sentences.push(t("replay.turns", { turns: formatNumber(range.turns) }));
+  else if (range.leaves) sentences.push(t("replay.leaves_range"));
+  return sentences.join(" ");
+}
+
+// The measure the study file chose for the replay (replay_measure): E_RMSE or a summary.
+function describeMeasure(chosen) {
+  if (chosen === null) return "";
+  if (chosen.kind === "e_rmse") {
+    const digits = chosen.e_rmse >= 10 ? 1 : 3;
+    return t("replay.e_rmse", { value: formatNumber(chosen.e_rmse, digits) });
+  }
+  return t(`replay.summary.${chosen.verdict}`);
+}
 
 function goOn() {
   window.location.assign(page.dataset.nextUrl);
@@ -53,7 +98,8 @@ untilAnswered(
         clock.textContent = t("clock", { seconds: formatNumber(time, 2) });
       },
     });
-    summary.textContent = movement.diverged ? t("replay.diverged") : "";
+    summary.textContent = describeLearnt(movement);
+    if (measure !== null) measure.textContent = describeMeasure(movement.measure);
     replayButton.addEventListener("click", () => player.play());
     replayButton.disabled = false;
     player.play();

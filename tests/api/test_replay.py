@@ -124,6 +124,8 @@ def test_the_learnt_movement_comes_after_the_submission_and_the_replay_waits_for
         learnt.states[-1].tolist(), abs=1e-9
     )
     assert answers[60].json()["diverged"] is stored.diverged is False
+    # The phase chose no measure: the replay says nothing of how close it came.
+    assert answers[60].json()["measure"] is None
 
     for fps in (0, 241):
         bad = client.get(learnt_path(1, 1), params={"fps": fps}, headers=target.headers)
@@ -240,3 +242,38 @@ def test_the_paper_study_has_no_replay_anywhere(
         )
         assert "feedback_seconds" not in export.text.splitlines()[0]
     paper.state.engine.dispose()
+
+
+@pytest.mark.parametrize("robot", ["pendulum"])
+def test_the_learnt_movement_comes_with_the_measure_its_phase_chose(
+    settings: Settings, engine: Engine, db: sessionmaker[Session], robot: str
+) -> None:
+    """tests/replay_spin_study.toml: P1 gives the trial's E_RMSE, P2 a summary's verdict."""
+    spin = settings.model_copy(update={"study_file": TESTS / "replay_spin_study.toml"})
+    application = app_on(spin, engine)
+    with TestClient(application, base_url="http://testserver") as client:
+        who = enrol_in_group(client, db, "target")
+        at_rest = [{"q": 0.0, "qd": 0.0}, {"q": 0.0, "qd": 0.0}]
+        for phase in (1, 2):
+            body = {"phase": phase, "points": at_rest}
+            assert client.post(SUBMIT, json=body, headers=who.headers).status_code == 201
+            measure = client.get(learnt_path(phase, 1), headers=who.headers).json()["measure"]
+            with db() as session:
+                stored = session.scalars(select(Submission).where(Submission.phase == phase)).one()
+            if phase == 1:
+                assert measure == {"kind": "e_rmse", "e_rmse": stored.e_rmse}
+            else:
+                # The pendulum keeps spinning where the target stops: E_RMSE above that of
+                # staying at the start (the target's mean distance from it).
+                target = client.get("/api/skills/Spin/trajectory", params={"fps": 240}).json()
+                staying = np.mean(
+                    np.hypot(
+                        np.subtract(target["q"][1:], target["q"][0]),
+                        np.subtract(target["qd"][1:], target["qd"][0]),
+                    )
+                )
+                assert stored.e_rmse > staying
+                assert measure == {"kind": "summary", "verdict": "far"}
+            went_on = client.post(continue_path(phase, 1), headers=who.headers)
+            assert went_on.status_code == 201, went_on.text
+    application.state.engine.dispose()
