@@ -17,6 +17,9 @@ from app.teaching.robots.base import Domain
 
 POSITION_STEP = 0.01
 VELOCITY_STEP = 0.05
+#: Where the via points of a trial start, at rest: on a quarter circle around the base at
+#: this fraction of the reach, evenly apart, so that no handle of the drawing hides another.
+SPREAD_RADIUS = 0.7
 POSITIONS = ("px", "py")
 VELOCITIES = ("pxd", "pyd")
 # Enough to cancel the float noise of step multiples (0.05 * 3 = 0.15000000000000002).
@@ -62,6 +65,24 @@ class ArmInputs:
         """``value`` on ``name``'s input: its nearest step, inside its bounds."""
         low, high = self.bounds[name]
         return min(max(_multiple(value, self.step(name), "nearest"), low), high)
+
+
+def spread_starts(inputs: ArmInputs, count: int) -> list[Mapping[str, float]]:
+    """``count`` via points at rest, spread on a quarter circle around the base (point 1
+    nearest the floor), on the inputs' steps and inside their box."""
+    radius = SPREAD_RADIUS * inputs.reach
+    starts: list[Mapping[str, float]] = []
+    for index in range(count):
+        angle = math.pi / 2 * (index + 0.5) / count
+        starts.append(
+            {
+                "px": inputs.snap("px", radius * math.cos(angle)),
+                "py": inputs.snap("py", radius * math.sin(angle)),
+                "pxd": inputs.snap("pxd", 0.0),
+                "pyd": inputs.snap("pyd", 0.0),
+            }
+        )
+    return starts
 
 
 @dataclass(frozen=True)

@@ -54,7 +54,7 @@ from app.routes.api import (
     robot_description,
     set_participant_cookie,
 )
-from app.routes.arm_inputs import ArmInputPosition, ArmInputs
+from app.routes.arm_inputs import ArmInputPosition, ArmInputs, spread_starts
 from app.schemas import (
     ClosedStep,
     ParticipantState,
@@ -172,7 +172,8 @@ def _robot_context(
 ) -> dict[str, object]:
     """What the templates need of the study's robot: its name, the via point inputs' bounds
     (``sliders``) and where each of ``points_per_trial`` points starts (``points``: the
-    draft, or the robot at rest at its start), and for a robot other than the pendulum its
+    draft, or the robot at rest: the pendulum's at its start, the arm's spread apart, but
+    the walk-through's one point at its start), and for a robot other than the pendulum its
     description for the drawing (``robot_description``)."""
     starts: list[Mapping[str, float]] = list(draft or [])
     if design.robot == PENDULUM:
@@ -191,9 +192,11 @@ def _robot_context(
     robot, domain = design.robot_model, design.via_domain
     description = robot.describe(domain)
     inputs = ArmInputs.of(domain, float(description["max_reach"] or description["reach"]))
-    if len(starts) != points_per_trial:
-        rest = dict(zip(robot.coordinate_names, robot.default_x0, strict=True))
-        starts = [rest] * points_per_trial
+    if len(starts) != points_per_trial and points_per_trial == 1:
+        # The walk-through's one point starts where the arm does.
+        starts = [dict(zip(robot.coordinate_names, robot.default_x0, strict=True))]
+    elif len(starts) != points_per_trial:
+        starts = spread_starts(inputs, points_per_trial)
     return {
         "robot": design.robot,
         "sliders": inputs,

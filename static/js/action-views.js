@@ -14,6 +14,7 @@ import { describePoint } from "./viapoints.js";
 import {
   armBody,
   drawArm,
+  drawAxisLabels,
   drawVelocity,
   drawWorkspace,
   fitWorkspace,
@@ -211,7 +212,7 @@ class ArmActions {
   }
 
   draw(canvas, state, action, beside) {
-    const geometry = fitWorkspace(canvas);
+    const geometry = fitWorkspace(canvas, this.body);
     drawWorkspace(geometry, this.body);
     const pose = inverseKinematics(this.body, state.px, state.py);
     drawArm(geometry, this.body, pose.q1, pose.q2);
@@ -234,6 +235,7 @@ class ArmActions {
       ctx.stroke();
       ctx.restore();
     }
+    drawAxisLabels(geometry);
   }
 
   // Pressing on the drawing puts the force's tip there, and dragging moves it; `state()`
@@ -242,7 +244,7 @@ class ArmActions {
     canvas.style.touchAction = "none";
     let dragging = false;
     const moveTo = (event) => {
-      const geometry = fitWorkspace(canvas);
+      const geometry = fitWorkspace(canvas, this.body);
       const box = canvas.getBoundingClientRect();
       const world = geometry.toWorld(event.clientX - box.left, event.clientY - box.top);
       const shown = state();

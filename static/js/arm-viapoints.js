@@ -196,8 +196,12 @@ export class ArmViaPointDrawing {
     );
   }
 
+  fit() {
+    return this.geometry ?? fitWorkspace(this.canvas, this.body);
+  }
+
   draw() {
-    const geometry = fitWorkspace(this.canvas);
+    const geometry = fitWorkspace(this.canvas, this.body);
     this.geometry = geometry;
     drawWorkspace(geometry, this.body);
     const points = this.controls.points();
@@ -207,8 +211,35 @@ export class ArmViaPointDrawing {
       drawArm(geometry, this.body, q1, q2, { colour: colours[index], ghost: true });
     });
     points.forEach((point, index) => {
-      drawVelocity(geometry, point.px, point.py, point.pxd, point.pyd, colours[index]);
       this.drawHandle(geometry, point, colours[index], String(index + 1));
+    });
+    const tags = this.tags(geometry, points);
+    tags.forEach((tag, index) => {
+      if (tag !== null) this.drawTag(geometry, points[index], tag, colours[index], String(index + 1));
+    });
+    points.forEach((point, index) => this.drawArrowOf(geometry, point, colours[index]));
+    drawAxisLabels(geometry);
+  }
+
+  // Where each covered point's tag goes (null for a point in view): off its hand, in a
+  // direction of its own (so that the tags of a stack fan out), inside the canvas.
+  tags(geometry, points) {
+    const { toCanvas, handleRadius, width, height } = geometry;
+    const centres = points.map((point) => toCanvas(point.px, point.py));
+    const tagRadius = handleRadius * 0.8;
+    return centres.map((centre, index) => {
+      const covered = centres
+        .slice(index + 1)
+        .some((other) => Math.hypot(other.x - centre.x, other.y - centre.y) < 1.6 * handleRadius);
+      if (!covered) return null;
+      const angle = -Math.PI / 2 + (2 * Math.PI * index) / points.length;
+      const distance = handleRadius * 3.2;
+      const margin = tagRadius + 2;
+      return {
+        x: Math.min(width - margin, Math.max(margin, centre.x + distance * Math.cos(angle))),
+        y: Math.min(height - margin, Math.max(margin, centre.y + distance * Math.sin(angle))),
+        radius: tagRadius,
+      };
     });
   }
 
@@ -224,14 +255,74 @@ export class ArmViaPointDrawing {
     ctx.stroke();
     ctx.setLineDash([]);
     ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.lineWidth = 2;
     ctx.beginPath();
     ctx.arc(centre.x, centre.y, handleRadius, 0, 2 * Math.PI);
     ctx.fill();
+    ctx.stroke();
     ctx.fillStyle = "#ffffff";
     ctx.font = `bold ${Math.round(handleRadius * 1.1)}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
     ctx.fillText(label, centre.x, centre.y + 1);
+    ctx.restore();
+  }
+
+  // A covered point: its outline over whatever covers it, a line out to its tag, the tag.
+  drawTag(geometry, point, tag, colour, label) {
+    const { context: ctx, toCanvas, handleRadius } = geometry;
+    const centre = toCanvas(point.px, point.py);
+    ctx.save();
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = 2;
+    ctx.beginPath();
+    ctx.arc(centre.x, centre.y, handleRadius + 2, 0, 2 * Math.PI);
+    ctx.stroke();
+    ctx.beginPath();
+    ctx.moveTo(centre.x, centre.y);
+    ctx.lineTo(tag.x, tag.y);
+    ctx.stroke();
+    ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.beginPath();
+    ctx.arc(tag.x, tag.y, tag.radius, 0, 2 * Math.PI);
+    ctx.fill();
+    ctx.stroke();
+    ctx.fillStyle = "#ffffff";
+    ctx.font = `bold ${Math.round(tag.radius * 1.2)}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(label, tag.x, tag.y + 1);
+    ctx.restore();
+  }
+
+  drawArrowOf(geometry, point, colour) {
+    const { context: ctx, toCanvas, handleRadius } = geometry;
+    const centre = toCanvas(point.px, point.py);
+    const tip = toCanvas(point.px + ARROW_SECONDS * point.pxd, point.py + ARROW_SECONDS * point.pyd);
+    const length = Math.hypot(tip.x - centre.x, tip.y - centre.y);
+    if (length < 0.5) return; // at rest: no arrow
+    if (length > handleRadius + 4) {
+      drawVelocity(geometry, point.px, point.py, point.pxd, point.pyd, colour, { outline: "#ffffff" });
+      return;
+    }
+    // Too short to leave the handle: a notch on its rim, pointing the way it moves.
+    const ux = (tip.x - centre.x) / length;
+    const uy = (tip.y - centre.y) / length;
+    const base = handleRadius + 1;
+    const size = Math.max(5, handleRadius * 0.55);
+    ctx.save();
+    ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    ctx.moveTo(centre.x + ux * (base + size), centre.y + uy * (base + size));
+    ctx.lineTo(centre.x + ux * base - uy * size * 0.7, centre.y + uy * base + ux * size * 0.7);
+    ctx.lineTo(centre.x + ux * base + uy * size * 0.7, centre.y + uy * base - ux * size * 0.7);
+    ctx.closePath();
+    ctx.fill();
+    ctx.stroke();
     ctx.restore();
   }
 
@@ -243,11 +334,13 @@ export class ArmViaPointDrawing {
   // The handle under `at` (CSS pixels): the nearest end-effector or arrow tip within reach
   // of a finger; the points drawn last (on top) win a tie.
   hit(at) {
-    const geometry = this.geometry ?? fitWorkspace(this.canvas);
+    const geometry = this.fit();
     const { toCanvas, handleRadius } = geometry;
     const ring = handleRadius * 1.7;
+    const points = this.controls.points();
+    const tags = this.tags(geometry, points);
     let best = null;
-    this.controls.points().forEach((point, index) => {
+    points.forEach((point, index) => {
       const centre = toCanvas(point.px, point.py);
       const tip = toCanvas(point.px + ARROW_SECONDS * point.pxd, point.py + ARROW_SECONDS * point.pyd);
       const fromCentre = Math.hypot(at.x - centre.x, at.y - centre.y);
@@ -257,6 +350,11 @@ export class ArmViaPointDrawing {
       if (fromCentre <= handleRadius) candidates.push({ kind: "position", distance: fromCentre });
       else if (fromCentre <= ring + 4) candidates.push({ kind: "velocity", distance: fromCentre });
       if (tipApart && fromTip <= handleRadius * 1.4) candidates.push({ kind: "velocity", distance: fromTip });
+      const tag = tags[index];
+      // A tag is the covered point's own handle: a press on it wins.
+      if (tag !== null && Math.hypot(at.x - tag.x, at.y - tag.y) <= tag.radius + 2) {
+        candidates.push({ kind: "position", distance: -1 });
+      }
       for (const candidate of candidates) {
         if (best === null || candidate.distance <= best.distance) {
           best = { ...candidate, index, offset: { x: centre.x - at.x, y: centre.y - at.y } };
@@ -291,7 +389,7 @@ export class ArmViaPointDrawing {
   }
 
   follow(at) {
-    const { toWorld } = this.geometry ?? fitWorkspace(this.canvas);
+    const { toWorld } = this.fit();
     const { index, kind, offset } = this.drag;
     if (kind === "position") {
       const world = toWorld(at.x + offset.x, at.y + offset.y);

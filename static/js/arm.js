@@ -17,9 +17,14 @@ const LABEL_COLOUR = "#64748b";
 // Seconds of motion an arrow shows: its tip is where the end-effector would be after them
 // at its velocity (1.5 m/s draws a 0.45 m arrow).
 export const ARROW_SECONDS = 0.3;
-// The world shown: the workspace with room for every arrow around it.
+// The world shown: the workspace with room for every arrow around it, and below the floor
+// room for the elbow, which hangs down to the length of the upper link when the hand is
+// near the base (the server's elbow branch q2 in [0, pi] puts it there); the elbow is never
+// left of the base.
 const VIEW_LOW = -0.5;
-const VIEW_SPAN = 3.0;
+const VIEW_HIGH = 2.5;
+// Below the lowest elbow: room for its joint's circle.
+const BELOW_ELBOW = 0.12;
 
 // The arm's body from the page's description of the robot (JSON, from the server).
 export function armBody(description) {
@@ -27,13 +32,16 @@ export function armBody(description) {
   return { l1, l2, reach: description.max_reach ?? description.reach };
 }
 
-// The canvas sized to its box, and the map between metres and CSS pixels: the view's
-// height fits the canvas, the workspace is centred across.
-export function fitWorkspace(canvas) {
+// The canvas sized to its box, and the map between metres and CSS pixels: the view fits
+// the canvas and is centred in it.
+export function fitWorkspace(canvas, body) {
   const base = fitCanvas(canvas);
-  const scale = Math.min(base.width, base.height) / VIEW_SPAN;
-  const originX = base.width / 2 - scale * (VIEW_LOW + VIEW_SPAN / 2);
-  const originY = base.height / 2 + scale * (VIEW_LOW + VIEW_SPAN / 2);
+  const low = Math.min(VIEW_LOW, -body.l1 - BELOW_ELBOW);
+  const across = VIEW_HIGH - VIEW_LOW;
+  const upwards = VIEW_HIGH - low;
+  const scale = Math.min(base.width / across, base.height / upwards);
+  const originX = base.width / 2 - scale * (VIEW_LOW + across / 2);
+  const originY = base.height / 2 + scale * (low + upwards / 2);
   return {
     context: base.context,
     width: base.width,
@@ -64,7 +72,7 @@ export function inverseKinematics(body, px, py) {
 }
 
 // The empty scene: the grid, the workspace's frame, the part of it out of the arm's reach
-// (shaded) and the reach's edge (dashed), with the axes' marks in metres.
+// (shaded) and the reach's edge (dashed); the axes' marks come last (drawAxisLabels).
 export function drawWorkspace(geometry, body) {
   const { context: ctx, width, height, toCanvas, scale } = geometry;
   ctx.clearRect(0, 0, width, height);
@@ -105,21 +113,34 @@ export function drawWorkspace(geometry, body) {
   ctx.arc(origin.x, origin.y, reach, 0, -Math.PI / 2, true);
   ctx.stroke();
   ctx.restore();
+}
 
+// The axes' marks in metres, drawn over the arms (a link hanging below the floor would
+// hide them) with a white edge that keeps them legible on a link.
+export function drawAxisLabels(geometry) {
+  const { context: ctx, toCanvas, scale } = geometry;
+  const origin = toCanvas(0, 0);
+  ctx.save();
   ctx.fillStyle = LABEL_COLOUR;
+  ctx.strokeStyle = "#ffffff";
+  ctx.lineWidth = 3;
+  ctx.lineJoin = "round";
   ctx.font = "12px system-ui, sans-serif";
   ctx.textBaseline = "top";
   ctx.textAlign = "center";
+  const write = (label, x, y) => {
+    ctx.strokeText(label, x, y);
+    ctx.fillText(label, x, y);
+  };
   for (const metres of [0, 1, 2]) {
-    const label = t("unit.metres", { value: formatNumber(metres) });
-    ctx.fillText(label, origin.x + metres * scale, origin.y + 6);
+    write(t("unit.metres", { value: formatNumber(metres) }), origin.x + metres * scale, origin.y + 6);
   }
   ctx.textAlign = "right";
   ctx.textBaseline = "middle";
   for (const metres of [1, 2]) {
-    const label = t("unit.metres", { value: formatNumber(metres) });
-    ctx.fillText(label, origin.x - 8, origin.y - metres * scale);
+    write(t("unit.metres", { value: formatNumber(metres) }), origin.x - 8, origin.y - metres * scale);
   }
+  ctx.restore();
 }
 
 // The base, both links, the joints and the end-effector at joint angles (q1, q2). A via
@@ -163,10 +184,11 @@ export function drawArm(geometry, body, q1, q2, { colour = LINK_COLOUR, ghost = 
 
 // An arrow from the end-effector at (px, py) along its velocity (pxd, pyd): it ends where
 // the end-effector would be ARROW_SECONDS later.
-export function drawVelocity(geometry, px, py, pxd, pyd, colour = LINK_COLOUR) {
+export function drawVelocity(geometry, px, py, pxd, pyd, colour = LINK_COLOUR, options = {}) {
   const { context: ctx, toCanvas } = geometry;
   const start = toCanvas(px, py);
-  drawArrow(ctx, start, toCanvas(px + ARROW_SECONDS * pxd, py + ARROW_SECONDS * pyd), colour);
+  const tip = toCanvas(px + ARROW_SECONDS * pxd, py + ARROW_SECONDS * pyd);
+  drawArrow(ctx, start, tip, colour, options);
 }
 
 // Plays a rollout {times, px, py, pxd, pyd, q1, q2} in real time on `canvas`, leaving the
@@ -176,7 +198,7 @@ export function armPlayer(canvas, trajectory, body, { onFrame = () => {} }) {
   return new Playback(
     trajectory,
     (i) => {
-      const geometry = fitWorkspace(canvas);
+      const geometry = fitWorkspace(canvas, body);
       drawWorkspace(geometry, body);
       drawPath(
         geometry.context,
@@ -185,6 +207,7 @@ export function armPlayer(canvas, trajectory, body, { onFrame = () => {} }) {
       const pose = q1 ? { q1: q1[i], q2: q2[i] } : inverseKinematics(body, px[i], py[i]);
       drawArm(geometry, body, pose.q1, pose.q2);
       drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i]);
+      drawAxisLabels(geometry);
     },
     { onFrame },
   );
@@ -205,7 +228,7 @@ export function armPairPlayer(canvas, first, second, body, { colours, onFrame = 
   return new Playback(
     first,
     (i) => {
-      const geometry = fitWorkspace(canvas);
+      const geometry = fitWorkspace(canvas, body);
       drawWorkspace(geometry, body);
       for (const [movement, colour] of [
         [second, colours.second],
@@ -218,6 +241,7 @@ export function armPairPlayer(canvas, first, second, body, { colours, onFrame = 
         drawArm(geometry, body, pose.q1, pose.q2, { colour });
         drawVelocity(geometry, px[i], py[i], pxd[i], pyd[i], colour);
       }
+      drawAxisLabels(geometry);
     },
     { onFrame },
   );

@@ -23,27 +23,44 @@ export function fitCanvas(canvas) {
   return { context, width, height };
 }
 
-// An arrow from `start` to `tip` (canvas pixels) with a head that grows with its length.
-export function drawArrow(ctx, start, tip, colour) {
+// An arrow from `start` to `tip` (canvas pixels) with a head that grows with its length;
+// `outline` (a colour) edges it, so that it shows on a shape of its own colour.
+export function drawArrow(ctx, start, tip, colour, { outline = null } = {}) {
   const length = Math.hypot(tip.x - start.x, tip.y - start.y);
   if (length < 1) return;
   const ux = (tip.x - start.x) / length;
   const uy = (tip.y - start.y) / length;
   const head = Math.min(12, 4 + length / 3);
+  const shaft = () => {
+    ctx.beginPath();
+    ctx.moveTo(start.x, start.y);
+    ctx.lineTo(tip.x - ux * head * 0.6, tip.y - uy * head * 0.6);
+  };
+  const arrowhead = () => {
+    ctx.beginPath();
+    ctx.moveTo(tip.x, tip.y);
+    ctx.lineTo(tip.x - ux * head - uy * head * 0.55, tip.y - uy * head + ux * head * 0.55);
+    ctx.lineTo(tip.x - ux * head + uy * head * 0.55, tip.y - uy * head - ux * head * 0.55);
+    ctx.closePath();
+  };
   ctx.save();
+  ctx.lineCap = "round";
+  if (outline !== null) {
+    ctx.strokeStyle = outline;
+    ctx.lineJoin = "round";
+    ctx.lineWidth = 7;
+    shaft();
+    ctx.stroke();
+    ctx.lineWidth = 4;
+    arrowhead();
+    ctx.stroke();
+  }
   ctx.strokeStyle = colour;
   ctx.fillStyle = colour;
   ctx.lineWidth = 3;
-  ctx.lineCap = "round";
-  ctx.beginPath();
-  ctx.moveTo(start.x, start.y);
-  ctx.lineTo(tip.x - ux * head * 0.6, tip.y - uy * head * 0.6);
+  shaft();
   ctx.stroke();
-  ctx.beginPath();
-  ctx.moveTo(tip.x, tip.y);
-  ctx.lineTo(tip.x - ux * head - uy * head * 0.55, tip.y - uy * head + ux * head * 0.55);
-  ctx.lineTo(tip.x - ux * head + uy * head * 0.55, tip.y - uy * head - ux * head * 0.55);
-  ctx.closePath();
+  arrowhead();
   ctx.fill();
   ctx.restore();
 }

@@ -33,9 +33,10 @@ ACTIONS_STUDY = Path(__file__).resolve().parents[1] / "actions_study.toml"
 ARM_ACTIONS_STUDY = Path(__file__).resolve().parents[1] / "arm_actions_study.toml"
 F_MAX = 15.0  # the arm study's bound [N]
 FORCE_STEP = 0.1  # the force inputs' step [N]
-# static/js/arm.js's view: VIEW_SPAN metres fit the canvas's shorter side, from VIEW_LOW;
-# static/js/action-views.js draws a force at the bound 0.6 m long.
-VIEW_LOW, VIEW_SPAN, METRES_AT_BOUND = -0.5, 3.0, 0.6
+# static/js/arm.js's view: x from VIEW_LOW to VIEW_HIGH, y from BELOW_ELBOW under the
+# lowest elbow (the upper link's length below the floor) to VIEW_HIGH, fitted to the canvas
+# and centred; static/js/action-views.js draws a force at the bound 0.6 m long.
+VIEW_LOW, VIEW_HIGH, BELOW_ELBOW, UPPER_LINK, METRES_AT_BOUND = -0.5, 2.5, 0.12, 1.0, 0.6
 
 
 @pytest.fixture(scope="module")
@@ -149,11 +150,12 @@ def _on_canvas(page: Page, x: float, y: float) -> tuple[float, float]:
     canvas.scroll_into_view_if_needed()
     box = canvas.bounding_box()
     assert box is not None
-    scale = min(box["width"], box["height"]) / VIEW_SPAN
-    middle = VIEW_LOW + VIEW_SPAN / 2
+    low = min(VIEW_LOW, -UPPER_LINK - BELOW_ELBOW)
+    across, upwards = VIEW_HIGH - VIEW_LOW, VIEW_HIGH - low
+    scale = min(box["width"] / across, box["height"] / upwards)
     return (
-        box["x"] + box["width"] / 2 + scale * (x - middle),
-        box["y"] + box["height"] / 2 - scale * (y - middle),
+        box["x"] + box["width"] / 2 + scale * (x - (VIEW_LOW + across / 2)),
+        box["y"] + box["height"] / 2 - scale * (y - (low + upwards / 2)),
     )
 
 

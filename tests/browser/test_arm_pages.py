@@ -43,9 +43,10 @@ SAVE_TIMEOUT_SECONDS = 5.0
 # of the arm's domain to be searched (seconds; far more on a busy machine).
 NEXT_PAGE_MS = 90_000
 COORDINATES = ("px", "py", "pxd", "pyd")
-# The drawing's view (static/js/arm.js): VIEW_SPAN metres fit the canvas's shorter side,
-# from VIEW_LOW; arrows show ARROW_SECONDS of motion.
-VIEW_LOW, VIEW_SPAN, ARROW_SECONDS = -0.5, 3.0, 0.3
+# The drawing's view (static/js/arm.js): x from VIEW_LOW to VIEW_HIGH, y from BELOW_ELBOW
+# under the lowest elbow (the upper link's length below the floor) to VIEW_HIGH, fitted to
+# the canvas and centred; arrows show ARROW_SECONDS of motion.
+VIEW_LOW, VIEW_HIGH, BELOW_ELBOW, UPPER_LINK, ARROW_SECONDS = -0.5, 2.5, 0.12, 1.0, 0.3
 # The inputs' steps and what Page Up/Down moves (a tenth of the range).
 POSITION_STEP, POSITION_PAGE = 0.01, 0.2
 VELOCITY_STEP, VELOCITY_PAGE = 0.05, 0.3
@@ -109,11 +110,12 @@ def on_canvas(page: Page, canvas: str, x: float, y: float) -> tuple[float, float
     page.locator(canvas).scroll_into_view_if_needed()
     box = page.locator(canvas).bounding_box()
     assert box is not None
-    scale = min(box["width"], box["height"]) / VIEW_SPAN
-    middle = VIEW_LOW + VIEW_SPAN / 2
+    low = min(VIEW_LOW, -UPPER_LINK - BELOW_ELBOW)
+    across, upwards = VIEW_HIGH - VIEW_LOW, VIEW_HIGH - low
+    scale = min(box["width"] / across, box["height"] / upwards)
     return (
-        box["x"] + box["width"] / 2 + scale * (x - middle),
-        box["y"] + box["height"] / 2 - scale * (y - middle),
+        box["x"] + box["width"] / 2 + scale * (x - (VIEW_LOW + across / 2)),
+        box["y"] + box["height"] / 2 - scale * (y - (low + upwards / 2)),
     )
 
 
@@ -158,8 +160,8 @@ DRAG_TOLERANCE = {"px": 0.015, "py": 0.015, "pxd": 0.06, "pyd": 0.06}
 
 
 # Five via points spread over the workspace with velocities at the box's corners, so that
-# the guided score is well above 0 (about 41): (px, py, pxd, pyd). Points 5 and 4, dragged
-# first off the stack at the start, land far from it.
+# the guided score is well above 0: (px, py, pxd, pyd). Each lands away from the start of
+# every point dragged after it.
 SPREAD = (
     (0.1, 0.6, 1.5, -1.5),
     (0.6, 0.1, -1.5, -1.5),
@@ -331,10 +333,9 @@ def teach_phase(
     expect(page.locator("#phase-label")).to_have_text(f"Phase {phase} of {PHASES}")
     expect(page.get_by_role("button", name="Replay the movement")).to_be_enabled()
     wanted = phase_points(phase)
-    # Every point starts at the arm's start at rest. To save time only the guided trial
-    # (whose score needs five different points) sets all five, phase 1 two whole points,
-    # the other phases one point or two of its coordinates; a drag moves the points on top
-    # (drawn last) first.
+    # The points start at rest, spread apart. To save time only the guided trial (whose
+    # score needs five different points) sets all five, phase 1 two whole points, the other
+    # phases one point or two of its coordinates; a drag moves the points drawn last first.
     guided = page.locator("#check-score").count() > 0
     moved = POINTS if guided else 2 if phase == 1 else 1
     if by_drag:

@@ -9,6 +9,7 @@ the arm's words in the page's language, none of the pendulum's.
 from __future__ import annotations
 
 import json
+import math
 import re
 from collections.abc import Iterator
 from html.parser import HTMLParser
@@ -84,15 +85,19 @@ def test_the_trial_has_an_input_per_coordinate_of_every_point(
     html = _page(client, "/study", enrol(client, db))
     inputs = range_inputs(html)
     assert sorted(inputs) == sorted(f"{name}-{i}" for name in COORDINATES for i in range(1, 6))
+    starts = []
     for i in range(1, 6):
-        # The domain of SPEC section 6 on 0.01 m and 0.05 m/s steps; the arm at its start.
-        assert [inputs[f"px-{i}"][k] for k in ("min", "max", "step", "value")] == [
-            "0.0", "2.0", "0.01", "0.2"
-        ]  # fmt: skip
-        assert [inputs[f"py-{i}"][k] for k in ("min", "max", "value")] == ["0.0", "2.0", "0.3"]
+        # The domain of SPEC section 6 on 0.01 m and 0.05 m/s steps.
+        assert [inputs[f"px-{i}"][k] for k in ("min", "max", "step")] == ["0.0", "2.0", "0.01"]
+        assert [inputs[f"py-{i}"][k] for k in ("min", "max")] == ["0.0", "2.0"]
         assert [inputs[f"pyd-{i}"][k] for k in ("min", "max", "step", "value")] == [
             "-1.5", "1.5", "0.05", "0.0"
         ]  # fmt: skip
+        assert inputs[f"pxd-{i}"]["value"] == "0.0"
+        starts.append((float(inputs[f"px-{i}"]["value"]), float(inputs[f"py-{i}"]["value"])))
+    # At rest, apart from each other (no handle of the drawing on another) and in reach.
+    assert all(math.hypot(x, y) <= 2.0 for x, y in starts)
+    assert min(math.dist(a, b) for k, a in enumerate(starts) for b in starts[k + 1 :]) > 0.3
     assert 'data-robot="arm"' in html
     match = re.search(r'<script type="application/json" id="robot">(.*?)</script>', html, re.S)
     assert match
