@@ -176,6 +176,13 @@ SCRIPT_MESSAGES: dict[str, dict[str, str]] = {
         "arm.point.description": N_(
             "hand at x = %(px)s m, y = %(py)s m, moving at x = %(pxd)s m/s, y = %(pyd)s m/s"
         ),
+        # TRANSLATORS: beside a position slider of the arm that was pushed past its reach:
+        # "1.80 m is out of reach here (the arm reaches 2.0 m from its base): held at 1.78 m
+        # ...". Each value comes with its unit.
+        "arm.held": N_(
+            "%(wanted)s is out of reach here (the arm reaches %(reach)s from its base): held "
+            "at %(held)s, until the other coordinate leaves room for %(wanted)s again."
+        ),
     },
     "done": {
         "copy.done": N_("Copied."),

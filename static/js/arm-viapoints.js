@@ -3,12 +3,15 @@
 // dragged to its position and the tip of its arrow to its velocity (pointer events: mouse,
 // pen and touch alike). Both lead to the same values: a drag sets the inputs, rounded to
 // their steps, so what is saved is what the inputs show. No point can leave the reachable
-// workspace |p| <= reach or the inputs' box: a position beyond is held on the reach.
+// workspace |p| <= reach or the inputs' box: a position input pushed beyond is held on the
+// reach, with a note beside it, and only while the other coordinate leaves no room: the
+// position the participant asked for comes back as soon as it is in reach again.
 
 import { formatNumber, t } from "./messages.js";
 import {
   ARROW_SECONDS,
   drawArm,
+  drawAxisLabels,
   drawVelocity,
   drawWorkspace,
   fitWorkspace,
@@ -66,11 +69,27 @@ export class ArmViaPointControls {
         ]),
       ),
     );
+    // The note beside each position input that says when it is held on the reach.
+    this.notes = this.fieldsets.map((fieldset, index) =>
+      Object.fromEntries(
+        POSITION.map((name) => [
+          name,
+          fieldset.querySelector(`[data-reach-note="${this.inputs[index][name].id}"]`),
+        ]),
+      ),
+    );
+    // The position each point's inputs were last moved to, which a hold keeps in mind.
+    this.wanted = this.inputs.map((inputs) =>
+      Object.fromEntries(POSITION.map((name) => [name, Number(inputs[name].value)])),
+    );
     this.listeners = [];
     this.inputs.forEach((inputs, index) => {
       for (const name of COORDINATES) {
         inputs[name].addEventListener("input", () => {
-          if (isPosition(name)) this.holdInReach(index, name);
+          if (isPosition(name)) {
+            this.wanted[index][name] = Number(inputs[name].value);
+            this.holdInReach(index, name);
+          }
           this.showValues();
           this.notify(index, name);
         });
@@ -100,26 +119,41 @@ export class ArmViaPointControls {
     for (const listener of this.listeners) listener(index, coordinate);
   }
 
-  // A position coordinate moved past the reach comes back onto it; the other stays.
+  // After a position input of point `index` moved: both coordinates take the values asked
+  // for when they are in reach together; otherwise the other one comes back as far as the
+  // moved one leaves room, and if even its present value leaves none the moved one is held.
   holdInReach(index, moved) {
     const inputs = this.inputs[index];
     const other = moved === "px" ? "py" : "px";
-    const value = Number(inputs[moved].value);
-    const otherValue = Number(inputs[other].value);
-    if (Math.hypot(value, otherValue) <= this.reach) return;
-    const limit = largestWithin(inputs[moved], otherValue, this.reach);
-    const held = onGrid(inputs[moved], Math.sign(value) * limit);
-    if (Math.hypot(held, otherValue) <= this.reach) {
-      inputs[moved].value = String(held);
+    const wanted = this.wanted[index];
+    const value = wanted[moved];
+    const shown = Number(inputs[other].value);
+    if (Math.hypot(value, wanted[other]) <= this.reach) {
+      inputs[other].value = String(wanted[other]);
+    } else if (Math.hypot(value, shown) <= this.reach) {
+      const room = largestWithin(inputs[other], value, this.reach);
+      inputs[other].value = String(onGrid(inputs[other], Math.sign(wanted[other]) * room));
     } else {
-      // The box leaves no room at this other value: pull both towards the base.
-      this.setPosition(index, value, otherValue, moved);
+      const limit = largestWithin(inputs[moved], shown, this.reach);
+      const held = onGrid(inputs[moved], Math.sign(value) * limit);
+      if (Math.hypot(held, shown) <= this.reach) {
+        inputs[moved].value = String(held);
+      } else {
+        // The box leaves no room at this other value: pull both towards the base.
+        this.placePosition(index, value, shown, moved);
+      }
     }
   }
 
   // Sets point `index`'s position to the nearest one on the inputs' grid that is inside
-  // the box and the reach (a drag's target, or a slider beyond the reach).
-  setPosition(index, px, py, coordinate = "px") {
+  // the box and the reach (a drag's target): what the participant now asks for.
+  setPosition(index, px, py) {
+    this.placePosition(index, px, py);
+    this.wanted[index] = { px: Number(this.inputs[index].px.value), py: Number(this.inputs[index].py.value) };
+    this.showValues();
+  }
+
+  placePosition(index, px, py, coordinate = "px") {
     const inputs = this.inputs[index];
     let x = onGrid(inputs.px, px);
     let y = onGrid(inputs.py, py);
@@ -166,14 +200,37 @@ export class ArmViaPointControls {
         this.readouts[index][name].textContent = t(shown, { value });
         input.setAttribute("aria-valuetext", t(spoken, { value }));
       }
+      for (const name of POSITION) this.showHold(index, name);
     });
+  }
+
+  // The note beside a position input says whether it is held, and at what, until it is not.
+  showHold(index, name) {
+    const note = this.notes[index][name];
+    if (!note) return;
+    const held = Number(this.inputs[index][name].value);
+    const wanted = this.wanted[index][name];
+    const text =
+      held === wanted
+        ? ""
+        : t("arm.held", {
+            wanted: t("unit.metres", { value: formatNumber(wanted, 2) }),
+            held: t("unit.metres", { value: formatNumber(held, 2) }),
+            reach: t("unit.metres", { value: formatNumber(this.reach, 1) }),
+          });
+    // Only a change is written: a live region reads every write.
+    if (note.textContent !== text) note.textContent = text;
   }
 }
 
 // The drawing of the points, each the arm's pose with its end-effector numbered and an
 // arrow for its velocity, and the drags that set them. A press on a numbered end-effector
 // moves it; a press on an arrow's tip, or on the ring just around an end-effector (where
-// the arrow of a point at rest starts), sets that point's velocity.
+// the arrow of a point at rest starts), sets that point's velocity. A point whose handle
+// another one (drawn later) covers keeps an outline and a numbered tag off to its side,
+// on a line to its hand; pressing the tag moves that point too. Every arrow is drawn over
+// every handle, edged in white, and one too short to leave its handle shows its direction
+// by a notch on the handle's rim.
 export class ArmViaPointDrawing {
   constructor(canvas, controls, body) {
     this.canvas = canvas;

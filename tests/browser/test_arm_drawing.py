@@ -199,3 +199,37 @@ def test_a_point_near_the_base_keeps_its_links_inside_the_drawing(
     edges = pixels[0] + pixels[-1] + [row[0] for row in pixels] + [row[-1] for row in pixels]
     assert all(pixel == white for pixel in edges), [p for p in edges if p != white][:5]
     page.locator("#points-canvas").screenshot(path=artifacts_dir / "arm-drawing-near-base.jpg")
+
+
+# --- item: past the reach ----------------------------------------------------------------------
+
+
+def test_a_position_past_the_reach_is_held_with_a_note_and_comes_back_when_in_reach(
+    arm_site: LiveServer, visitors: Callable[..., Page], artifacts_dir: Path
+) -> None:
+    page = trial_page(arm_site, visitors, LAPTOP)
+    note = page.locator("#px-1-reach")
+    set_input(page, "py-1", 0.9)
+    set_input(page, "px-1", 1.8)
+    held = float(page.input_value("#px-1"))
+    assert held < 1.8 and math.hypot(held, 0.9) <= REACH
+    expect(note).to_be_visible()
+    expect(note).to_contain_text("1.80 m is out of reach")
+    expect(note).to_contain_text(f"held at {held:.2f} m")
+    page.locator("#via-points [data-index='1']").screenshot(
+        path=artifacts_dir / "arm-held-on-reach.jpg"
+    )
+    # The other coordinate moves back: the position asked for returns, and the note goes.
+    set_input(page, "py-1", 0.5)
+    assert float(page.input_value("#px-1")) == 1.8
+    expect(note).to_have_text("")
+    # The other one pushed out of reach now: it is the one held, and the one that says so.
+    other_note = page.locator("#py-1-reach")
+    set_input(page, "py-1", 1.2)
+    assert float(page.input_value("#px-1")) == 1.8
+    assert math.hypot(1.8, float(page.input_value("#py-1"))) <= REACH
+    expect(other_note).to_contain_text("1.20 m is out of reach")
+    expect(note).to_have_text("")
+    set_input(page, "py-1", 0.3)
+    assert (float(page.input_value("#px-1")), float(page.input_value("#py-1"))) == (1.8, 0.3)
+    expect(other_note).to_have_text("")
