@@ -251,6 +251,21 @@ export class ArmViaPointDrawing {
       },
       { passive: false },
     );
+    this.keepFocusInView();
+  }
+
+  // Where the drawing's card sticks to the top of the screen (a phone's trial, study.css),
+  // the page scrolls a focused slider to below it rather than under it.
+  keepFocusInView() {
+    const card = this.canvas.closest(".card");
+    if (card === null) return;
+    const root = document.documentElement;
+    const update = () => {
+      const sticky = getComputedStyle(card).position === "sticky";
+      root.style.scrollPaddingTop = sticky ? `${card.offsetHeight + 8}px` : "";
+    };
+    new ResizeObserver(update).observe(card);
+    window.addEventListener("resize", update);
   }
 
   fit() {

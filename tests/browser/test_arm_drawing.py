@@ -233,3 +233,30 @@ def test_a_position_past_the_reach_is_held_with_a_note_and_comes_back_when_in_re
     set_input(page, "py-1", 0.3)
     assert (float(page.input_value("#px-1")), float(page.input_value("#py-1"))) == (1.8, 0.3)
     expect(other_note).to_have_text("")
+
+
+# --- item: a phone ------------------------------------------------------------------------------
+
+
+def test_on_a_phone_the_drawing_stays_in_view_while_a_points_sliders_are_edited(
+    arm_site: LiveServer, visitors: Callable[..., Page], artifacts_dir: Path
+) -> None:
+    page = trial_page(arm_site, visitors, PHONE)
+    canvas = page.locator("#points-canvas")
+    for index in (1, 3, POINTS):
+        for name in ("px", "py", "pxd", "pyd"):
+            slider = page.locator(f"#{name}-{index}")
+            slider.focus()
+            page.keyboard.press("ArrowRight")
+            box, seen = canvas.bounding_box(), slider.bounding_box()
+            assert box is not None and seen is not None
+            # The whole drawing and the slider are on the screen, the slider not under it.
+            assert box["y"] >= 0 and box["y"] + box["height"] <= PHONE["height"], (name, box)
+            assert box["y"] + box["height"] <= seen["y"], (name, index, box, seen)
+            assert seen["y"] + seen["height"] <= PHONE["height"], (name, index, seen)
+            middle = (seen["x"] + seen["width"] / 2, seen["y"] + seen["height"] / 2)
+            hit = page.evaluate(
+                "([x, y]) => document.elementFromPoint(x, y)?.id ?? null", list(middle)
+            )
+            assert hit == f"{name}-{index}"
+        page.screenshot(path=artifacts_dir / f"arm-phone-point-{index}.jpg")
