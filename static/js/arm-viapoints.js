@@ -3,12 +3,15 @@
 // dragged to its position and the tip of its arrow to its velocity (pointer events: mouse,
 // pen and touch alike). Both lead to the same values: a drag sets the inputs, rounded to
 // their steps, so what is saved is what the inputs show. No point can leave the reachable
-// workspace |p| <= reach or the inputs' box: a position beyond is held on the reach.
+// workspace |p| <= reach or the inputs' box: a position input pushed beyond is held on the
+// reach, with a note beside it, and only while the other coordinate leaves no room: the
+// position the participant asked for comes back as soon as it is in reach again.
 
 import { formatNumber, t } from "./messages.js";
 import {
   ARROW_SECONDS,
   drawArm,
+  drawAxisLabels,
   drawVelocity,
   drawWorkspace,
   fitWorkspace,
@@ -66,11 +69,27 @@ export class ArmViaPointControls {
         ]),
       ),
     );
+    // The note beside each position input that says when it is held on the reach.
+    this.notes = this.fieldsets.map((fieldset, index) =>
+      Object.fromEntries(
+        POSITION.map((name) => [
+          name,
+          fieldset.querySelector(`[data-reach-note="${this.inputs[index][name].id}"]`),
+        ]),
+      ),
+    );
+    // The position each point's inputs were last moved to, which a hold keeps in mind.
+    this.wanted = this.inputs.map((inputs) =>
+      Object.fromEntries(POSITION.map((name) => [name, Number(inputs[name].value)])),
+    );
     this.listeners = [];
     this.inputs.forEach((inputs, index) => {
       for (const name of COORDINATES) {
         inputs[name].addEventListener("input", () => {
-          if (isPosition(name)) this.holdInReach(index, name);
+          if (isPosition(name)) {
+            this.wanted[index][name] = Number(inputs[name].value);
+            this.holdInReach(index, name);
+          }
           this.showValues();
           this.notify(index, name);
         });
@@ -100,26 +119,41 @@ export class ArmViaPointControls {
     for (const listener of this.listeners) listener(index, coordinate);
   }
 
-  // A position coordinate moved past the reach comes back onto it; the other stays.
+  // After a position input of point `index` moved: both coordinates take the values asked
+  // for when they are in reach together; otherwise the other one comes back as far as the
+  // moved one leaves room, and if even its present value leaves none the moved one is held.
   holdInReach(index, moved) {
     const inputs = this.inputs[index];
     const other = moved === "px" ? "py" : "px";
-    const value = Number(inputs[moved].value);
-    const otherValue = Number(inputs[other].value);
-    if (Math.hypot(value, otherValue) <= this.reach) return;
-    const limit = largestWithin(inputs[moved], otherValue, this.reach);
-    const held = onGrid(inputs[moved], Math.sign(value) * limit);
-    if (Math.hypot(held, otherValue) <= this.reach) {
-      inputs[moved].value = String(held);
+    const wanted = this.wanted[index];
+    const value = wanted[moved];
+    const shown = Number(inputs[other].value);
+    if (Math.hypot(value, wanted[other]) <= this.reach) {
+      inputs[other].value = String(wanted[other]);
+    } else if (Math.hypot(value, shown) <= this.reach) {
+      const room = largestWithin(inputs[other], value, this.reach);
+      inputs[other].value = String(onGrid(inputs[other], Math.sign(wanted[other]) * room));
     } else {
-      // The box leaves no room at this other value: pull both towards the base.
-      this.setPosition(index, value, otherValue, moved);
+      const limit = largestWithin(inputs[moved], shown, this.reach);
+      const held = onGrid(inputs[moved], Math.sign(value) * limit);
+      if (Math.hypot(held, shown) <= this.reach) {
+        inputs[moved].value = String(held);
+      } else {
+        // The box leaves no room at this other value: pull both towards the base.
+        this.placePosition(index, value, shown, moved);
+      }
     }
   }
 
   // Sets point `index`'s position to the nearest one on the inputs' grid that is inside
-  // the box and the reach (a drag's target, or a slider beyond the reach).
-  setPosition(index, px, py, coordinate = "px") {
+  // the box and the reach (a drag's target): what the participant now asks for.
+  setPosition(index, px, py) {
+    this.placePosition(index, px, py);
+    this.wanted[index] = { px: Number(this.inputs[index].px.value), py: Number(this.inputs[index].py.value) };
+    this.showValues();
+  }
+
+  placePosition(index, px, py, coordinate = "px") {
     const inputs = this.inputs[index];
     let x = onGrid(inputs.px, px);
     let y = onGrid(inputs.py, py);
@@ -166,14 +200,37 @@ export class ArmViaPointControls {
         this.readouts[index][name].textContent = t(shown, { value });
         input.setAttribute("aria-valuetext", t(spoken, { value }));
       }
+      for (const name of POSITION) this.showHold(index, name);
     });
+  }
+
+  // The note beside a position input says whether it is held, and at what, until it is not.
+  showHold(index, name) {
+    const note = this.notes[index][name];
+    if (!note) return;
+    const held = Number(this.inputs[index][name].value);
+    const wanted = this.wanted[index][name];
+    const text =
+      held === wanted
+        ? ""
+        : t("arm.held", {
+            wanted: t("unit.metres", { value: formatNumber(wanted, 2) }),
+            held: t("unit.metres", { value: formatNumber(held, 2) }),
+            reach: t("unit.metres", { value: formatNumber(this.reach, 1) }),
+          });
+    // Only a change is written: a live region reads every write.
+    if (note.textContent !== text) note.textContent = text;
   }
 }
 
 // The drawing of the points, each the arm's pose with its end-effector numbered and an
 // arrow for its velocity, and the drags that set them. A press on a numbered end-effector
 // moves it; a press on an arrow's tip, or on the ring just around an end-effector (where
-// the arrow of a point at rest starts), sets that point's velocity.
+// the arrow of a point at rest starts), sets that point's velocity. A point whose handle
+// another one (drawn later) covers keeps an outline and a numbered tag off to its side,
+// on a line to its hand; pressing the tag moves that point too. Every arrow is drawn over
+// every handle, edged in white, and one too short to leave its handle shows its direction
+// by a notch on the handle's rim.
 export class ArmViaPointDrawing {
   constructor(canvas, controls, body) {
     this.canvas = canvas;
@@ -194,10 +251,29 @@ export class ArmViaPointDrawing {
       },
       { passive: false },
     );
+    this.keepFocusInView();
+  }
+
+  // Where the drawing's card sticks to the top of the screen (a phone's trial, study.css),
+  // the page scrolls a focused slider to below it rather than under it.
+  keepFocusInView() {
+    const card = this.canvas.closest(".card");
+    if (card === null) return;
+    const root = document.documentElement;
+    const update = () => {
+      const sticky = getComputedStyle(card).position === "sticky";
+      root.style.scrollPaddingTop = sticky ? `${card.offsetHeight + 8}px` : "";
+    };
+    new ResizeObserver(update).observe(card);
+    window.addEventListener("resize", update);
+  }
+
+  fit() {
+    return this.geometry ?? fitWorkspace(this.canvas, this.body);
   }
 
   draw() {
-    const geometry = fitWorkspace(this.canvas);
+    const geometry = fitWorkspace(this.canvas, this.body);
     this.geometry = geometry;
     drawWorkspace(geometry, this.body);
     const points = this.controls.points();
@@ -207,8 +283,35 @@ export class ArmViaPointDrawing {
       drawArm(geometry, this.body, q1, q2, { colour: colours[index], ghost: true });
     });
     points.forEach((point, index) => {
-      drawVelocity(geometry, point.px, point.py, point.pxd, point.pyd, colours[index]);
       this.drawHandle(geometry, point, colours[index], String(index + 1));
+    });
+    const tags = this.tags(geometry, points);
+    tags.forEach((tag, index) => {
+      if (tag !== null) this.drawTag(geometry, points[index], tag, colours[index], String(index + 1));
+    });
+    points.forEach((point, index) => this.drawArrowOf(geometry, point, colours[index]));
+    drawAxisLabels(geometry);
+  }
+
+  // Where each covered point's tag goes (null for a point in view): off its hand, in a
+  // direction of its own (so that the tags of a stack fan out), inside the canvas.
+  tags(geometry, points) {
+    const { toCanvas, handleRadius, width, height } = geometry;
+    const centres = points.map((point) => toCanvas(point.px, point.py));
+    const tagRadius = handleRadius * 0.8;
+    return centres.map((centre, index) => {
+      const covered = centres
+        .slice(index + 1)
+        .some((other) => Math.hypot(other.x - centre.x, other.y - centre.y) < 1.6 * handleRadius);
+      if (!covered) return null;
+      const angle = -Math.PI / 2 + (2 * Math.PI * index) / points.length;
+      const distance = handleRadius * 3.2;
+      const margin = tagRadius + 2;
+      return {
+        x: Math.min(width - margin, Math.max(margin, centre.x + distance * Math.cos(angle))),
+        y: Math.min(height - margin, Math.max(margin, centre.y + distance * Math.sin(angle))),
+        radius: tagRadius,
+      };
     });
   }
 
@@ -224,14 +327,74 @@ export class ArmViaPointDrawing {
     ctx.stroke();
     ctx.setLineDash([]);
     ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.lineWidth = 2;
     ctx.beginPath();
     ctx.arc(centre.x, centre.y, handleRadius, 0, 2 * Math.PI);
     ctx.fill();
+    ctx.stroke();
     ctx.fillStyle = "#ffffff";
     ctx.font = `bold ${Math.round(handleRadius * 1.1)}px system-ui, sans-serif`;
     ctx.textAlign = "center";
     ctx.textBaseline = "middle";
     ctx.fillText(label, centre.x, centre.y + 1);
+    ctx.restore();
+  }
+
+  // A covered point: its outline over whatever covers it, a line out to its tag, the tag.
+  drawTag(geometry, point, tag, colour, label) {
+    const { context: ctx, toCanvas, handleRadius } = geometry;
+    const centre = toCanvas(point.px, point.py);
+    ctx.save();
+    ctx.strokeStyle = colour;
+    ctx.lineWidth = 2;
+    ctx.beginPath();
+    ctx.arc(centre.x, centre.y, handleRadius + 2, 0, 2 * Math.PI);
+    ctx.stroke();
+    ctx.beginPath();
+    ctx.moveTo(centre.x, centre.y);
+    ctx.lineTo(tag.x, tag.y);
+    ctx.stroke();
+    ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.beginPath();
+    ctx.arc(tag.x, tag.y, tag.radius, 0, 2 * Math.PI);
+    ctx.fill();
+    ctx.stroke();
+    ctx.fillStyle = "#ffffff";
+    ctx.font = `bold ${Math.round(tag.radius * 1.2)}px system-ui, sans-serif`;
+    ctx.textAlign = "center";
+    ctx.textBaseline = "middle";
+    ctx.fillText(label, tag.x, tag.y + 1);
+    ctx.restore();
+  }
+
+  drawArrowOf(geometry, point, colour) {
+    const { context: ctx, toCanvas, handleRadius } = geometry;
+    const centre = toCanvas(point.px, point.py);
+    const tip = toCanvas(point.px + ARROW_SECONDS * point.pxd, point.py + ARROW_SECONDS * point.pyd);
+    const length = Math.hypot(tip.x - centre.x, tip.y - centre.y);
+    if (length < 0.5) return; // at rest: no arrow
+    if (length > handleRadius + 4) {
+      drawVelocity(geometry, point.px, point.py, point.pxd, point.pyd, colour, { outline: "#ffffff" });
+      return;
+    }
+    // Too short to leave the handle: a notch on its rim, pointing the way it moves.
+    const ux = (tip.x - centre.x) / length;
+    const uy = (tip.y - centre.y) / length;
+    const base = handleRadius + 1;
+    const size = Math.max(5, handleRadius * 0.55);
+    ctx.save();
+    ctx.fillStyle = colour;
+    ctx.strokeStyle = "#ffffff";
+    ctx.lineWidth = 1.5;
+    ctx.beginPath();
+    ctx.moveTo(centre.x + ux * (base + size), centre.y + uy * (base + size));
+    ctx.lineTo(centre.x + ux * base - uy * size * 0.7, centre.y + uy * base + ux * size * 0.7);
+    ctx.lineTo(centre.x + ux * base + uy * size * 0.7, centre.y + uy * base - ux * size * 0.7);
+    ctx.closePath();
+    ctx.fill();
+    ctx.stroke();
     ctx.restore();
   }
 
@@ -243,11 +406,13 @@ export class ArmViaPointDrawing {
   // The handle under `at` (CSS pixels): the nearest end-effector or arrow tip within reach
   // of a finger; the points drawn last (on top) win a tie.
   hit(at) {
-    const geometry = this.geometry ?? fitWorkspace(this.canvas);
+    const geometry = this.fit();
     const { toCanvas, handleRadius } = geometry;
     const ring = handleRadius * 1.7;
+    const points = this.controls.points();
+    const tags = this.tags(geometry, points);
     let best = null;
-    this.controls.points().forEach((point, index) => {
+    points.forEach((point, index) => {
       const centre = toCanvas(point.px, point.py);
       const tip = toCanvas(point.px + ARROW_SECONDS * point.pxd, point.py + ARROW_SECONDS * point.pyd);
       const fromCentre = Math.hypot(at.x - centre.x, at.y - centre.y);
@@ -257,6 +422,11 @@ export class ArmViaPointDrawing {
       if (fromCentre <= handleRadius) candidates.push({ kind: "position", distance: fromCentre });
       else if (fromCentre <= ring + 4) candidates.push({ kind: "velocity", distance: fromCentre });
       if (tipApart && fromTip <= handleRadius * 1.4) candidates.push({ kind: "velocity", distance: fromTip });
+      const tag = tags[index];
+      // A tag is the covered point's own handle: a press on it wins.
+      if (tag !== null && Math.hypot(at.x - tag.x, at.y - tag.y) <= tag.radius + 2) {
+        candidates.push({ kind: "position", distance: -1 });
+      }
       for (const candidate of candidates) {
         if (best === null || candidate.distance <= best.distance) {
           best = { ...candidate, index, offset: { x: centre.x - at.x, y: centre.y - at.y } };
@@ -291,7 +461,7 @@ export class ArmViaPointDrawing {
   }
 
   follow(at) {
-    const { toWorld } = this.geometry ?? fitWorkspace(this.canvas);
+    const { toWorld } = this.fit();
     const { index, kind, offset } = this.drag;
     if (kind === "position") {
       const world = toWorld(at.x + offset.x, at.y + offset.y);
