@@ -15,10 +15,12 @@ from pathlib import Path
 from typing import Any
 
 from fastapi import FastAPI, Request
+from fastapi.exception_handlers import http_exception_handler
 from fastapi.exceptions import RequestValidationError
-from fastapi.responses import JSONResponse
+from fastapi.responses import JSONResponse, Response
 from fastapi.staticfiles import StaticFiles
 from starlette.concurrency import run_in_threadpool
+from starlette.exceptions import HTTPException as StarletteHTTPException
 from starlette.types import ASGIApp, Message, Receive, Scope, Send
 
 from app.config import Settings, get_settings
@@ -180,6 +182,16 @@ async def _validation_error(_request: Request, exc: RequestValidationError) -> J
     return JSONResponse(status_code=422, content={"detail": detail, "errors": errors})
 
 
+async def _http_error(request: Request, exc: StarletteHTTPException) -> Response:
+    """A browser that asks for a page at an unknown address gets a page that names the
+    study's contact; the API, the static files and other clients keep FastAPI's JSON."""
+    path = request.url.path
+    wants_page = "text/html" in request.headers.get("accept", "")
+    if exc.status_code == 404 and wants_page and not path.startswith(("/api/", "/static/")):
+        return pages.not_found_page(request)
+    return await http_exception_handler(request, exc)
+
+
 _STATUS_OF: dict[type[ServiceError], int] = {
     NotAuthenticated: 401,
     NotFound: 404,
@@ -299,6 +311,7 @@ def create_app(settings: Settings | None = None, design: StudyDesign | None = No
     )
     app.add_exception_handler(RequestValidationError, _validation_error)  # type: ignore[arg-type]
     app.add_exception_handler(ServiceError, _service_error)  # type: ignore[arg-type]
+    app.add_exception_handler(StarletteHTTPException, _http_error)  # type: ignore[arg-type]
     app.state.database_faults = DatabaseFaults()
     for fault_type in DATABASE_FAULTS:
         app.add_exception_handler(fault_type, _database_fault)

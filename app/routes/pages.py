@@ -696,6 +696,14 @@ def return_page(
     return response
 
 
+def not_found_page(request: Request) -> HTMLResponse:
+    """What a browser is shown at an address that leads nowhere: a page that says so and
+    names who to ask, rather than the API's JSON (app.main sends page requests here)."""
+    page = _render(request, request.app.state.design, "not_found.html", [])
+    page.status_code = 404
+    return page
+
+
 @router.get("/favicon.ico", name="favicon")
 def favicon() -> FileResponse:
     """The site's icon, for clients that ask for /favicon.ico whatever the page links."""

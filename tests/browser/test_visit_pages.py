@@ -192,3 +192,35 @@ def test_a_return_link_that_opens_nothing_names_the_studys_contact(
     expect(contact).to_have_text(f"Questions about the study? Write to {CONTACT}.")
     expect(contact.get_by_role("link", name=CONTACT)).to_have_attribute("href", f"mailto:{CONTACT}")
     assert_no_violation(page)
+
+
+@pytest.mark.expected_failure("GET", "/sudy", 404)  # the page's own status
+@pytest.mark.parametrize("viewport", [LAPTOP, PHONE], ids=["laptop", "phone"])
+def test_an_address_that_leads_nowhere_is_a_page_that_names_the_contact(
+    server: LiveServer, open_page: Callable[..., Page], viewport: ViewportSize
+) -> None:
+    page = open_page(viewport=viewport)
+    answer = page.goto(server.url("/sudy?PROLIFIC_PID=cut-short"))
+    assert answer is not None and answer.status == 404
+    expect(page.get_by_role("heading", level=1)).to_have_text("There is no page at this address")
+    expect(page.locator("#study-contact")).to_have_text(
+        f"Questions about the study? Write to {CONTACT}."
+    )
+    assert page.evaluate("document.documentElement.scrollWidth") <= viewport["width"]
+    assert_no_violation(page)
+    # The API and the scripts' files keep their JSON 404, for a browser too.
+    for path in ("/api/participants/me/nothing", "/static/js/nothing.js"):
+        assert httpx.get(server.url(path), headers={"Accept": "text/html"}).json() == {
+            "detail": "Not Found"
+        }
+
+
+def test_the_page_of_one_who_declines_names_the_contact(
+    server: LiveServer, open_page: Callable[..., Page]
+) -> None:
+    page = open_page()
+    page.goto(server.url("/declined"))
+    expect(page.get_by_role("heading", level=1)).to_have_text("You are not taking part")
+    expect(page.locator("#study-contact")).to_have_text(
+        f"Questions about the study? Write to {CONTACT}."
+    )
