@@ -11,7 +11,6 @@ either, so it runs once.
 from __future__ import annotations
 
 import os
-import subprocess
 import uuid
 from collections.abc import Iterator
 from pathlib import Path
@@ -19,6 +18,7 @@ from pathlib import Path
 import pytest
 from fastapi import FastAPI
 from fastapi.testclient import TestClient
+from quick_tier import refusing_new_processes
 from sqlalchemy import Engine, create_engine, text
 from sqlalchemy.engine import make_url
 from sqlalchemy.orm import Session, sessionmaker
@@ -44,19 +44,9 @@ def pytest_runtest_protocol(item: pytest.Item) -> Iterator[object]:
     tier slow unnoticed."""
     if not QUICK_TIER:
         return (yield)
-    original = subprocess.Popen.__init__
 
-    def refuse(self: subprocess.Popen[bytes], args: object, *rest: object, **kw: object) -> None:
-        raise RuntimeError(
-            f"the quick tier starts no process, and {item.nodeid} starts {args!r}: "
-            "mark it @pytest.mark.process (or its module, with pytestmark)"
-        )
-
-    subprocess.Popen.__init__ = refuse  # type: ignore[assignment,method-assign]
-    try:
+    with refusing_new_processes(item.nodeid):
         return (yield)
-    finally:
-        subprocess.Popen.__init__ = original  # type: ignore[method-assign]
 
 
 def pytest_generate_tests(metafunc: pytest.Metafunc) -> None:

@@ -20,6 +20,7 @@ bounded so that the run stays short.
 
 from __future__ import annotations
 
+import os
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from itertools import count
@@ -54,13 +55,16 @@ STUDY_FILES = sorted(STUDIES.glob("*.toml"))
 ADMIN_TOKEN = "schemathesis-admin-token-0123456789abcdef"
 ADMIN_HEADERS = {"Authorization": f"Bearer {ADMIN_TOKEN}"}
 
+# The quick tier (scripts/test --quick) draws a third of the random examples and scenarios,
+# to stay an inner loop; the gate draws them all. The coverage phase is the same in both.
+QUICK_TIER = os.environ.get("TEACHLAB_QUICK_TIER") == "1"
 # Random examples per operation (the coverage phase adds its own, one per bound and enum).
-EXAMPLES_PER_OPERATION = 10
+EXAMPLES_PER_OPERATION = 3 if QUICK_TIER else 10
 # The figure takes a second or more to draw: a few requests show it answers as documented.
 FIGURE = "/api/admin/analysis/figure.png"
 FIGURE_EXAMPLES = 1
 # Scenarios of the stateful phase, and the most calls in one.
-SCENARIOS = 15
+SCENARIOS = 5 if QUICK_TIER else 15
 STEPS_PER_SCENARIO = 8
 
 HYPOTHESIS = {

@@ -163,6 +163,7 @@ def test_simultaneous_arrivals_in_threads_never_share_a_slot(
 
 
 @pytest.mark.slow
+@pytest.mark.process
 def test_simultaneous_arrivals_in_processes_never_share_a_slot(
     database_url: str, engine, db: sessionmaker[Session], settings: Settings
 ) -> None:
