@@ -13,6 +13,7 @@ screenshots go to test-artifacts/consent/.
 
 from __future__ import annotations
 
+import re
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -50,9 +51,14 @@ Your answers are kept for ten years.
 
 
 def study_with(text: str, folder: Path) -> Path:
-    """studies/followup.toml with ``text`` added at its end, written to ``folder``."""
+    """studies/followup.toml with its own [consent] table replaced by ``text`` (added at its
+    end), written to ``folder``."""
+    shipped = re.sub(
+        r"^\[consent\]\n(?:[^\[\n].*\n)*", "", FOLLOWUP.read_text(encoding="utf-8"), flags=re.M
+    )
+    assert "[consent]" not in shipped
     path = folder / "study.toml"
-    path.write_text(FOLLOWUP.read_text(encoding="utf-8") + text, encoding="utf-8")
+    path.write_text(shipped + text, encoding="utf-8")
     return path
 
 
