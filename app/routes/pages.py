@@ -549,8 +549,9 @@ def welcome_page(
     """Back for a session: which session this is, what it holds, a reminder of the task."""
     if state is None:
         return _redirect(request, "consent_page")
-    if _where_is(state, design) != "welcome_page":
-        return _redirect(request, _where_is(state, design))
+    where = _where_is(state, design)
+    if where != "welcome_page":
+        return _redirect(request, where)
     plan = SessionPlan.of(design)
     first, last = plan.first_phase_of(state.session), plan.last_phase_of(state.session)
     questionnaires = [

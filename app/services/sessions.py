@@ -164,6 +164,14 @@ def require_session_open(session: Session, participant: Participant, design: Stu
         )
 
 
+def _participant_of_key(session: Session, key: str) -> Participant | None:
+    """The participant whose return link has ``key``, or whose recruiter id it is."""
+    visit = session.scalar(select(ReturnVisit).where(ReturnVisit.return_key == key))
+    if visit is not None:
+        return session.get(Participant, visit.participant_id)
+    return session.scalar(select(Participant).where(Participant.external_id == key))
+
+
 def participant_by_return_key(session: Session, design: StudyDesign, key: str) -> Participant:
     """The participant whose return link has ``key``, or whose recruiter id it is.
 
@@ -173,11 +181,7 @@ def participant_by_return_key(session: Session, design: StudyDesign, key: str) -
     refused = NotFound("this return link is not valid (or the study is over for it)")
     if not design.sessions:
         raise refused
-    visit = session.scalar(select(ReturnVisit).where(ReturnVisit.return_key == key))
-    if visit is not None:
-        participant = session.get(Participant, visit.participant_id)
-    else:
-        participant = session.scalar(select(Participant).where(Participant.external_id == key))
+    participant = _participant_of_key(session, key)
     if participant is None or participant.completed_at is not None:
         raise refused
     visits = session.scalars(
@@ -205,11 +209,7 @@ def finished_by_return_key(session: Session, design: StudyDesign, key: str) -> F
     """
     if not design.sessions:
         return None
-    visit = session.scalar(select(ReturnVisit).where(ReturnVisit.return_key == key))
-    if visit is not None:
-        participant = session.get(Participant, visit.participant_id)
-    else:
-        participant = session.scalar(select(Participant).where(Participant.external_id == key))
+    participant = _participant_of_key(session, key)
     if participant is None:
         return None
     closed = session.scalar(
